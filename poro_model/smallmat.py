@@ -1,0 +1,79 @@
+"""Batched small-matrix algebra on arrays with the matrix axes last, shape (..., n, n).
+
+numpy's batched ``linalg`` pays a per-matrix overhead of several hundred nanoseconds for
+2x2 and 3x3 matrices; these explicit elementwise formulas cost a few tens of nanoseconds
+per matrix. Larger matrices fall back to numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["mm", "inv", "solve", "eye_like"]
+
+
+def mm(a, b):
+    """Matrix product over the last two axes (broadcasting leading axes)."""
+    n, m = a.shape[-2], a.shape[-1]
+    p = b.shape[-1]
+    if n <= 3 and m <= 3 and p <= 3:
+        shape = np.broadcast_shapes(a.shape[:-2], b.shape[:-2]) + (n, p)
+        out = np.empty(shape, dtype=np.result_type(a, b))
+        for i in range(n):
+            for j in range(p):
+                acc = a[..., i, 0] * b[..., 0, j]
+                for k in range(1, m):
+                    acc = acc + a[..., i, k] * b[..., k, j]
+                out[..., i, j] = acc
+        return out
+    return np.matmul(a, b)
+
+
+def inv(a):
+    """Inverse over the last two axes; explicit cofactor formulas for n <= 3."""
+    n = a.shape[-1]
+    if n == 1:
+        return 1.0 / a
+    if n == 2:
+        det = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+        out = np.empty_like(a, dtype=np.result_type(a, complex))
+        out[..., 0, 0] = a[..., 1, 1] / det
+        out[..., 1, 1] = a[..., 0, 0] / det
+        out[..., 0, 1] = -a[..., 0, 1] / det
+        out[..., 1, 0] = -a[..., 1, 0] / det
+        return out
+    if n == 3:
+        a00, a01, a02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
+        a10, a11, a12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
+        a20, a21, a22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
+        c00 = a11 * a22 - a12 * a21
+        c01 = a12 * a20 - a10 * a22
+        c02 = a10 * a21 - a11 * a20
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        r = 1.0 / det
+        out = np.empty(a.shape, dtype=np.result_type(a, complex))
+        out[..., 0, 0] = c00 * r
+        out[..., 1, 0] = c01 * r
+        out[..., 2, 0] = c02 * r
+        out[..., 0, 1] = (a02 * a21 - a01 * a22) * r
+        out[..., 1, 1] = (a00 * a22 - a02 * a20) * r
+        out[..., 2, 1] = (a01 * a20 - a00 * a21) * r
+        out[..., 0, 2] = (a01 * a12 - a02 * a11) * r
+        out[..., 1, 2] = (a02 * a10 - a00 * a12) * r
+        out[..., 2, 2] = (a00 * a11 - a01 * a10) * r
+        return out
+    return np.linalg.inv(a)
+
+
+def solve(a, b):
+    """Solve a x = b over the last two axes (b is (..., n, p))."""
+    if a.shape[-1] <= 3:
+        return mm(inv(a), b)
+    return np.linalg.solve(a, b)
+
+
+def eye_like(shape_lead, n, dtype=complex):
+    out = np.zeros(tuple(shape_lead) + (n, n), dtype=dtype)
+    idx = np.arange(n)
+    out[..., idx, idx] = 1.0
+    return out

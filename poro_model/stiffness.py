@@ -1,0 +1,678 @@
+"""Exact dynamic stiffness matrices of Biot and elastic layers and half-spaces, and their assembly.
+
+For a vertical surface load the response depends on kr = sqrt(kx^2 + ky^2) and Omega only:
+the P-SV(-Biot) problem is solved in the plane (r, z) with horizontal dependence exp(+i kr r).
+
+State at a depth z (matrix axes last, batched over points)::
+
+    d = (u_r, u_z, w_z)            displacement-like (w: relative fluid displacement)
+    s = (sigma_rz, sigma_zz, -p)   the generalised tractions work-conjugate to d on a face
+                                   with outward normal +e_z
+
+Elastic media use the first two components only. A layer's stiffness relates the forces
+applied on its faces to the face displacements, [f_top; f_bot] = K [d_top; d_bot], with
+f_top = -s(z_top) and f_bot = s(z_bot); a half-space gives f_top = K_hs d_top. A downward
+pressure q on the surface is f_top = (0, q, 0); a drained surface (p = 0) leaves the w_z
+degree of freedom free with zero generalised force.
+
+Two evaluations of the same exact matrices are implemented:
+
+* ``modal`` (the default, fast): plane-wave solutions (fast P, slow P, S; seed eqs. (14)-(17))
+  with down-going waves referred to the top of a layer and up-going ones to its bottom, so
+  that only the decaying factors exp(-nu h) appear (stable for any thickness and any kr;
+  seed eq. (18), [26]).
+* ``transfer``: the first-order system y' = A y integrated exactly over a thin slice by a
+  Taylor series, turned into a stiffness and doubled up to the layer thickness (stable,
+  since only stiffnesses are combined); half-spaces by the matrix sign function of A. It has
+  no eigenvector basis, so it stays exact where the modal basis degenerates: as
+  |k_S| / kr -> 0 the fast-P and S plane waves become parallel (the static limit, with its
+  z exp(-kr z) solutions), and at Omega = 0 where Biot media are drained.
+
+``auto`` uses ``modal`` everywhere except the static column kr = 0, Omega = 0 (where all
+plane waves vanish), which only ``transfer`` represents. The modal basis is made
+non-degenerate by a confluent combination of the fast-P and S waves (see
+``_modal_columns``); ``transfer`` is its independent check in the tests.
+
+Vertical wavenumbers: nu = sqrt(kr^2 - k^2) with Re nu >= 0 (decay away from the source);
+where Re nu = 0 (a propagating wave without damping) the sign of Im nu is that of Omega,
+which makes exp(i Omega t - nu z) travel downward (radiation condition).
+
+At Omega = 0 a Biot medium is its drained frame (lambda0, mu) with p = 0: the limit of the
+Biot equations as Omega -> 0 at finite permeability and finite kr or depth.
+
+References
+----------
+Biot (1956) J. Acoust. Soc. Am. 28, 168-191. Kausel & Roesset (1981) Bull. Seism. Soc. Am.
+71, 1743-1761 (stiffness matrices of layered media). Seed paper eqs. (14)-(18).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .layers import Ground, Rigid
+from .materials import BiotMedium, ElasticMedium
+from .smallmat import inv, mm, solve
+
+__all__ = [
+    "surface_flexibility",
+    "depth_response",
+    "layer_stiffness",
+    "halfspace_stiffness",
+    "first_order_matrix",
+]
+
+
+
+# ----------------------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------------------
+def vertical_wavenumber(kr2, k2, omega):
+    """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation)."""
+    nu = np.sqrt(kr2 - k2 + 0j)
+    nu = np.where(nu.real < 0, -nu, nu)
+    flip = (np.abs(nu.real) <= 1e-14 * np.abs(nu)) & (nu.imag * np.sign(omega) < 0)
+    return np.where(flip, -nu, nu)
+
+
+def _ndof(medium) -> int:
+    return 3 if isinstance(medium, BiotMedium) else 2
+
+
+# ----------------------------------------------------------------------------------------
+# modal (plane-wave) evaluation
+# ----------------------------------------------------------------------------------------
+def _phi_dd(nu_a, nu_b, dnu, h):
+    """(exp(-nu_b h) - exp(-nu_a h)) / (nu_b - nu_a) given dnu = nu_b - nu_a, without cancellation."""
+    ea = np.exp(-nu_a * h)
+    x = -dnu * h
+    small = np.abs(x) < 0.5
+    xs = np.where(small, x, 0.5)
+    phi = np.where(xs == 0, 1.0, np.expm1(xs) / np.where(xs == 0, 1.0, xs))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        direct = (np.exp(-nu_b * h) - ea) / np.where(small, 1.0, dnu)
+    return np.where(small, -h * ea * phi, direct)
+
+
+def _modal_columns(medium, k, omega):
+    """Plane-wave displacement and traction columns of the down- and up-going families.
+
+    Returns Dd, Du, Sd, Su (N, n, n) and the slowness data needed for the exponentials.
+    Columns: elastic (P, S*); Biot (P_fast, S*, P_slow). Each is a solution for a unit
+    potential at its reference face (down-going: the top; up-going: the bottom).
+
+    S* is the confluent combination (i S - P_fast) / (nu_S - nu_P) of the shear and fast-P
+    waves. As |k_S|/kr -> 0 (low frequency or large kr) these two plane waves become parallel
+    (i S -> P), and a basis of them is numerically singular (round-off ~ eps (kr/k_S)^4 in a
+    layer matrix); S* stays independent and tends to the z exp(-kr z) static solution. It is
+    a column operation, so the stiffness K = F U^-1 is unchanged. Its entries are written
+    with the squared slownesses s = k^2/Omega^2 so that Omega^2 cancels analytically; at
+    Omega = 0 (elastic media) they are the static solution. The up-going family is the
+    z-reflection of the down-going one: the signs of u_z, w_z and sigma_rz flip.
+    """
+    k = np.asarray(k, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    ik = 1j * k
+    k2 = k * k
+    w2 = omega ** 2
+    N = k.shape[0]
+    biot = isinstance(medium, BiotMedium)
+    n = 3 if biot else 2
+    if biot:
+        lam, mu = medium.moduli(omega)
+        m, beta = medium.m, medium.beta
+        kf2, ksl2, ks2 = medium.wavenumbers_squared(omega)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sP = kf2 / w2
+            sS = ks2 / w2
+        rP = medium.mode_ratios(omega, kf2)
+        rsl = medium.mode_ratios(omega, ksl2)
+        rS = medium.shear_ratio(omega)
+        nusl = vertical_wavenumber(k2, ksl2, omega)
+        cP = lam + 2 * mu + beta * m * (beta + rP)      # sigma_P = 2 mu k^2 - cP kP^2
+    else:
+        lam, mu = medium.moduli(omega)
+        rho = medium.rho
+        sP = rho / (lam + 2 * mu)
+        sS = rho / mu
+        sP = sP * np.ones(N)
+        sS = sS * np.ones(N)
+        kf2, ks2 = w2 * sP, w2 * sS
+        cP = lam + 2 * mu
+    nuP = vertical_wavenumber(k2, kf2, omega)
+    nuS = vertical_wavenumber(k2, ks2, omega)
+    ds = sP - sS
+    sum_nu = nuS + nuP
+    dnu = w2 * ds / sum_nu                               # nu_S - nu_P
+    Dd = np.zeros((N, n, n), complex)
+    Sd = np.zeros((N, n, n), complex)
+    # fast P (column 0)
+    Dd[:, 0, 0] = ik
+    Dd[:, 1, 0] = -nuP
+    Sd[:, 0, 0] = -2j * k * mu * nuP
+    Sd[:, 1, 0] = 2 * mu * k2 - cP * kf2
+    # confluent S* (column 1)
+    Dd[:, 0, 1] = -1j * sS * sum_nu / ((nuS + k) * ds)
+    Dd[:, 1, 1] = -sP * sum_nu / ((nuP + k) * ds)
+    Sd[:, 0, 1] = -1j * mu * sum_nu * (2 * k * sP / (nuP + k) - sS) / ds
+    Sd[:, 1, 1] = (-2 * mu * k * sS / (nuS + k) + cP * sP) * sum_nu / ds
+    if biot:
+        Dd[:, 2, 0] = -nuP * rP
+        Sd[:, 2, 0] = -m * kf2 * (beta + rP)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Dd[:, 2, 1] = (nuP * (rP - rS) - w2 * sP * rS / (nuP + k)) / dnu
+        Sd[:, 2, 1] = m * sP * (beta + rP) * sum_nu / ds
+        # slow P (column 2)
+        sig = 2 * mu * k2 - (lam + 2 * mu + beta * m * (beta + rsl)) * ksl2
+        Dd[:, 0, 2] = ik
+        Dd[:, 1, 2] = -nusl
+        Dd[:, 2, 2] = -nusl * rsl
+        Sd[:, 0, 2] = -2j * k * mu * nusl
+        Sd[:, 1, 2] = sig
+        Sd[:, 2, 2] = -m * ksl2 * (beta + rsl)
+    flip_d = np.array([1.0, -1.0, -1.0][:n])   # u_r, u_z, w_z
+    flip_s = np.array([-1.0, 1.0, 1.0][:n])    # tau, sigma, -p
+    Du = Dd * flip_d[None, :, None]
+    Su = Sd * flip_s[None, :, None]
+    nus = [nuP, nuS] + ([nusl] if biot else [])
+    return Dd, Du, Sd, Su, (nus, dnu)
+
+
+def _exponentials(nudata, h, n):
+    """E^ with E^[j, j] = exp(-nu_j h) and E^[P, S*] = (e_S - e_P)/(nu_S - nu_P)."""
+    nus, dnu = nudata
+    N = nus[0].shape[0]
+    E = np.zeros((N, n, n), complex)
+    for j, nu in enumerate(nus):
+        E[:, j, j] = np.exp(-nu * h)
+    E[:, 0, 1] = _phi_dd(nus[0], nus[1], dnu, h)
+    return E
+
+
+def _halfspace_modal(medium, k, omega):
+    """K_hs = -S_d D_d^{-1}  (seed: T^hs = S^T (Q^T)^{-1}, with our sign of f_top)."""
+    Dd, _, Sd, _, _ = _modal_columns(medium, k, omega)
+    return -mm(Sd, inv(Dd))
+
+
+def _layer_modal(medium, k, omega, h):
+    """Layer stiffness (N, 2n, 2n) from U = [[Dd, Du E], [Dd E, Du]], F = [[-Sd, -Su E], [Sd E, Su]].
+
+    K = F U^{-1} by the Schur complement of Dd. E holds the decaying factors exp(-nu h)
+    (|.| <= 1) and the divided difference for the confluent column; never a growing one.
+    """
+    Dd, Du, Sd, Su, nud = _modal_columns(medium, k, omega)
+    n = Dd.shape[-1]
+    E = _exponentials(nud, h, n)
+    A, B, C, D = Dd, mm(Du, E), mm(Dd, E), Du
+    P, Q, R, S = -Sd, -mm(Su, E), mm(Sd, E), Su
+    Y = inv(A)
+    CY = mm(C, Y)
+    W = D - mm(CY, B)
+    Wi = inv(W)
+    YB = mm(Y, B)
+    G1 = mm(mm(P, YB) - Q, Wi)   # (P Y B - Q) W^-1
+    G2 = mm(mm(R, YB) - S, Wi)   # (R Y B - S) W^-1
+    K = np.empty((Dd.shape[0], 2 * n, 2 * n), complex)
+    K[:, :n, :n] = mm(P, Y) + mm(G1, CY)
+    K[:, :n, n:] = -G1
+    K[:, n:, :n] = mm(R, Y) + mm(G2, CY)
+    K[:, n:, n:] = -G2
+    return K
+
+
+# ----------------------------------------------------------------------------------------
+# transfer-matrix evaluation (first-order system)
+# ----------------------------------------------------------------------------------------
+def first_order_matrix(medium, k, omega):
+    """A(kr, Omega) of y' = A y, y = (u_r, u_z[, w_z], tau, sigma[, p]); shape (N, 2n, 2n).
+
+    Biot (u-w form, model spec section 2), with B = Omega^2 m_w - i Omega / K::
+
+        u_r'  = tau/mu - i k u_z
+        u_z'  = (sigma + beta p - i k lambda0 u_r) / (lambda0 + 2 mu)
+        w_r   = (i k p - Omega^2 rho_f u_r) / B               (Darcy-Biot, r)
+        w_z'  = -p/m - beta div u - i k w_r
+        tau'  = -Omega^2 (rho u_r + rho_f w_r) - i k sigma_rr
+        sigma'= -Omega^2 (rho u_z + rho_f w_z) - i k tau
+        p'    = Omega^2 rho_f u_z + B w_z                       (Darcy-Biot, z)
+
+    with div u = i k u_r + u_z' and sigma_rr = (lambda0 + 2 mu) i k u_r + lambda0 u_z' - beta p.
+    Requires Omega != 0 for a Biot medium (use its drained frame at Omega = 0).
+    """
+    k = np.asarray(k, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    N = k.shape[0]
+    ik = 1j * k
+    w2 = omega ** 2
+    if isinstance(medium, ElasticMedium):
+        lam, mu = medium.moduli(omega)
+        rho = medium.rho
+        A = np.zeros((N, 4, 4), complex)
+        c = lam + 2 * mu
+        # u_r'
+        A[:, 0, 1] = -ik
+        A[:, 0, 2] = 1 / mu
+        # u_z'
+        A[:, 1, 0] = -ik * lam / c
+        A[:, 1, 3] = 1 / c
+        # tau' = -w2 rho u_r - i k [c i k u_r + lam u_z']
+        A[:, 2, 0] = -w2 * rho + k * k * c - ik * lam * A[:, 1, 0]
+        A[:, 2, 3] = -ik * lam / c
+        # sigma'
+        A[:, 3, 1] = -w2 * rho
+        A[:, 3, 2] = -ik
+        return A
+    lam0, mu = medium.moduli(omega)
+    m, beta, rho, rf = medium.m, medium.beta, medium.rho, medium.rho_f
+    B = medium.fluid_impedance(omega)
+    c = lam0 + 2 * mu
+    A = np.zeros((N, 6, 6), complex)
+    # indices: 0 u_r, 1 u_z, 2 w_z, 3 tau, 4 sigma, 5 p
+    uz = np.zeros((N, 6), complex)  # row of u_z'
+    uz[:, 0] = -ik * lam0 / c
+    uz[:, 4] = 1 / c
+    uz[:, 5] = beta / c
+    wr = np.zeros((N, 6), complex)  # w_r as a row
+    wr[:, 0] = -w2 * rf / B
+    wr[:, 5] = ik / B
+    divu = uz.copy()
+    divu[:, 0] += ik
+    A[:, 0, 1] = -ik
+    A[:, 0, 3] = 1 / mu
+    A[:, 1, :] = uz
+    A[:, 2, :] = -beta * divu - ik[:, None] * wr
+    A[:, 2, 5] += -1 / m
+    srr = lam0[..., None] * uz if np.ndim(lam0) else lam0 * uz
+    srr = srr.copy()
+    srr[:, 0] += c * ik
+    srr[:, 5] += -beta
+    A[:, 3, :] = -w2[:, None] * rf * wr - ik[:, None] * srr
+    A[:, 3, 0] += -w2 * rho
+    A[:, 4, 1] = -w2 * rho
+    A[:, 4, 2] = -w2 * rf
+    A[:, 4, 3] = -ik
+    A[:, 5, 1] = w2 * rf
+    A[:, 5, 2] = B
+    return A
+
+
+def _balance(A, n):
+    """Diagonal similarity scaling s (y = diag(s) y~) that balances A's displacement rows
+    against its traction rows (the w_z <-> p block of a Biot medium scales like |B|/k)."""
+    # Osborne-type balancing: a few sweeps with powers of two.
+    N, m, _ = A.shape
+    s = np.ones((N, m))
+    Ab = A.copy()
+    for _ in range(6):
+        for i in range(m):
+            c = np.sqrt(np.sum(np.abs(Ab[:, :, i]) ** 2, axis=1) - np.abs(Ab[:, i, i]) ** 2)
+            r = np.sqrt(np.sum(np.abs(Ab[:, i, :]) ** 2, axis=1) - np.abs(Ab[:, i, i]) ** 2)
+            ok = (c > 0) & (r > 0)
+            f = np.where(ok, np.sqrt(np.where(ok, r, 1.0) / np.where(ok, c, 1.0)), 1.0)
+            f = 2.0 ** np.round(np.log2(f))
+            Ab[:, :, i] *= f[:, None]
+            Ab[:, i, :] /= f[:, None]
+            s[:, i] *= f
+    return Ab, s
+
+
+def _taylor_expm(M, terms=16):
+    """exp(M) for ||M|| <= 0.5 by a Taylor series (truncation < 0.5^17/17! ~ 1e-20)."""
+    N, m, _ = M.shape
+    out = np.broadcast_to(np.eye(m, dtype=complex), M.shape).copy()
+    term = out.copy()
+    for j in range(1, terms + 1):
+        term = np.matmul(term, M) / j
+        out += term
+    return out
+
+
+def _stiffness_from_transfer(T, n):
+    """Stiffness of a slice from its transfer matrix y(h) = T y(0), y = (d, tau, sigma[, p])."""
+    Tdd, Tds, Tsd, Tss = T[:, :n, :n], T[:, :n, n:], T[:, n:, :n], T[:, n:, n:]
+    Ti = np.linalg.inv(Tds)
+    J = np.ones(n)
+    if n == 3:
+        J[2] = -1.0  # s = (tau, sigma, -p)
+    K = np.empty(T.shape, complex)
+    K[:, :n, :n] = J[None, :, None] * np.matmul(Ti, Tdd)
+    K[:, :n, n:] = -J[None, :, None] * Ti
+    K[:, n:, :n] = J[None, :, None] * (Tsd - np.matmul(np.matmul(Tss, Ti), Tdd))
+    K[:, n:, n:] = J[None, :, None] * np.matmul(Tss, Ti)
+    return K
+
+
+def _double(K, n):
+    """Stiffness of two identical slices stacked (condensing the middle interface)."""
+    K11, K12, K21, K22 = K[:, :n, :n], K[:, :n, n:], K[:, n:, :n], K[:, n:, n:]
+    Xi = np.linalg.inv(K22 + K11)
+    out = np.empty_like(K)
+    out[:, :n, :n] = K11 - K12 @ Xi @ K21
+    out[:, :n, n:] = -K12 @ Xi @ K12
+    out[:, n:, :n] = -K21 @ Xi @ K21
+    out[:, n:, n:] = K22 - K21 @ Xi @ K12
+    return out
+
+
+def _scaled_system(medium, k, omega):
+    A = first_order_matrix(medium, k, omega)
+    n = A.shape[-1] // 2
+    Ab, s = _balance(A, n)
+    return A, Ab, s, n
+
+
+def _layer_transfer(medium, k, omega, h):
+    """Exact layer stiffness by thin-slice Taylor exponential and stiffness doubling."""
+    A, Ab, s, n = _scaled_system(medium, k, omega)
+    norm = np.max(np.sum(np.abs(Ab), axis=1), axis=1)  # 1-norm of balanced A
+    levels = np.maximum(0, np.ceil(np.log2(np.maximum(norm * h / 0.25, 1e-300)))).astype(int)
+    K = np.empty(A.shape, complex)
+    for L in np.unique(levels):
+        sel = levels == L
+        d = h / 2.0 ** L
+        Tb = _taylor_expm(Ab[sel] * d)
+        # undo balancing: y = diag(s) y~  ->  T = S Tb S^-1
+        ss = s[sel]
+        T = Tb * ss[:, :, None] / ss[:, None, :]
+        Kl = _stiffness_from_transfer(T, n)
+        for _ in range(L):
+            Kl = _double(Kl, n)
+        K[sel] = Kl
+    return K
+
+
+def _halfspace_sign(medium, k, omega):
+    """Half-space stiffness from the stable invariant subspace of A (matrix sign function).
+
+    Valid where no plane wave is undamped and propagating (A has no eigenvalue on the
+    imaginary axis), which holds wherever ``auto`` uses it (|k_S| << kr, or Omega = 0, kr > 0).
+    """
+    A, Ab, s, n = _scaled_system(medium, k, omega)
+    X = Ab.copy()
+    m = 2 * n
+    for it in range(60):
+        Xi = np.linalg.inv(X)
+        det = np.abs(np.linalg.det(X))
+        g = np.where(det > 0, det ** (-1.0 / m), 1.0)[:, None, None]
+        Xn = 0.5 * (g * X + Xi / g)
+        delta = np.max(np.abs(Xn - X), axis=(1, 2)) / np.maximum(np.max(np.abs(Xn), axis=(1, 2)), 1e-300)
+        X = Xn
+        if np.all(delta < 1e-14) and it > 2:
+            break
+    P = 0.5 * (np.eye(m)[None] - X)      # projector onto decaying solutions (balanced coords)
+    P = P * s[:, :, None] / s[:, None, :]  # back to physical coordinates
+    Pd, Ps = P[:, :n, :], P[:, n:, :]
+    # s~ = Z d on the subspace: Z = Ps Pd^H (Pd Pd^H)^-1
+    PdH = np.conj(np.swapaxes(Pd, 1, 2))
+    Z = np.matmul(np.matmul(Ps, PdH), np.linalg.inv(np.matmul(Pd, PdH)))
+    J = np.ones(n)
+    if n == 3:
+        J[2] = -1.0
+    return -J[None, :, None] * Z
+
+
+# ----------------------------------------------------------------------------------------
+# public per-medium matrices
+# ----------------------------------------------------------------------------------------
+def _degenerate(media, k, omega):
+    """Points the modal basis cannot represent: the static column kr = 0, Omega = 0."""
+    return (k == 0) & (omega == 0)
+
+
+def _effective(medium, omega_zero: bool):
+    if omega_zero and isinstance(medium, BiotMedium):
+        return medium.drained()
+    return medium
+
+
+def _embed(Kn, n_full, n_med, ports):
+    """Embed a 2-dof-per-port matrix (drained Biot at Omega = 0) into the 3-dof layout."""
+    if n_med == n_full:
+        return Kn
+    idx = np.array([p * n_full + j for p in range(ports) for j in (0, 1)])
+    out = np.zeros((Kn.shape[0], ports * n_full, ports * n_full), complex)
+    out[:, idx[:, None], idx[None, :]] = Kn
+    return out
+
+
+def _per_medium(func_modal, func_transfer, medium, k, omega, method, extra=()):
+    """Evaluate a medium matrix point-wise: modal or transfer, Biot drained at Omega = 0."""
+    k = np.asarray(k, float)
+    omega = np.asarray(omega, float)
+    N = k.shape[0]
+    zero = omega == 0
+    if method == "modal":
+        trans = np.zeros(N, bool)
+    elif method == "transfer":
+        trans = np.ones(N, bool)
+    elif method == "auto":
+        trans = _degenerate([medium], k, omega)
+    else:
+        raise ValueError(f"method must be 'auto', 'modal' or 'transfer', got {method!r}")
+    n_full = _ndof(medium)
+    out = None
+    for use_t in (False, True):
+        for omz in (False, True):
+            sel = (trans == use_t) & (zero == omz)
+            if not np.any(sel):
+                continue
+            med = _effective(medium, omz)
+            fun = func_transfer if use_t else func_modal
+            Kp = fun(med, k[sel], omega[sel], *extra)
+            n_here = _ndof(med)
+            Kp = _embed(Kp, n_full, n_here, Kp.shape[-1] // n_here)
+            if out is None:
+                out = np.zeros((N,) + Kp.shape[1:], complex)
+            out[sel] = Kp
+    return out
+
+
+def layer_stiffness(medium, kr, omega, h, method="auto"):
+    """Exact dynamic stiffness (N, 2n, 2n) of a layer of thickness h [m] (n = 3 Biot, 2 elastic).
+
+    Biot media at Omega = 0 return their drained frame with zero w_z rows/columns.
+    ``method`` is 'auto', 'modal' or 'transfer' (see the module docstring).
+    """
+    kr, omega = _flat(kr, omega)
+    return _per_medium(_layer_modal, _layer_transfer, medium, kr, omega, method, (float(h),))
+
+
+def halfspace_stiffness(medium, kr, omega, method="auto"):
+    """Exact dynamic stiffness (N, n, n) of a half-space (radiation condition)."""
+    kr, omega = _flat(kr, omega)
+    return _per_medium(_halfspace_modal, _halfspace_sign, medium, kr, omega, method)
+
+
+def _flat(kr, omega):
+    kr, omega = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
+    return kr.ravel(), omega.ravel()
+
+
+# ----------------------------------------------------------------------------------------
+# assembly
+# ----------------------------------------------------------------------------------------
+def _to3(K, medium, ports):
+    """Lift an elastic 2-dof-per-port matrix into the 3-dof-per-port layout (zero w rows)."""
+    if isinstance(medium, BiotMedium):
+        return K
+    N = K.shape[0]
+    idx = np.array([p * 3 + j for p in range(ports) for j in (0, 1)])
+    out = np.zeros((N, 3 * ports, 3 * ports), complex)
+    out[:, idx[:, None], idx[None, :]] = K
+    return out
+
+
+def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
+    """Condense the layered ground from the base upward (cost linear in the number of layers).
+
+    Returns the surface impedance Z0 (N, 3, 3), the active-dof masks per interface, and
+    (with keep) the layer matrices and the transfer X_n (d_bottom = -X_n d_top).
+    """
+    N = kr.shape[0]
+    zero = omega == 0
+    biot_eff = lambda med: isinstance(med, BiotMedium) & ~zero  # noqa: E731  (per point)
+    media = [l.medium for l in ground.layers]
+    nl = len(media)
+    # active w_z dof at each interface 0..nl (interface nl = top of the base)
+    act = []
+    for i in range(nl + 1):
+        above = biot_eff(media[i - 1]) if i > 0 else np.ones(N, bool)
+        if i < nl:
+            below = biot_eff(media[i])
+        elif isinstance(ground.base, Rigid):
+            below = np.zeros(N, bool)
+        else:
+            below = biot_eff(ground.base)
+        act.append(above & below)
+    masks = [np.stack([np.ones(N), np.ones(N), a.astype(float)], axis=-1) for a in act]
+    eye3 = np.eye(3)[None]
+
+    # impedance at the top of the base
+    if isinstance(ground.base, Rigid):
+        Z = None
+    else:
+        Z = _to3(halfspace_stiffness(ground.base, kr, omega, method), ground.base, 1)
+    layers_K, Xs = [], []
+    for i in range(nl - 1, -1, -1):
+        lay = ground.layers[i]
+        K = _to3(layer_stiffness(lay.medium, kr, omega, lay.thickness, method), lay.medium, 2)
+        K11, K12, K21, K22 = K[:, :3, :3], K[:, :3, 3:], K[:, 3:, :3], K[:, 3:, 3:]
+        if Z is None:  # rigid base: bottom dofs fixed
+            X = np.zeros((N, 3, 3), complex)
+            Zt = K11
+        else:
+            mb = masks[i + 1]
+            Mat = (K22 + Z) * mb[:, :, None] * mb[:, None, :] + eye3 * (1 - mb)[:, :, None]
+            X = solve(Mat, K21 * mb[:, :, None]) * mb[:, :, None]
+            Zt = K11 - mm(K12, X)
+        if keep:
+            layers_K.append(K)
+            Xs.append(X)
+        Z = Zt
+    if keep:
+        layers_K.reverse()
+        Xs.reverse()
+    return Z, masks, layers_K, Xs
+
+
+def _surface_solve(Z, m0):
+    """Displacements at the surface for f = (0, 1, 0) with inactive dofs removed."""
+    eye3 = np.eye(3)[None]
+    Mat = Z * m0[:, :, None] * m0[:, None, :] + eye3 * (1 - m0)[:, :, None]
+    f = np.zeros(Z.shape[:1] + (3, 1), complex)
+    f[:, 1, 0] = 1.0
+    return solve(Mat, f)[:, :, 0]
+
+
+def surface_flexibility(ground: Ground, kr, omega, method="auto"):
+    """Surface flexibility G(kr, Omega) = u_z(0) / q [m/Pa] for a downward surface pressure.
+
+    Parameters
+    ----------
+    ground : Ground
+    kr : array_like
+        Horizontal wavenumber [rad/m], >= 0.
+    omega : array_like
+        Frequency Omega [rad/s] seen by the ground (any sign); broadcast against kr.
+    method : {'auto', 'modal', 'transfer'}
+
+    Returns
+    -------
+    ndarray of complex, the broadcast shape of (kr, omega). A static (Omega = 0) ground on a
+    half-space has G = +inf at kr = 0 (integrable 1/kr singularity of the transform).
+    """
+    kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
+    shape = kr_b.shape
+    k, om = kr_b.ravel().copy(), om_b.ravel().copy()
+    if np.any(k < 0):
+        raise ValueError("kr must be >= 0")
+    singular = (k == 0) & (om == 0) & (not isinstance(ground.base, Rigid))
+    k_eval = np.where(singular, 1.0, k)
+    if not ground.layers and isinstance(ground.base, Rigid):
+        return np.zeros(shape, complex)
+    out = np.empty(k.shape, complex)
+    for sl in _chunks(k.shape[0]):
+        Z, masks, _, _ = _assemble(ground, k_eval[sl], om[sl], method)
+        d = _surface_solve(Z, masks[0])
+        out[sl] = d[:, 1]
+    out[singular] = np.inf
+    return out.reshape(shape)
+
+
+def _chunks(n, size=65536):
+    for i in range(0, n, size):
+        yield slice(i, min(n, i + size))
+
+
+def depth_response(ground: Ground, kr, omega, z, method="auto"):
+    """Displacements and pore pressure at depths z per unit downward surface pressure.
+
+    Parameters
+    ----------
+    ground : Ground
+    kr, omega : array_like, broadcast together (N points after flattening)
+    z : sequence of float
+        Depths [m] >= 0 (inside the base allowed only for a rigid base at its top).
+
+    Returns
+    -------
+    dict with 'z' (nz,), and 'u_r', 'u_z', 'p' of shape broadcast(kr, omega) + (nz,):
+    u_r with the horizontal factor exp(i kr r) [m/Pa], u_z [m/Pa], p [Pa/Pa] (0 in
+    elastic media and at Omega = 0).
+    """
+    z = np.atleast_1d(np.asarray(z, float))
+    if np.any(z < 0):
+        raise ValueError("z must be >= 0")
+    if np.any(z > ground.depth) and (isinstance(ground.base, Rigid)):
+        raise ValueError("depth below the top of a rigid base")
+    # split the layers at the requested depths
+    cuts = sorted(set(float(v) for v in z if 0 < v < ground.depth))
+    layers, top = [], 0.0
+    from .layers import Layer
+    for lay in ground.layers:
+        bot = top + lay.thickness
+        inner = [c for c in cuts if top < c < bot]
+        edges = [top] + inner + [bot]
+        for a, b in zip(edges[:-1], edges[1:]):
+            layers.append(Layer(lay.medium, b - a))
+        top = bot
+    below = [v for v in z if v > ground.depth]
+    extra = 0.0
+    if below:  # extend into the half-space with thin slices of base material at the depths
+        for v in sorted(set(below)):
+            layers.append(Layer(ground.base, v - ground.depth - extra))
+            extra = v - ground.depth
+    g2 = Ground(tuple(layers), ground.base)
+    depths = np.concatenate([[0.0], np.cumsum([l.thickness for l in layers])])
+    kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
+    shape = kr_b.shape
+    k, om = kr_b.ravel(), om_b.ravel()
+    Z, masks, Ks, Xs = _assemble(g2, k, om, method, keep=True)
+    d = _surface_solve(Z, masks[0])
+    ds = [d]
+    for X in Xs:
+        ds.append(-mm(X, ds[-1][:, :, None])[:, :, 0])
+    # pore pressure at each interface from the adjacent Biot layer
+    ps = [np.zeros(k.shape, complex)]
+    for i in range(1, len(ds)):
+        Kabove = Ks[i - 1]
+        fb = mm(Kabove[:, 3:, :], np.concatenate([ds[i - 1], ds[i]], axis=1)[:, :, None])[:, :, 0]
+        p_above = -fb[:, 2]
+        med_above = g2.layers[i - 1].medium
+        if isinstance(med_above, BiotMedium):
+            ps.append(np.where(om == 0, 0.0, p_above))
+        elif i < len(Ks) and isinstance(g2.layers[i].medium, BiotMedium):
+            ft = mm(Ks[i][:, :3, :], np.concatenate([ds[i], ds[i + 1]], axis=1)[:, :, None])[:, :, 0]
+            ps.append(np.where(om == 0, 0.0, ft[:, 2]))
+        else:
+            ps.append(np.zeros(k.shape, complex))
+    out = {"z": z}
+    for name, comp in (("u_r", 0), ("u_z", 1)):
+        vals = np.stack([dd[:, comp] for dd in ds], axis=-1)
+        out[name] = np.stack([vals[:, int(np.argmin(np.abs(depths - v)))] for v in z], -1).reshape(shape + (len(z),))
+    pv = np.stack(ps, axis=-1)
+    out["p"] = np.stack([pv[:, int(np.argmin(np.abs(depths - v)))] for v in z], -1).reshape(shape + (len(z),))
+    return out
