@@ -54,7 +54,7 @@ import numpy as np
 
 from .layers import Ground, Rigid
 from .materials import BiotMedium, ElasticMedium
-from .smallmat import inv, mm, solve
+from .smallmat import invf, mm, mmf, solvef
 
 __all__ = [
     "surface_flexibility",
@@ -146,36 +146,36 @@ def _modal_columns(medium, k, omega):
     ds = sP - sS
     sum_nu = nuS + nuP
     dnu = w2 * ds / sum_nu                               # nu_S - nu_P
-    Dd = np.zeros((N, n, n), complex)
-    Sd = np.zeros((N, n, n), complex)
+    Dd = np.zeros((n, n, N), complex)
+    Sd = np.zeros((n, n, N), complex)
     # fast P (column 0)
-    Dd[:, 0, 0] = ik
-    Dd[:, 1, 0] = -nuP
-    Sd[:, 0, 0] = -2j * k * mu * nuP
-    Sd[:, 1, 0] = 2 * mu * k2 - cP * kf2
+    Dd[0, 0] = ik
+    Dd[1, 0] = -nuP
+    Sd[0, 0] = -2j * k * mu * nuP
+    Sd[1, 0] = 2 * mu * k2 - cP * kf2
     # confluent S* (column 1)
-    Dd[:, 0, 1] = -1j * sS * sum_nu / ((nuS + k) * ds)
-    Dd[:, 1, 1] = -sP * sum_nu / ((nuP + k) * ds)
-    Sd[:, 0, 1] = -1j * mu * sum_nu * (2 * k * sP / (nuP + k) - sS) / ds
-    Sd[:, 1, 1] = (-2 * mu * k * sS / (nuS + k) + cP * sP) * sum_nu / ds
+    Dd[0, 1] = -1j * sS * sum_nu / ((nuS + k) * ds)
+    Dd[1, 1] = -sP * sum_nu / ((nuP + k) * ds)
+    Sd[0, 1] = -1j * mu * sum_nu * (2 * k * sP / (nuP + k) - sS) / ds
+    Sd[1, 1] = (-2 * mu * k * sS / (nuS + k) + cP * sP) * sum_nu / ds
     if biot:
-        Dd[:, 2, 0] = -nuP * rP
-        Sd[:, 2, 0] = -m * kf2 * (beta + rP)
+        Dd[2, 0] = -nuP * rP
+        Sd[2, 0] = -m * kf2 * (beta + rP)
         with np.errstate(divide="ignore", invalid="ignore"):
-            Dd[:, 2, 1] = (nuP * (rP - rS) - w2 * sP * rS / (nuP + k)) / dnu
-        Sd[:, 2, 1] = m * sP * (beta + rP) * sum_nu / ds
+            Dd[2, 1] = (nuP * (rP - rS) - w2 * sP * rS / (nuP + k)) / dnu
+        Sd[2, 1] = m * sP * (beta + rP) * sum_nu / ds
         # slow P (column 2)
         sig = 2 * mu * k2 - (lam + 2 * mu + beta * m * (beta + rsl)) * ksl2
-        Dd[:, 0, 2] = ik
-        Dd[:, 1, 2] = -nusl
-        Dd[:, 2, 2] = -nusl * rsl
-        Sd[:, 0, 2] = -2j * k * mu * nusl
-        Sd[:, 1, 2] = sig
-        Sd[:, 2, 2] = -m * ksl2 * (beta + rsl)
+        Dd[0, 2] = ik
+        Dd[1, 2] = -nusl
+        Dd[2, 2] = -nusl * rsl
+        Sd[0, 2] = -2j * k * mu * nusl
+        Sd[1, 2] = sig
+        Sd[2, 2] = -m * ksl2 * (beta + rsl)
     flip_d = np.array([1.0, -1.0, -1.0][:n])   # u_r, u_z, w_z
     flip_s = np.array([-1.0, 1.0, 1.0][:n])    # tau, sigma, -p
-    Du = Dd * flip_d[None, :, None]
-    Su = Sd * flip_s[None, :, None]
+    Du = Dd * flip_d[:, None, None]
+    Su = Sd * flip_s[:, None, None]
     nus = [nuP, nuS] + ([nusl] if biot else [])
     return Dd, Du, Sd, Su, (nus, dnu)
 
@@ -184,17 +184,24 @@ def _exponentials(nudata, h, n):
     """E^ with E^[j, j] = exp(-nu_j h) and E^[P, S*] = (e_S - e_P)/(nu_S - nu_P)."""
     nus, dnu = nudata
     N = nus[0].shape[0]
-    E = np.zeros((N, n, n), complex)
+    E = np.zeros((n, n, N), complex)
     for j, nu in enumerate(nus):
-        E[:, j, j] = np.exp(-nu * h)
-    E[:, 0, 1] = _phi_dd(nus[0], nus[1], dnu, h)
+        E[j, j] = np.exp(-nu * h)
+    E[0, 1] = _phi_dd(nus[0], nus[1], dnu, h)
     return E
+
+
+def _times_E(X, E):
+    """X E for the sparse E of ``_exponentials`` (diagonal plus the (0, 1) entry)."""
+    out = X * np.diagonal(E, axis1=0, axis2=1).T[None, :, :]
+    out[:, 1] += X[:, 0] * E[0, 1]
+    return out
 
 
 def _halfspace_modal(medium, k, omega):
     """K_hs = -S_d D_d^{-1}  (seed: T^hs = S^T (Q^T)^{-1}, with our sign of f_top)."""
     Dd, _, Sd, _, _ = _modal_columns(medium, k, omega)
-    return -mm(Sd, inv(Dd))
+    return -mmf(Sd, invf(Dd))
 
 
 def _layer_modal(medium, k, omega, h):
@@ -204,22 +211,22 @@ def _layer_modal(medium, k, omega, h):
     (|.| <= 1) and the divided difference for the confluent column; never a growing one.
     """
     Dd, Du, Sd, Su, nud = _modal_columns(medium, k, omega)
-    n = Dd.shape[-1]
+    n = Dd.shape[0]
     E = _exponentials(nud, h, n)
-    A, B, C, D = Dd, mm(Du, E), mm(Dd, E), Du
-    P, Q, R, S = -Sd, -mm(Su, E), mm(Sd, E), Su
-    Y = inv(A)
-    CY = mm(C, Y)
-    W = D - mm(CY, B)
-    Wi = inv(W)
-    YB = mm(Y, B)
-    G1 = mm(mm(P, YB) - Q, Wi)   # (P Y B - Q) W^-1
-    G2 = mm(mm(R, YB) - S, Wi)   # (R Y B - S) W^-1
-    K = np.empty((Dd.shape[0], 2 * n, 2 * n), complex)
-    K[:, :n, :n] = mm(P, Y) + mm(G1, CY)
-    K[:, :n, n:] = -G1
-    K[:, n:, :n] = mm(R, Y) + mm(G2, CY)
-    K[:, n:, n:] = -G2
+    A, B, C, D = Dd, _times_E(Du, E), _times_E(Dd, E), Du
+    P, Q, R, S = -Sd, -_times_E(Su, E), _times_E(Sd, E), Su
+    Y = invf(A)
+    CY = mmf(C, Y)
+    W = D - mmf(CY, B)
+    Wi = invf(W)
+    YB = mmf(Y, B)
+    G1 = mmf(mmf(P, YB) - Q, Wi)   # (P Y B - Q) W^-1
+    G2 = mmf(mmf(R, YB) - S, Wi)   # (R Y B - S) W^-1
+    K = np.empty((2 * n, 2 * n, Dd.shape[-1]), complex)
+    K[:n, :n] = mmf(P, Y) + mmf(G1, CY)
+    K[:n, n:] = -G1
+    K[n:, :n] = mmf(R, Y) + mmf(G2, CY)
+    K[n:, n:] = -G2
     return K
 
 
@@ -429,17 +436,28 @@ def _effective(medium, omega_zero: bool):
 
 
 def _embed(Kn, n_full, n_med, ports):
-    """Embed a 2-dof-per-port matrix (drained Biot at Omega = 0) into the 3-dof layout."""
+    """Embed a 2-dof-per-port matrix-first array (elastic, or drained Biot at Omega = 0)
+    into the layout with n_full dofs per port (zero w_z rows and columns)."""
     if n_med == n_full:
         return Kn
     idx = np.array([p * n_full + j for p in range(ports) for j in (0, 1)])
-    out = np.zeros((Kn.shape[0], ports * n_full, ports * n_full), complex)
-    out[:, idx[:, None], idx[None, :]] = Kn
+    out = np.zeros((ports * n_full, ports * n_full) + Kn.shape[2:], complex)
+    out[idx[:, None], idx[None, :]] = Kn
     return out
 
 
+def _first(K):
+    """Matrix-last (N, n, n) -> matrix-first (n, n, N)."""
+    return np.ascontiguousarray(np.moveaxis(K, 0, -1))
+
+
+def _last(K):
+    """Matrix-first (n, n, N) -> matrix-last (N, n, n)."""
+    return np.moveaxis(K, -1, 0)
+
+
 def _per_medium(func_modal, func_transfer, medium, k, omega, method, extra=()):
-    """Evaluate a medium matrix point-wise: modal or transfer, Biot drained at Omega = 0."""
+    """Matrix-first (n, n, N) medium matrix: modal or transfer, Biot drained at Omega = 0."""
     k = np.asarray(k, float)
     omega = np.asarray(omega, float)
     N = k.shape[0]
@@ -460,13 +478,17 @@ def _per_medium(func_modal, func_transfer, medium, k, omega, method, extra=()):
             if not np.any(sel):
                 continue
             med = _effective(medium, omz)
-            fun = func_transfer if use_t else func_modal
-            Kp = fun(med, k[sel], omega[sel], *extra)
+            if use_t:
+                Kp = _first(func_transfer(med, k[sel], omega[sel], *extra))
+            else:
+                Kp = func_modal(med, k[sel], omega[sel], *extra)
             n_here = _ndof(med)
-            Kp = _embed(Kp, n_full, n_here, Kp.shape[-1] // n_here)
+            Kp = _embed(Kp, n_full, n_here, Kp.shape[0] // n_here)
             if out is None:
-                out = np.zeros((N,) + Kp.shape[1:], complex)
-            out[sel] = Kp
+                if np.all(sel):
+                    return Kp
+                out = np.zeros(Kp.shape[:2] + (N,), complex)
+            out[..., sel] = Kp
     return out
 
 
@@ -477,13 +499,13 @@ def layer_stiffness(medium, kr, omega, h, method="auto"):
     ``method`` is 'auto', 'modal' or 'transfer' (see the module docstring).
     """
     kr, omega = _flat(kr, omega)
-    return _per_medium(_layer_modal, _layer_transfer, medium, kr, omega, method, (float(h),))
+    return _last(_per_medium(_layer_modal, _layer_transfer, medium, kr, omega, method, (float(h),)))
 
 
 def halfspace_stiffness(medium, kr, omega, method="auto"):
     """Exact dynamic stiffness (N, n, n) of a half-space (radiation condition)."""
     kr, omega = _flat(kr, omega)
-    return _per_medium(_halfspace_modal, _halfspace_sign, medium, kr, omega, method)
+    return _last(_per_medium(_halfspace_modal, _halfspace_sign, medium, kr, omega, method))
 
 
 def _flat(kr, omega):
@@ -492,32 +514,36 @@ def _flat(kr, omega):
 
 
 # ----------------------------------------------------------------------------------------
-# assembly
+# assembly (matrix-first arrays (3, 3, N) inside)
 # ----------------------------------------------------------------------------------------
-def _to3(K, medium, ports):
-    """Lift an elastic 2-dof-per-port matrix into the 3-dof-per-port layout (zero w rows)."""
-    if isinstance(medium, BiotMedium):
-        return K
-    N = K.shape[0]
-    idx = np.array([p * 3 + j for p in range(ports) for j in (0, 1)])
-    out = np.zeros((N, 3 * ports, 3 * ports), complex)
-    out[:, idx[:, None], idx[None, :]] = K
+def _masked(Mat, mask):
+    """Mat with inactive dofs (mask 0) replaced by identity rows/columns."""
+    out = Mat * mask[:, None, :] * mask[None, :, :]
+    for i in range(3):
+        out[i, i] += 1.0 - mask[i]
     return out
 
 
 def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
     """Condense the layered ground from the base upward (cost linear in the number of layers).
 
-    Returns the surface impedance Z0 (N, 3, 3), the active-dof masks per interface, and
-    (with keep) the layer matrices and the transfer X_n (d_bottom = -X_n d_top).
+    Z_top = K11 - K12 (K22 + Z_below)^-1 K21 for each layer, starting from the half-space
+    impedance (or a fixed bottom for a rigid base). The w_z dof of an interface is active
+    only between two Biot media (w_z = 0 against an elastic medium or a rigid base; free
+    with p = 0 at a drained surface over a Biot layer).
+
+    Returns the surface impedance Z0 (3, 3, N), the active-dof masks (3, N) per interface,
+    and (with keep) the layer matrices and X_n with d_bottom = -X_n d_top.
     """
     N = kr.shape[0]
     zero = omega == 0
-    biot_eff = lambda med: isinstance(med, BiotMedium) & ~zero  # noqa: E731  (per point)
     media = [l.medium for l in ground.layers]
     nl = len(media)
-    # active w_z dof at each interface 0..nl (interface nl = top of the base)
-    act = []
+
+    def biot_eff(med):
+        return np.full(N, isinstance(med, BiotMedium)) & ~zero
+
+    masks = []
     for i in range(nl + 1):
         above = biot_eff(media[i - 1]) if i > 0 else np.ones(N, bool)
         if i < nl:
@@ -526,28 +552,26 @@ def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
             below = np.zeros(N, bool)
         else:
             below = biot_eff(ground.base)
-        act.append(above & below)
-    masks = [np.stack([np.ones(N), np.ones(N), a.astype(float)], axis=-1) for a in act]
-    eye3 = np.eye(3)[None]
+        masks.append(np.stack([np.ones(N), np.ones(N), (above & below).astype(float)]))
 
-    # impedance at the top of the base
     if isinstance(ground.base, Rigid):
         Z = None
     else:
-        Z = _to3(halfspace_stiffness(ground.base, kr, omega, method), ground.base, 1)
+        Z = _embed(_per_medium(_halfspace_modal, _halfspace_sign, ground.base, kr, omega, method),
+                   3, _ndof(ground.base), 1)
     layers_K, Xs = [], []
     for i in range(nl - 1, -1, -1):
         lay = ground.layers[i]
-        K = _to3(layer_stiffness(lay.medium, kr, omega, lay.thickness, method), lay.medium, 2)
-        K11, K12, K21, K22 = K[:, :3, :3], K[:, :3, 3:], K[:, 3:, :3], K[:, 3:, 3:]
+        K = _per_medium(_layer_modal, _layer_transfer, lay.medium, kr, omega, method, (lay.thickness,))
+        K = _embed(K, 3, _ndof(lay.medium), 2)
+        K11, K12, K21, K22 = K[:3, :3], K[:3, 3:], K[3:, :3], K[3:, 3:]
         if Z is None:  # rigid base: bottom dofs fixed
-            X = np.zeros((N, 3, 3), complex)
+            X = np.zeros((3, 3, N), complex)
             Zt = K11
         else:
             mb = masks[i + 1]
-            Mat = (K22 + Z) * mb[:, :, None] * mb[:, None, :] + eye3 * (1 - mb)[:, :, None]
-            X = solve(Mat, K21 * mb[:, :, None]) * mb[:, :, None]
-            Zt = K11 - mm(K12, X)
+            X = solvef(_masked(K22 + Z, mb), K21 * mb[:, None, :]) * mb[:, None, :]
+            Zt = K11 - mmf(K12, X)
         if keep:
             layers_K.append(K)
             Xs.append(X)
@@ -559,12 +583,9 @@ def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
 
 
 def _surface_solve(Z, m0):
-    """Displacements at the surface for f = (0, 1, 0) with inactive dofs removed."""
-    eye3 = np.eye(3)[None]
-    Mat = Z * m0[:, :, None] * m0[:, None, :] + eye3 * (1 - m0)[:, :, None]
-    f = np.zeros(Z.shape[:1] + (3, 1), complex)
-    f[:, 1, 0] = 1.0
-    return solve(Mat, f)[:, :, 0]
+    """Surface displacements (3, N) for f = (0, 1, 0), inactive dofs removed."""
+    Zi = invf(_masked(Z, m0))
+    return Zi[:, 1]
 
 
 def surface_flexibility(ground: Ground, kr, omega, method="auto"):
@@ -589,20 +610,20 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto"):
     k, om = kr_b.ravel().copy(), om_b.ravel().copy()
     if np.any(k < 0):
         raise ValueError("kr must be >= 0")
-    singular = (k == 0) & (om == 0) & (not isinstance(ground.base, Rigid))
-    k_eval = np.where(singular, 1.0, k)
     if not ground.layers and isinstance(ground.base, Rigid):
         return np.zeros(shape, complex)
+    singular = (k == 0) & (om == 0) & (not isinstance(ground.base, Rigid))
+    k_eval = np.where(singular, 1.0, k)
     out = np.empty(k.shape, complex)
-    for sl in _chunks(k.shape[0]):
-        Z, masks, _, _ = _assemble(ground, k_eval[sl], om[sl], method)
-        d = _surface_solve(Z, masks[0])
-        out[sl] = d[:, 1]
+    with np.errstate(all="ignore"):
+        for sl in _chunks(k.shape[0]):
+            Z, masks, _, _ = _assemble(ground, k_eval[sl], om[sl], method)
+            out[sl] = _surface_solve(Z, masks[0])[1]
     out[singular] = np.inf
     return out.reshape(shape)
 
 
-def _chunks(n, size=65536):
+def _chunks(n, size=4096):
     for i in range(0, n, size):
         yield slice(i, min(n, i + size))
 
@@ -650,25 +671,25 @@ def depth_response(ground: Ground, kr, omega, z, method="auto"):
     kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
     shape = kr_b.shape
     k, om = kr_b.ravel(), om_b.ravel()
-    Z, masks, Ks, Xs = _assemble(g2, k, om, method, keep=True)
-    d = _surface_solve(Z, masks[0])
-    ds = [d]
-    for X in Xs:
-        ds.append(-mm(X, ds[-1][:, :, None])[:, :, 0])
-    # pore pressure at each interface from the adjacent Biot layer
-    ps = [np.zeros(k.shape, complex)]
-    for i in range(1, len(ds)):
-        Kabove = Ks[i - 1]
-        fb = mm(Kabove[:, 3:, :], np.concatenate([ds[i - 1], ds[i]], axis=1)[:, :, None])[:, :, 0]
-        p_above = -fb[:, 2]
-        med_above = g2.layers[i - 1].medium
-        if isinstance(med_above, BiotMedium):
-            ps.append(np.where(om == 0, 0.0, p_above))
-        elif i < len(Ks) and isinstance(g2.layers[i].medium, BiotMedium):
-            ft = mm(Ks[i][:, :3, :], np.concatenate([ds[i], ds[i + 1]], axis=1)[:, :, None])[:, :, 0]
-            ps.append(np.where(om == 0, 0.0, ft[:, 2]))
-        else:
-            ps.append(np.zeros(k.shape, complex))
+    with np.errstate(all="ignore"):
+        Z, masks, Ks, Xs = _assemble(g2, k, om, method, keep=True)
+        d = _surface_solve(Z, masks[0])                       # (3, N)
+        ds = [d]
+        for X in Xs:
+            ds.append(-mmf(X, ds[-1][:, None, :])[:, 0])
+        # pore pressure at each interface from an adjacent Biot layer
+        ps = [np.zeros(k.shape, complex)]
+        for i in range(1, len(ds)):
+            dd = np.concatenate([ds[i - 1], ds[i]])[:, None, :]
+            if isinstance(g2.layers[i - 1].medium, BiotMedium):
+                fb = mmf(Ks[i - 1][3:], dd)[:, 0]            # f_bot = s = (tau, sigma, -p)
+                ps.append(np.where(om == 0, 0.0, -fb[2]))
+            elif i < len(Ks) and isinstance(g2.layers[i].medium, BiotMedium):
+                ft = mmf(Ks[i][:3], np.concatenate([ds[i], ds[i + 1]])[:, None, :])[:, 0]
+                ps.append(np.where(om == 0, 0.0, ft[2]))     # f_top = -s -> p = f_top[2]
+            else:
+                ps.append(np.zeros(k.shape, complex))
+    ds = [dd.T for dd in ds]
     out = {"z": z}
     for name, comp in (("u_r", 0), ("u_z", 1)):
         vals = np.stack([dd[:, comp] for dd in ds], axis=-1)
