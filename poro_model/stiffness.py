@@ -29,7 +29,9 @@ Two evaluations of the same exact matrices are implemented:
   z exp(-kr z) solutions), and at Omega = 0 where Biot media are drained.
 
 ``auto`` uses ``modal`` everywhere except the static column kr = 0, Omega = 0 (where all
-plane waves vanish), which only ``transfer`` represents. The modal basis is made
+plane waves vanish) and the drained regime of Biot media, |k_slow| < 1e-3 kr (the slow
+wave then joins the confluent pair and the modal round-off grows like eps (kr/|k_slow|)^2);
+those points, rare outside Omega ~ 0, go to ``transfer``. The modal basis is made
 non-degenerate by a confluent combination of the fast-P and S waves (see
 ``_modal_columns``); ``transfer`` is its independent check in the tests.
 
@@ -424,9 +426,19 @@ def _halfspace_sign(medium, k, omega):
 # ----------------------------------------------------------------------------------------
 # public per-medium matrices
 # ----------------------------------------------------------------------------------------
+SLOW_DEGENERACY = 1e-3
+
+
 def _degenerate(media, k, omega):
-    """Points the modal basis cannot represent: the static column kr = 0, Omega = 0."""
-    return (k == 0) & (omega == 0)
+    """Points the modal basis does not represent to ~1e-10: the static column kr = 0,
+    Omega = 0, and, in Biot media, the drained regime |k_slow| < SLOW_DEGENERACY kr where
+    the slow wave joins the fast-P/S pair near kr (round-off ~ eps (kr/|k_slow|)^2)."""
+    bad = (k == 0) & (omega == 0)
+    for med in media:
+        if isinstance(med, BiotMedium):
+            ksl2 = med.wavenumbers_squared(omega)[1]
+            bad |= (omega != 0) & (np.abs(ksl2) < (SLOW_DEGENERACY * k) ** 2)
+    return bad
 
 
 def _effective(medium, omega_zero: bool):

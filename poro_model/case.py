@@ -1,0 +1,334 @@
+"""Case files: one TOML file describes one ground (+ optional track) and one load.
+
+The format is the contract of ``shared/spec/interfaces.md`` ("Case file (TOML)"); SI units.
+Tables:
+
+``[load]``
+    ``amplitude`` Q0 [N] (> 0, downward), ``half_length`` a [m] (> 0, along x),
+    ``half_width`` b [m] (> 0, across), ``frequency`` f [Hz] (>= 0, default 0),
+    ``speed`` c [m/s] (>= 0, default 0).
+``[[layers]]``
+    Zero or more layers, top first. ``model = "biot"``: ``thickness``, ``lambda0``, ``mu``,
+    ``rho_s``, ``rho_f``, ``porosity``, ``beta``, ``m``, ``tortuosity``, ``permeability``,
+    optional ``loss_factor``. ``model = "elastic"``: ``thickness``, ``lambda``, ``mu``,
+    ``rho``, optional ``loss_factor``.
+``[base]``
+    ``model = "elastic"`` or ``"biot"`` (the keys of a layer of that model, without
+    ``thickness``), or ``"rigid"`` (no other keys).
+``[track]`` (optional)
+    ``E``, ``I``, ``rail_mass``, ``pad_stiffness``, ``sleeper_mass``, ``ballast_mass``,
+    ``ballast_stiffness``, ``ballast_half_width``; optional ``pad_loss``, ``ballast_loss``
+    (default 0).
+``[numerics]`` (optional)
+    ``kmax`` [rad/m] (> 0), ``nk`` (integer >= 2), ``method`` (``"auto"``, ``"line"``,
+    ``"fft2"``), ``ky_nodes`` (integer >= 1), ``tolerance`` (> 0). Defaults are the solver's.
+
+Every problem raises :class:`CaseError` with one line naming the offending key: unknown keys
+(typos must not pass silently), missing required keys, wrong types, values out of range
+(from the dataclasses' :class:`~poro_model.materials.ParameterError`, with the key's path
+prepended, e.g. ``layers[1].porosity = 1.3 is outside the allowed range (0, 1)``). Layers are
+numbered from 0 (``layers[0]`` is the top layer).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
+
+from .layers import Ground, Layer, Rigid
+from .loads import RectangularLoad
+from .materials import BiotMedium, ElasticMedium, ParameterError, _check
+
+__all__ = ["Case", "CaseError", "load_case", "NUMERICS_METHODS"]
+
+
+class CaseError(ValueError):
+    """A case file (or case dictionary) is invalid. The message is one line naming the key."""
+
+
+NUMERICS_METHODS = ("auto", "line", "fft2")
+
+_TOP_KEYS = ("load", "layers", "base", "track", "numerics")
+
+_LOAD_REQUIRED = ("amplitude", "half_length", "half_width")
+_LOAD_OPTIONAL = {"frequency": 0.0, "speed": 0.0}
+
+# key in the case file -> keyword of the medium dataclass
+_BIOT_KEYS = {
+    "lambda0": "lambda0", "mu": "mu", "rho_s": "rho_s", "rho_f": "rho_f",
+    "porosity": "porosity", "beta": "beta", "m": "m", "tortuosity": "tortuosity",
+    "permeability": "permeability",
+}
+_ELASTIC_KEYS = {"lambda": "lam", "mu": "mu", "rho": "rho"}
+_MEDIUM_OPTIONAL = {"loss_factor": 0.0}
+_LAYER_MODELS = ("biot", "elastic")
+_BASE_MODELS = ("elastic", "biot", "rigid")
+
+_TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ballast_mass",
+                   "ballast_stiffness", "ballast_half_width")
+_TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0}
+# (lower bound, open?) of each track parameter
+_TRACK_RANGES = {
+    "E": (0.0, True), "I": (0.0, True), "rail_mass": (0.0, True),
+    "pad_stiffness": (0.0, True), "sleeper_mass": (0.0, False), "ballast_mass": (0.0, False),
+    "ballast_stiffness": (0.0, True), "ballast_half_width": (0.0, True),
+    "pad_loss": (0.0, False), "ballast_loss": (0.0, False),
+}
+
+_NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
+
+
+@dataclass(frozen=True)
+class Case:
+    """A validated case.
+
+    Attributes
+    ----------
+    ground : layers.Ground
+        Layers (top first) over the base.
+    load : loads.RectangularLoad
+        The moving harmonic rectangular load.
+    track : dict or None
+        The validated ``[track]`` table (floats, optional losses filled in), or None when the
+        load acts on the ground surface. (A Track dataclass will replace it.)
+    numerics : dict
+        The ``[numerics]`` keys that were given (possibly empty); the solver supplies defaults.
+    source : str or None
+        The file the case was read from, if any.
+    """
+
+    ground: Ground
+    load: RectangularLoad
+    track: dict | None = None
+    numerics: dict = field(default_factory=dict)
+    source: str | None = None
+
+    def with_load(self, **changes) -> "Case":
+        """A copy with load fields replaced (validated; raises CaseError on bad values)."""
+        try:
+            load = replace(self.load, **changes)
+        except ParameterError as exc:
+            raise CaseError(f"load.{exc}") from None
+        return replace(self, load=load)
+
+
+# --- helpers -------------------------------------------------------------------------------
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "boolean"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, Mapping):
+        return "table"
+    if isinstance(value, list):
+        return "array"
+    return type(value).__name__
+
+
+def _check_keys(table: Mapping, where: str, required, optional=(), note: str = "") -> None:
+    allowed = list(required) + [k for k in optional if k not in required]
+    for key in table:
+        if key not in allowed:
+            listing = ", ".join(allowed) if allowed else "none"
+            raise CaseError(f"unknown key '{key}' in {where}{note} (allowed keys: {listing})")
+    for key in required:
+        if key not in table:
+            raise CaseError(f"missing required key '{key}' in {where}{note}")
+
+
+def _number(table: Mapping, key: str, where: str) -> float:
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CaseError(f"{where}.{key} must be a number, got {_type_name(value)} {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise CaseError(f"{where}.{key} must be a finite number, got {value!r}")
+    return value
+
+
+def _integer(table: Mapping, key: str, where: str) -> int:
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise CaseError(f"{where}.{key} must be an integer, got {_type_name(value)} {value!r}")
+    return value
+
+
+def _table(value: Any, where: str) -> Mapping:
+    if not isinstance(value, Mapping):
+        raise CaseError(f"{where} must be a table, got {_type_name(value)} {value!r}")
+    return value
+
+
+def _wrap(exc: ParameterError, where: str, keys) -> CaseError:
+    """Prefix a ParameterError message with the path of its table."""
+    msg = str(exc)
+    first = msg.split(" ", 1)[0]
+    if first in keys:
+        return CaseError(f"{where}.{msg}")
+    return CaseError(f"{where}: {msg}")
+
+
+def _model(table: Mapping, where: str, models) -> str:
+    if "model" not in table:
+        raise CaseError(f"missing required key 'model' in {where} (one of: {', '.join(models)})")
+    model = table["model"]
+    if not isinstance(model, str):
+        raise CaseError(f"{where}.model must be a string, got {_type_name(model)} {model!r}")
+    if model not in models:
+        raise CaseError(f"{where}.model = {model!r} is not one of: {', '.join(models)}")
+    return model
+
+
+# --- tables --------------------------------------------------------------------------------
+
+def _parse_load(raw: Any) -> RectangularLoad:
+    where = "load"
+    table = _table(raw, "[load]")
+    _check_keys(table, "[load]", _LOAD_REQUIRED, _LOAD_OPTIONAL)
+    values = {k: _number(table, k, where) for k in table}
+    for k, v in _LOAD_OPTIONAL.items():
+        values.setdefault(k, v)
+    try:
+        return RectangularLoad(**values)
+    except ParameterError as exc:
+        raise _wrap(exc, where, table.keys() | _LOAD_OPTIONAL.keys()) from None
+
+
+def _parse_medium(table: Mapping, where: str, model: str, with_thickness: bool):
+    keys = _BIOT_KEYS if model == "biot" else _ELASTIC_KEYS
+    required = ["model"] + (["thickness"] if with_thickness else []) + list(keys)
+    label = where if with_thickness else "[base]"
+    _check_keys(table, label, required, _MEDIUM_OPTIONAL, note=f" (model '{model}')")
+    values = {k: _number(table, k, where) for k in table if k != "model"}
+    kwargs = {keys[k]: values[k] for k in keys}
+    kwargs["loss_factor"] = values.get("loss_factor", _MEDIUM_OPTIONAL["loss_factor"])
+    allowed = set(required) | set(_MEDIUM_OPTIONAL)
+    try:
+        medium = (BiotMedium if model == "biot" else ElasticMedium)(**kwargs)
+        if with_thickness:
+            return Layer(medium, values["thickness"])
+        return medium
+    except ParameterError as exc:
+        raise _wrap(exc, where, allowed) from None
+
+
+def _parse_layers(raw: Any) -> tuple:
+    if not isinstance(raw, list):
+        raise CaseError(f"layers must be an array of tables ([[layers]]), got {_type_name(raw)}")
+    layers = []
+    for i, entry in enumerate(raw):
+        where = f"layers[{i}]"
+        table = _table(entry, where)
+        model = _model(table, where, _LAYER_MODELS)
+        layers.append(_parse_medium(table, where, model, with_thickness=True))
+    return tuple(layers)
+
+
+def _parse_base(raw: Any):
+    where = "base"
+    table = _table(raw, "[base]")
+    model = _model(table, where, _BASE_MODELS)
+    if model == "rigid":
+        _check_keys(table, "[base]", ["model"],
+                    note=" (model 'rigid': a rigid base takes no other keys)")
+        return Rigid()
+    return _parse_medium(table, where, model, with_thickness=False)
+
+
+def _parse_track(raw: Any) -> dict:
+    where = "track"
+    table = _table(raw, "[track]")
+    _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
+    track = {k: _number(table, k, where) for k in table}
+    for k, v in _TRACK_OPTIONAL.items():
+        track.setdefault(k, v)
+    try:
+        for key in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL):
+            lo, lo_open = _TRACK_RANGES[key]
+            _check(key, track[key], lo, None, lo_open=lo_open)
+    except ParameterError as exc:
+        raise _wrap(exc, where, _TRACK_RANGES) from None
+    return {k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)}
+
+
+def _parse_numerics(raw: Any) -> dict:
+    where = "numerics"
+    table = _table(raw, "[numerics]")
+    _check_keys(table, "[numerics]", (), _NUMERICS_KEYS)
+    out: dict = {}
+    if "kmax" in table:
+        out["kmax"] = _number(table, "kmax", where)
+        if out["kmax"] <= 0:
+            raise CaseError(f"numerics.kmax = {out['kmax']!r} must be > 0 [rad/m]")
+    if "tolerance" in table:
+        out["tolerance"] = _number(table, "tolerance", where)
+        if out["tolerance"] <= 0:
+            raise CaseError(f"numerics.tolerance = {out['tolerance']!r} must be > 0")
+    if "nk" in table:
+        out["nk"] = _integer(table, "nk", where)
+        if out["nk"] < 2:
+            raise CaseError(f"numerics.nk = {out['nk']!r} must be an integer >= 2")
+    if "ky_nodes" in table:
+        out["ky_nodes"] = _integer(table, "ky_nodes", where)
+        if out["ky_nodes"] < 1:
+            raise CaseError(f"numerics.ky_nodes = {out['ky_nodes']!r} must be an integer >= 1")
+    if "method" in table:
+        method = table["method"]
+        if not isinstance(method, str):
+            raise CaseError(f"numerics.method must be a string, got {_type_name(method)} {method!r}")
+        if method not in NUMERICS_METHODS:
+            raise CaseError(f"numerics.method = {method!r} is not one of: {', '.join(NUMERICS_METHODS)}")
+        out["method"] = method
+    return out
+
+
+# --- entry point ---------------------------------------------------------------------------
+
+def parse_case(data: Mapping, source: str | None = None) -> Case:
+    """Validate a case given as a dictionary (the parsed TOML document)."""
+    data = _table(data, "the case")
+    _check_keys(data, "the case file", ("load", "base"), _TOP_KEYS)
+    load = _parse_load(data["load"])
+    layers = _parse_layers(data.get("layers", []))
+    base = _parse_base(data["base"])
+    track = _parse_track(data["track"]) if "track" in data else None
+    numerics = _parse_numerics(data["numerics"]) if "numerics" in data else {}
+    if not layers and isinstance(base, Rigid) and track is None:
+        raise CaseError("a rigid base with no layers needs a [track] (there is no ground to load)")
+    try:
+        ground = Ground(layers, base)
+    except ParameterError as exc:
+        raise CaseError(f"ground: {exc}") from None
+    return Case(ground=ground, load=load, track=track, numerics=numerics, source=source)
+
+
+def load_case(path_or_dict: str | os.PathLike | Mapping) -> Case:
+    """Read and validate a case from a TOML file path, or from an already parsed dictionary.
+
+    Raises
+    ------
+    CaseError
+        The file cannot be read, is not valid TOML, or its content is invalid. The message
+        is one line naming the problem.
+    """
+    if isinstance(path_or_dict, Mapping):
+        return parse_case(path_or_dict)
+    path = os.fspath(path_or_dict)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise CaseError(f"case file '{path}' does not exist") from None
+    except IsADirectoryError:
+        raise CaseError(f"case file '{path}' is a directory") from None
+    except OSError as exc:
+        raise CaseError(f"cannot read case file '{path}': {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"case file '{path}' is not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise CaseError(f"case file '{path}' is not valid UTF-8 TOML: {exc}") from None
+    return parse_case(data, source=path)
