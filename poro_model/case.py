@@ -39,6 +39,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 from .layers import Ground, Layer, Rigid
+from .track import Track
 from .loads import RectangularLoad
 from .materials import BiotMedium, ElasticMedium, ParameterError, _check
 
@@ -91,9 +92,9 @@ class Case:
         Layers (top first) over the base.
     load : loads.RectangularLoad
         The moving harmonic rectangular load.
-    track : dict or None
-        The validated ``[track]`` table (floats, optional losses filled in), or None when the
-        load acts on the ground surface. (A Track dataclass will replace it.)
+    track : track.Track or None
+        The validated ``[track]`` (optional losses filled in), or None when the load acts on
+        the ground surface.
     numerics : dict
         The ``[numerics]`` keys that were given (possibly empty); the solver supplies defaults.
     source : str or None
@@ -102,7 +103,7 @@ class Case:
 
     ground: Ground
     load: RectangularLoad
-    track: dict | None = None
+    track: Track | None = None
     numerics: dict = field(default_factory=dict)
     source: str | None = None
 
@@ -239,7 +240,7 @@ def _parse_base(raw: Any):
     return _parse_medium(table, where, model, with_thickness=False)
 
 
-def _parse_track(raw: Any) -> dict:
+def _parse_track(raw: Any) -> Track:
     where = "track"
     table = _table(raw, "[track]")
     _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
@@ -252,7 +253,10 @@ def _parse_track(raw: Any) -> dict:
             _check(key, track[key], lo, None, lo_open=lo_open)
     except ParameterError as exc:
         raise _wrap(exc, where, _TRACK_RANGES) from None
-    return {k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)}
+    try:
+        return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)})
+    except ParameterError as exc:
+        raise _wrap(exc, where, _TRACK_RANGES) from None
 
 
 def _parse_numerics(raw: Any) -> dict:

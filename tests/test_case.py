@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from poro_model.track import Track
+
 from poro_model.case import Case, CaseError, load_case
 from poro_model.layers import Ground, Layer, Rigid
 from poro_model.loads import RectangularLoad
@@ -89,11 +91,11 @@ def test_seed_4_2_cases(K):
     track = load_case(CASES_DIR / f"seed_4_2_track_K{K}.toml")
     assert no_track.ground == track.ground == load_case(CASES_DIR / f"seed_4_1_K{K}.toml").ground
     assert no_track.load == track.load
-    assert track.track == {
-        "E": 2.11e11, "I": 3.055e-5, "rail_mass": 60.34, "pad_stiffness": 60.0e6,
-        "sleeper_mass": 191.0, "ballast_mass": 1200.0, "ballast_stiffness": 3.15e8,
-        "ballast_half_width": 0.8, "pad_loss": 0.2, "ballast_loss": 1.0,
-    }
+    assert track.track == Track(
+        E=2.11e11, I=3.055e-5, rail_mass=60.34, pad_stiffness=60.0e6,
+        sleeper_mass=191.0, ballast_mass=1200.0, ballast_stiffness=3.15e8,
+        ballast_half_width=0.8, pad_loss=0.2, ballast_loss=1.0,
+    )
 
 
 def test_load_case_accepts_dict_and_path_str():
@@ -112,7 +114,7 @@ def test_optional_keys_default():
     case = load_case(doc)
     assert case.load.frequency == 0.0 and case.load.speed == 0.0
     assert case.ground.layers[0].medium.loss_factor == 0.0
-    assert case.track["pad_loss"] == 0.0 and case.track["ballast_loss"] == 0.0
+    assert case.track.pad_loss == 0.0 and case.track.ballast_loss == 0.0
 
 
 def test_integers_are_accepted_as_numbers():

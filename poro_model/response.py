@@ -1,0 +1,239 @@
+"""Moving-load responses of the ground surface (no track): u_z along the line y = 0.
+
+Conventions: shared/spec/model.md section 1 (moving frame x = x1 - c t, exp(i omega t),
+displacement positive down). The methods are those of :mod:`poro_model.transforms`:
+``line`` (fast: ky quadrature + direct kx sum), ``fft2`` (the seed paper's 2-D FFT), and
+``auto`` (= ``line``).
+
+Numerics keys (case file [numerics]): ``kmax`` [rad/m] (|kx| range; |ky| range scaled by a/b
+on the line path, the same square on fft2), ``nk`` (fft2 grid size), ``method``,
+``ky_nodes`` (unused by the adaptive line path; accepted for compatibility), ``tolerance``
+(relative, default 1e-4).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import transforms as T
+from .transforms import ResolutionWarning
+
+__all__ = ["MovingLoadResponse", "SweepResult", "moving_load_response", "sweep", "ResolutionWarning"]
+
+METHODS = ("auto", "line", "fft2")
+
+
+@dataclass(frozen=True)
+class MovingLoadResponse:
+    """Surface displacement u_z(x, y = 0) in the moving frame (amplitude of exp(i omega t)).
+
+    x [m]; u_z complex [m] along y = 0; speed [m/s]; frequency [Hz]; omega [rad/s];
+    method ('line' or 'fft2'); grid (dict of the numerics used, and the G evaluation count).
+    """
+
+    x: np.ndarray
+    u_z: np.ndarray
+    y: float
+    speed: float
+    frequency: float
+    omega: float
+    method: str
+    grid: dict = field(default_factory=dict)
+    u_origin: complex = 0j
+    rail: np.ndarray | None = None
+    sleeper: np.ndarray | None = None
+    ballast: np.ndarray | None = None
+
+    @property
+    def has_track(self) -> bool:
+        return self.rail is not None
+
+    @property
+    def rail_max(self) -> float | None:
+        """max over x of |w_R| [m] (track cases; None without a track)."""
+        return None if self.rail is None else float(np.max(np.abs(self.rail)))
+
+    @property
+    def sleeper_max(self) -> float | None:
+        """max over x of |w_S| [m] (track cases)."""
+        return None if self.sleeper is None else float(np.max(np.abs(self.sleeper)))
+
+    @property
+    def ballast_max(self) -> float | None:
+        """max over x of |w_B| [m] (track cases)."""
+        return None if self.ballast is None else float(np.max(np.abs(self.ballast)))
+
+    @property
+    def u_max(self) -> float:
+        """max over x of |u_z(x, 0)| [m]."""
+        return float(np.max(np.abs(self.u_z)))
+
+    @property
+    def x_at_max(self) -> float:
+        return float(self.x[int(np.argmax(np.abs(self.u_z)))])
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    speed: np.ndarray
+    u_max: np.ndarray
+    u_max_normalized: np.ndarray
+    frequency: float
+    u_max_at_zero_speed: float = 0.0
+    method: str = "line"
+    evaluations: int = 0
+
+
+def _numerics(numerics):
+    num = dict(numerics or {})
+    unknown = set(num) - {"kmax", "nk", "method", "ky_nodes", "tolerance"}
+    if unknown:
+        raise ValueError(f"unknown numerics keys: {', '.join(sorted(unknown))}")
+    return num
+
+
+def _check_fft2_resolution(ground, load, n, kmax, tol, window):
+    """Warn (ResolutionWarning) when a user's fft2 grid under-resolves the case."""
+    reasons = []
+    size = min(load.half_length, load.half_width)
+    need_k = T._truncation_number(tol) / size
+    if kmax < need_k:
+        reasons.append(f"kmax = {kmax:g} rad/m truncates the load spectrum: kmax*min(a,b) = "
+                       f"{kmax * size:.3g} < {need_k * size:.3g} (relative error ~ "
+                       f"{0.6 / (kmax * size) ** 2:.1e} > tolerance {tol:g})")
+    dk = 2 * kmax / n
+    period = 2 * math.pi / dk
+    if period < 2 * window:
+        reasons.append(f"dk = {dk:.3g} rad/m gives periodic images every {period:.3g} m, "
+                       f"closer than twice the {window:.3g} m window")
+    if load.omega > 0:
+        # attenuation of the slowest (S / Rayleigh) waves: images at the period must decay
+        att = []
+        for med in T._media(ground):
+            kS = np.asarray(med.body_wavenumbers(load.omega)["S"])
+            att.append(abs(float(np.imag(kS))))
+        if att:
+            alpha = max(min(att), 1e-300)
+            decay = math.exp(-min(alpha * period, 700.0))
+            if decay > 10 * tol:
+                reasons.append(f"the shear waves decay only by {decay:.3g} over the image "
+                               f"distance {period:.3g} m (attenuation {alpha:.2e} Np/m): "
+                               f"the periodic images pollute u (use method='line')")
+    if reasons:
+        warnings.warn("fft2 grid under-resolves the case: " + "; ".join(reasons),
+                      ResolutionWarning, stacklevel=3)
+
+
+def _check_line_resolution(load, kmax, tol):
+    size = load.half_length
+    need = T._truncation_number(tol) / size
+    if kmax < need:
+        warnings.warn(f"line path: kmax = {kmax:g} rad/m truncates the load spectrum "
+                      f"(kmax*a = {kmax * size:.3g} < {need * size:.3g}; relative error ~ "
+                      f"{0.6 / (kmax * size) ** 2:.1e} > tolerance {tol:g})",
+                      ResolutionWarning, stacklevel=3)
+
+
+def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics=None,
+                         flexibility=None, track=None) -> MovingLoadResponse:
+    """u_z(x, y = 0) of the ground surface under the moving harmonic rectangular load.
+
+    Parameters
+    ----------
+    ground : Ground; load : RectangularLoad (its speed and frequency are used)
+    method : 'auto' | 'line' | 'fft2'
+    x : sequence of float or None
+        Points [m] where u_z is returned; None: an automatic window (line: 801 points over
+        [-X, X], X = max(40 max(a, b), one S wavelength), <= 60 m; fft2: the FFT grid).
+    numerics : dict or None
+        Keys kmax, nk, method, ky_nodes, tolerance (see the module doc).
+    track : poro_model.track.Track or None
+        With a track the load is a rail line load over |x| < a (its half_width unused), the
+        ground is loaded through the ballast (width 2L), and the result also carries the
+        rail, sleeper and ballast deflections along x.
+    """
+    num = _numerics(numerics)
+    if method == "auto":
+        method = num.get("method", "auto")
+    if method == "auto":
+        method = "line"
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r} is not one of {', '.join(METHODS)}")
+    tol = float(num.get("tolerance", T.DEFAULT_TOLERANCE))
+    xs = None if x is None else np.atleast_1d(np.asarray(x, float))
+
+    if method == "line":
+        kmax = num.get("kmax")
+        if kmax is not None:
+            _check_line_resolution(load, float(kmax), tol)
+        pts = xs
+        if pts is not None and not np.any(pts == 0.0):
+            pts = np.concatenate([pts, [0.0]])
+        res = T.line_response(ground, load, x=pts, y=0.0, kmax=kmax, tolerance=tol,
+                              flexibility=flexibility, track=track)
+        xo, uo = res.x, res.u
+        lines = dict(res.track_lines or {})
+        u_origin = complex(uo[np.argmin(np.abs(xo))]) if np.any(xo == 0.0) else complex(
+            T.line_response(ground, load, x=[0.0], kmax=kmax, tolerance=tol, flexibility=flexibility,
+                            track=track).u[0])
+        if xs is not None:
+            uo = uo[:xs.size]
+            lines = {k: v[:xs.size] for k, v in lines.items()}
+            xo = xs
+        grid = {"method": "line", **{k: (float(v) if isinstance(v, (np.floating,)) else v)
+                                     for k, v in res.info.items()}}
+    else:
+        window = T.default_window(ground, load)
+        if "nk" in num or "kmax" in num:
+            n_auto, k_auto = T.auto_fft2_grid(ground, load, tol)
+            n = int(num.get("nk", n_auto))
+            kmax = float(num.get("kmax", k_auto))
+            _check_fft2_resolution(ground, load, n, kmax, tol, window)
+        else:
+            n, kmax = T.auto_fft2_grid(ground, load, tol)
+        gx, gy, u2, info = T.fft2_surface_field(ground, load, n, kmax, flexibility=flexibility,
+                                                track=track, tolerance=tol)
+        j = n // 2
+        line = u2[:, j]
+        u_origin = complex(u2[j, j])
+        lines = info.pop("track_lines", {})
+
+        def _at(v):  # periodic field: interpolate Re and Im linearly between the FFT nodes
+            return v if xs is None else np.interp(xs, gx, v.real) + 1j * np.interp(xs, gx, v.imag)
+        xo = gx if xs is None else xs
+        uo = _at(line)
+        lines = {k: _at(v) for k, v in lines.items()}
+        grid = {"method": "fft2", **info}
+    return MovingLoadResponse(x=np.asarray(xo), u_z=np.asarray(uo), y=0.0, speed=float(load.speed),
+                              frequency=float(load.frequency), omega=float(load.omega),
+                              method=method, grid=grid, u_origin=u_origin,
+                              rail=lines.get("rail"), sleeper=lines.get("sleeper"),
+                              ballast=lines.get("ballast"))
+
+
+def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility=None,
+          track=None) -> SweepResult:
+    """u_max at each speed, normalised by u_max at c = 0 (computed even if 0 is not listed)."""
+    speeds = np.asarray(list(speeds), float)
+    cache = {}
+    evals = 0
+    used = method
+
+    def run(c):
+        nonlocal evals, used
+        if c not in cache:
+            r = moving_load_response(ground, replace(load, speed=float(c)), method=method,
+                                     numerics=numerics, flexibility=flexibility, track=track)
+            evals += int(r.grid.get("evaluations", 0))
+            used = r.method
+            cache[c] = r.u_max
+        return cache[c]
+
+    u0 = run(0.0)
+    u = np.array([run(float(c)) for c in speeds])
+    return SweepResult(speed=speeds, u_max=u, u_max_normalized=u / u0, frequency=float(load.frequency),
+                       u_max_at_zero_speed=u0, method=used, evaluations=evals)

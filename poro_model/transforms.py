@@ -1,0 +1,746 @@
+"""Inverse wavenumber transforms of the surface displacement under a moving rectangular load.
+
+Conventions (shared/spec/model.md section 1): moving frame x = x1 - c t, time factor
+exp(i omega t), Fourier pair g(x, y) = int int g^(kx, ky) exp(i kx x + i ky y) dkx dky. The
+surface displacement amplitude (down) is
+
+    u_z(x, y) = int int G(kr, Omega) q^(kx, ky) exp(i kx x + i ky y) dkx dky,
+    kr = sqrt(kx^2 + ky^2),  Omega = omega - kx c,
+
+with G = surface_flexibility (m/Pa) and q^ = load.spectrum (Q0/(4 pi^2) sinc(kx a) sinc(ky b)).
+
+Two paths:
+
+* :func:`fft2_surface_field` -- the seed paper's brute force: G on an n x n grid over
+  |kx|, |ky| < kmax and one inverse 2-D FFT (periodic images every 2 pi / dk).
+* :func:`line_response` -- the fast path along a line y = y0:
+  u_z(x, y0) = int dkx e^{i kx x} I(kx),  I(kx) = 2 int_0^inf G q^ cos(ky y0) dky.
+  The ky integral is done per kx line with adaptive, vectorised Gauss-Kronrod (G7-K15)
+  panels on the "dynamic" range kr < K_dyn(Omega) (body-wave branch points and nearly real
+  mode poles; breakpoints at sqrt(k_f^2 - kx^2)), and beyond K_dyn, where G is smooth, by
+  sampling kr*G on coarse geometric panels and interpolating it onto fine panels that
+  resolve the oscillation of sinc(ky b) cos(ky y0) (no extra G evaluations). The kx
+  integral is the same construction one level up: adaptive G7-K15 panels on the dynamic kx
+  range (error measured on u(x) at check points of the x window), coarse sampling of the
+  smooth J(kx) = I(kx)/sinc(kx a) plus interpolation beyond it, then a direct sum at the
+  requested x.  All G evaluations of one refinement pass go in one batched call.
+
+Convergence criterion (stated once, used by the automatic choice): every adaptive panel
+meets |K15 - G7| <= tol * scale (scale = the largest panel-sum magnitude of that integral
+level), and the truncation of the k-range at kmax = N/a (N/b across) keeps the neglected
+sinc tail below tol; with the default tol = 1e-4 u_max is converged to about 0.1 %.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .layers import Ground, Rigid
+from .materials import BiotMedium
+from .track import track_response
+
+try:  # the lead's module; the stand-in is only for development
+    from .stiffness import surface_flexibility
+except ImportError:  # pragma: no cover
+    surface_flexibility = None
+
+__all__ = [
+    "ResolutionWarning",
+    "CountingFlexibility",
+    "fft2_surface_field",
+    "line_response",
+    "feature_wavenumbers",
+    "auto_fft2_grid",
+    "DEFAULT_TOLERANCE",
+]
+
+DEFAULT_TOLERANCE = 1e-4
+
+
+class ResolutionWarning(UserWarning):
+    """The user's numerics (nk, kmax, ky_nodes) under-resolve the case."""
+
+
+class CountingFlexibility:
+    """Wraps a flexibility function and counts its point evaluations (``.count``)."""
+
+    def __init__(self, func):
+        self.func = func
+        self.count = 0
+        self.calls = 0
+
+    def __call__(self, ground, kr, omega):
+        kr, omega = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
+        self.count += kr.size
+        self.calls += 1
+        return self.func(ground, kr, omega)
+
+
+# ----------------------------------------------------------------------------------------
+# quadrature rules
+# ----------------------------------------------------------------------------------------
+_XGK = np.array([0.991455371120812639206854697526329, 0.949107912342758524526189684047851,
+                 0.864864423359769072789712788640926, 0.741531185599394439863864773280788,
+                 0.586087235467691130294144845693013, 0.405845151377397166906606412076961,
+                 0.207784955007898467600689403773245, 0.0])
+_WGK = np.array([0.022935322010529224963732008058970, 0.063092092629978553290700663189204,
+                 0.104790010322250183839876322541518, 0.140653259715525918745189590510238,
+                 0.169004726639267902826583426598550, 0.190350578064785409913256402421014,
+                 0.204432940075298892414161999234649, 0.209482141084727828012999174891714])
+_WG7 = np.array([0.129484966168869693270611432679082, 0.279705391489276667901467771423780,
+                 0.381830050505118944950369775488975, 0.417959183673469387755102040816327])
+# 15 nodes on [-1, 1], ascending; Kronrod weights; Gauss-7 weights (0 at Kronrod-only nodes)
+GK_NODES = np.concatenate([-_XGK[:-1], _XGK[::-1]])
+GK_WK = np.concatenate([_WGK[:-1], _WGK[::-1]])
+_wg_half = np.zeros(8)
+_wg_half[[1, 3, 5, 7]] = _WG7
+GK_WG = np.concatenate([_wg_half[:-1], _wg_half[::-1]])
+
+
+def _gl(n):
+    x, w = np.polynomial.legendre.leggauss(n)
+    return x, w
+
+
+def _bary_weights(nodes):
+    d = nodes[:, None] - nodes[None, :]
+    np.fill_diagonal(d, 1.0)
+    return 1.0 / d.prod(axis=1)
+
+
+def _interp_matrix(src, dst):
+    """Lagrange (barycentric) interpolation matrix from nodes src to points dst on [-1, 1]."""
+    w = _bary_weights(src)
+    d = dst[:, None] - src[None, :]
+    exact = np.isclose(d, 0.0, atol=1e-15)
+    d = np.where(exact, 1.0, d)
+    t = w[None, :] / d
+    M = t / t.sum(axis=1, keepdims=True)
+    rows = exact.any(axis=1)
+    if rows.any():
+        M[rows] = exact[rows].astype(float)
+    return M
+
+
+# coarse (G-sampling) and fine (oscillation) rules of the smooth ranges
+_NC = 8
+_XC, _WC = _gl(_NC)
+_NF = 8
+_XF, _WF = _gl(_NF)
+
+
+# ----------------------------------------------------------------------------------------
+# features of the ground
+# ----------------------------------------------------------------------------------------
+def _media(ground):
+    return [m for m in ground.media if not isinstance(m, Rigid)]
+
+
+def feature_wavenumbers(ground: Ground, omega) -> np.ndarray:
+    """Real wavenumbers [rad/m] where G(kr, Omega) has structure, shape (nf, *omega.shape).
+
+    Re k of every body wave of every medium (the slow Biot wave only where it propagates,
+    |Im k| < Re k / 2) and a Rayleigh estimate k_S c_S / c_R per medium. Mode poles of a
+    layered ground lie between these. NaN where a feature does not exist.
+    """
+    om = np.abs(np.atleast_1d(np.asarray(omega, float)))
+    feats = []
+    for med in _media(ground):
+        bw = med.body_wavenumbers(om)
+        for key, k in bw.items():
+            k = np.asarray(k, complex)
+            re = np.abs(k.real)
+            if key == "P_slow":
+                re = np.where(np.abs(k.imag) < 0.5 * re, re, np.nan)
+            feats.append(re)
+        ratio = med.shear_speed / med.rayleigh_speed()
+        feats.append(np.abs(np.asarray(bw["S"]).real) * ratio)
+    if not feats:  # rigid only (no ground)
+        return np.full((1,) + om.shape, np.nan)
+    f = np.array(feats, float)
+    f[f <= 0] = np.nan
+    return f
+
+
+def _feature_speeds(ground: Ground, omega: float):
+    """Phase speeds |omega| / Re k_f [m/s] of the features at omega (for Doppler points)."""
+    if omega == 0:
+        om = 1.0  # the speeds of the static limit are those at low frequency
+    else:
+        om = abs(omega)
+    k = feature_wavenumbers(ground, om)[:, 0]
+    k = k[np.isfinite(k)]
+    return om / k
+
+
+def _kdyn(ground, omega, load):
+    """Upper end of the dynamic kr range per Omega: 1.5 x the largest feature (>= small)."""
+    f = feature_wavenumbers(ground, omega)
+    with np.errstate(invalid="ignore"):
+        fmax = np.nanmax(np.where(np.isfinite(f), f, -1.0), axis=0)
+    fmax = np.where(fmax > 0, fmax, 0.0)
+    # layer structure scale: 1/h of the thinnest layer matters little beyond ~ 3/h
+    floor = 0.5 / max(load.half_length, load.half_width) * 0.02
+    return np.maximum(1.5 * fmax, floor)
+
+
+# ----------------------------------------------------------------------------------------
+# 2-D FFT path (the seed paper's brute force)
+# ----------------------------------------------------------------------------------------
+def _static_singular_coefficient(flex, ground, dk):
+    """C = lim_{kr->0} kr G(kr, 0) for a static ground on a half-space."""
+    L = max(ground.depth, 1.0)
+    ks = min(dk, 1.0 / L) * 1e-4
+    return float(np.real(ks * flex(ground, np.array([ks]), np.array([0.0]))[0]))
+
+
+def fft2_surface_field(ground: Ground, load, n: int, kmax: float, flexibility=None,
+                       rows_per_batch: int | None = None, track=None,
+                       tolerance: float = DEFAULT_TOLERANCE):
+    """Surface displacement u_z(x, y) by one n x n inverse 2-D FFT (seed paper, section 4).
+
+    The grid is k_j = (j - n/2) dk, j = 0..n-1, dk = 2 kmax / n (so |kx|, |ky| <= kmax and
+    k = 0 is a node). Then x_m = (m - n/2) dx with dx = 2 pi / (n dk) and
+
+        u(x_m, y_l) = dk^2 sum_j sum_i F(kx_j, ky_i) exp(i kx_j x_m + i ky_i y_l),
+
+    F = G q^, evaluated as dk^2 n^2 fftshift(ifft2(ifftshift(F))). It is the field of a
+    periodic array of loads spaced 2 pi / dk (Poisson summation).
+
+    Static ground on a half-space: the cell kr = 0 (G = +inf, an integrable 1/kr
+    singularity) takes the cell average C <1/kr>, C = lim kr G, with the exact mean of 1/kr
+    over the square cell of side dk: <1/kr> = (1/dk^2) int int 1/r = 4 ln(1 + sqrt 2) / dk.
+
+    With a ``track``, the ground is loaded by the ballast force F(kx) = (F/q) q(kx) over
+    |y| < L; the track equations need A6(kx, Omega) on every kx of the grid, which is taken
+    from the adaptive ky quadrature (as the seed does with Gauss-Legendre), and the rail,
+    sleeper and ballast lines come from 1-D inverse FFTs on the same kx grid.
+
+    Returns
+    -------
+    x, y : 1-D arrays [m]; u : complex (n, n) array indexed [ix, iy]; info : dict with
+    ``evaluations`` (G points), ``dk``, ``period`` (2 pi / dk), and with a track
+    ``track_lines`` {'rail', 'sleeper', 'ballast'} along x.
+    """
+    flex = flexibility if flexibility is not None else surface_flexibility
+    if track is not None:
+        load = replace(load, half_width=track.ballast_half_width)
+    n = int(n)
+    if n < 2 or n % 2:
+        raise ValueError(f"nk = {n} must be an even integer >= 2")
+    dk = 2.0 * kmax / n
+    k = (np.arange(n) - n // 2) * dk
+    omega, c = load.omega, load.speed
+    if rows_per_batch is None:
+        rows_per_batch = max(1, 2 ** 20 // n)   # ~1M points per G call
+    F = np.empty((n, n), complex)
+    qy = load.spectrum(0.0, k) / load.spectrum(0.0, 0.0)
+    evals = 0
+    for r0 in range(0, n, rows_per_batch):
+        kx = k[r0:r0 + rows_per_batch, None]
+        kr = np.sqrt(kx ** 2 + k[None, :] ** 2)
+        Om = np.broadcast_to(omega - kx * c, kr.shape)
+        Gv = flex(ground, kr, Om)
+        evals += kr.size
+        with np.errstate(invalid="ignore"):
+            F[r0:r0 + rows_per_batch] = Gv * load.spectrum(kx, 0.0) * qy[None, :]
+    bad = ~np.isfinite(F)
+    if bad.any():
+        j = n // 2
+        if bad.sum() != 1 or not bad[j, j]:
+            raise FloatingPointError("non-finite flexibility away from kr = 0")
+        C = _static_singular_coefficient(flex, ground, dk)
+        F[j, j] = C * 4.0 * math.log(1.0 + math.sqrt(2.0)) / dk * load.spectrum(0.0, 0.0)
+    info = {}
+    if track is not None:
+        counting = CountingFlexibility(flex)
+        J0 = _ky_integrals(counting, ground, load, k, 0.0, tolerance, kmax, _Stats())
+        evals += counting.count
+        tr = track_response(track, k, omega - k * c, 2.0 * math.pi * J0 / load.amplitude)
+        F *= tr["force"][:, None]
+        q = load.amplitude * load.spectrum(k, 0.0) / load.spectrum(0.0, 0.0) / (2.0 * math.pi)
+        info["track_lines"] = {name: dk * n * np.fft.fftshift(np.fft.ifft(np.fft.ifftshift(tr[name] * q)))
+                               for name in ("rail", "sleeper", "ballast")}
+    u = dk * dk * n * n * np.fft.fftshift(np.fft.ifft2(np.fft.ifftshift(F)))
+    dx = 2.0 * math.pi / (n * dk)
+    x = (np.arange(n) - n // 2) * dx
+    info.update({"evaluations": evals, "dk": dk, "period": n * dx, "kmax": kmax, "nk": n})
+    return x, x.copy(), u, info
+
+
+def auto_fft2_grid(ground: Ground, load, tolerance: float = DEFAULT_TOLERANCE, window=None):
+    """(n, kmax) for the 2-D FFT: kmax = N/min(a, b) with the sinc-tail rule, dk from the window.
+
+    The spatial period 2 pi / dk must hold the window twice (the field of the neighbouring
+    images must not reach the observed region); n is rounded up to a power of two.
+    """
+    N = _truncation_number(tolerance)
+    kmax = N / min(load.half_length, load.half_width)
+    X = window if window is not None else default_window(ground, load)
+    dk = 2.0 * math.pi / (4.0 * X)
+    n = 2 ** int(math.ceil(math.log2(2 * kmax / dk)))
+    return n, kmax
+
+
+# ----------------------------------------------------------------------------------------
+# truncation and window rules
+# ----------------------------------------------------------------------------------------
+def _truncation_number(tol):
+    """N such that kmax = N/a leaves the sinc tail below tol (relative, on u_max).
+
+    The neglected tail of int sinc(k a) g(k) dk with g ~ 1/k decays like cos(kmax a)/(kmax a)^2;
+    measured on a damped half-space (64 Hz, 0.3 m square) the relative error in u_max at an
+    arbitrary kmax is up to ~0.6/(kmax a)^2, so N = sqrt(0.6/tol), at least 20. (The line path
+    also ends the range where cos(kmax a) = 0, which removes the leading term.)
+    """
+    return max(20.0, math.sqrt(0.6 / tol))
+
+
+def default_window(ground: Ground, load) -> float:
+    """Half-length X [m] of the x window of the line path: 40 load sizes or one S wavelength."""
+    size = max(load.half_length, load.half_width)
+    lam = 0.0
+    if load.omega > 0:
+        f = feature_wavenumbers(ground, load.omega)
+        with np.errstate(invalid="ignore"):
+            kmin = np.nanmin(f) if np.isfinite(f).any() else np.nan
+        if np.isfinite(kmin) and kmin > 0:
+            lam = 2 * math.pi / np.nanmax(f)  # shortest S/Rayleigh wavelength
+    return float(min(max(40.0 * size, 1.0 * lam), 60.0))
+
+
+# ----------------------------------------------------------------------------------------
+# the ky integral on many kx lines at once
+# ----------------------------------------------------------------------------------------
+class _Stats:
+    def __init__(self):
+        self.pole_fits = 0
+        self.passes = 0
+        self.panels = 0
+        self.max_level = 0
+
+
+_T = GK_NODES
+_POLY = 8  # polynomial terms of the smooth part in the one-pole fit
+
+
+def _pole_subtracted(v, half):
+    """Panel integrals with one nearly real pole taken out analytically.
+
+    On each panel (in t in [-1, 1]) fit f(t) ~ alpha/(t - tau) + p(t), p of degree _POLY - 2,
+    by linear least squares on f t = tau f + sum_j d_j t^j (j < _POLY) at the 15 K15 nodes;
+    alpha = sum_j d_j tau^j. The pole integrates exactly, alpha [log(1 - tau) - log(-1 - tau)]
+    (principal logs: the segment never crosses the cut of log(t - tau) for Im tau != 0, and
+    the limit Im tau -> 0+- is the principal value -+ i pi alpha), the remainder by K15 with
+    |K15 - G7| of the remainder as the error. Returns (integrals, error estimates).
+    """
+    P = v.shape[0]
+    scale = np.abs(v).max(axis=1)
+    scale = np.where(scale > 0, scale, 1.0)
+    f = v / scale[:, None]
+    A = np.empty((P, _T.size, _POLY + 1), complex)
+    A[:, :, 0] = f
+    A[:, :, 1:] = _T[None, :, None] ** np.arange(_POLY)[None, None, :]
+    b = f * _T[None, :]
+    with np.errstate(all="ignore"):
+        try:
+            sol = np.linalg.pinv(A, rcond=1e-13) @ b[:, :, None]
+        except np.linalg.LinAlgError:
+            return np.zeros(P, complex), np.full(P, np.inf)
+        sol = sol[:, :, 0]
+        tau = sol[:, 0]
+        alpha = (sol[:, 1:] * tau[:, None] ** np.arange(_POLY)[None, :]).sum(axis=1)
+        r = f - alpha[:, None] / (_T[None, :] - tau[:, None])
+        rk = (GK_WK[None, :] * r).sum(axis=1)
+        rg = (GK_WG[None, :] * r).sum(axis=1)
+        pole = alpha * (np.log(1.0 - tau) - np.log(-1.0 - tau))
+        total = (pole + rk) * half * scale
+        err = np.abs(rk - rg) * half * scale
+        # the fit must describe a pole near the panel, away from the nodes' round-off
+        bad = ~np.isfinite(total) | ~np.isfinite(err) | (np.abs(tau) > 4.0) | (np.abs(tau.imag) < 1e-12)
+    err = np.where(bad, np.inf, err)
+    return np.where(bad, 0.0, total), err
+
+
+def _adaptive(fun, lo, hi, line, tol_abs, max_level=40, stats=None, pole_fit=True):
+    """Vectorised adaptive G7-K15 over many panels; returns per-panel (K15 sums) and panels.
+
+    fun(line_idx (P,), k (P, 15)) -> values (P, 15[, m]) of the integrand. A panel is
+    accepted when max |K15 - G7| <= tol_abs[line]; otherwise it is bisected. All panels of
+    a pass are evaluated in one call.  Returns the accepted panel sums (P, [m]) and their
+    line indices.
+    """
+    acc_val, acc_line = [], []
+    level = 0
+    while lo.size:
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        k = mid[:, None] + half[:, None] * GK_NODES[None, :]
+        v = fun(line, k)
+        wk = (half[:, None] * GK_WK[None, :])
+        wg = (half[:, None] * GK_WG[None, :])
+        if v.ndim == 3:
+            sk = np.einsum("pn,pnm->pm", wk, v)
+            sg = np.einsum("pn,pnm->pm", wg, v)
+            err = np.abs(sk - sg).max(axis=1)
+        else:
+            sk = (wk * v).sum(axis=1)
+            sg = (wg * v).sum(axis=1)
+            err = np.abs(sk - sg)
+            if pole_fit:
+                fail = np.flatnonzero(~(err <= tol_abs[line]) & np.isfinite(err))
+                if fail.size:
+                    pk, perr = _pole_subtracted(v[fail], half[fail])
+                    good = perr <= tol_abs[line[fail]]
+                    sk[fail[good]] = pk[good]
+                    err[fail[good]] = perr[good]
+                    if stats is not None:
+                        stats.pole_fits += int(good.sum())
+        ok = (err <= tol_abs[line]) | (level >= max_level) | (half <= 1e-13 * np.maximum(1.0, np.abs(mid)))
+        ok |= ~np.isfinite(err)
+        acc_val.append(sk[ok])
+        acc_line.append(line[ok])
+        bad = ~ok
+        lo, hi, line, midb = lo[bad], hi[bad], line[bad], mid[bad]
+        lo, hi, line = (np.concatenate([lo, midb]), np.concatenate([midb, hi]),
+                        np.concatenate([line, line]))
+        level += 1
+        if stats is not None:
+            stats.passes += 1
+            stats.panels += k.shape[0]
+            stats.max_level = max(stats.max_level, level)
+    return np.concatenate(acc_val), np.concatenate(acc_line)
+
+
+def _panels_between(bps, hmax):
+    """Split sorted breakpoints into panels no wider than hmax."""
+    lo, hi = [], []
+    for a, b in zip(bps[:-1], bps[1:]):
+        if b <= a:
+            continue
+        m = max(1, int(math.ceil((b - a) / hmax)))
+        e = np.linspace(a, b, m + 1)
+        lo.extend(e[:-1])
+        hi.extend(e[1:])
+    return lo, hi
+
+
+def _geometric_edges(a, b, ratio=1.6):
+    if b <= a:
+        return np.array([a])
+    m = max(1, int(math.ceil(math.log(b / a) / math.log(ratio))))
+    return a * (b / a) ** (np.arange(m + 1) / m)
+
+
+def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats):
+    """J(kx) = 2 int_0^ky_max G(kr, omega - kx c) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2.
+
+    (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex.
+    """
+    kx = np.asarray(kx, float)
+    L = kx.size
+    omega, c, b = load.omega, load.speed, load.half_width
+    Om = omega - kx * c
+    s0 = load.spectrum(0.0, 0.0)
+    kd = _kdyn(ground, Om, load)
+    kcore = np.minimum(np.sqrt(np.maximum(kd ** 2 - kx ** 2, 0.0)), ky_max)
+    feats = feature_wavenumbers(ground, Om)  # (nf, L)
+    osc = math.pi / (2.0 * max(b, abs(y0)))  # quarter period of the oscillating weight
+    static = (Om == 0) & (not isinstance(ground.base, Rigid))
+
+    def weight(ky):
+        return 2.0 * load.spectrum(0.0, ky) * np.cos(ky * y0)
+
+    # --- smooth range [kcore, ky_max]: coarse samples of kr*G, interpolated ---------------
+    Jt = np.zeros(L, complex)
+    coarse_lines, coarse_k, fine_lines, fine_k, fine_w, maps = [], [], [], [], [], []
+    edges_all = []
+    for i in range(L):
+        if kcore[i] >= ky_max:
+            edges_all.append(None)
+            continue
+        s1 = kcore[i]
+        e1 = s1 + max(0.5 * s1, 0.5 * abs(kx[i]), 0.05 * kd[i], 1e-9)
+        if e1 >= ky_max:
+            e = np.array([s1, ky_max])
+        else:
+            e = np.concatenate([[s1], _geometric_edges(e1, ky_max)])
+        edges_all.append(e)
+    # evaluate coarse nodes of all lines at once
+    idx, kk = [], []
+    for i, e in enumerate(edges_all):
+        if e is None:
+            continue
+        a, bb = e[:-1], e[1:]
+        nodes = 0.5 * (a + bb)[:, None] + 0.5 * (bb - a)[:, None] * _XC[None, :]
+        idx.append(np.full(nodes.size, i))
+        kk.append(nodes.ravel())
+    if idx:
+        idx = np.concatenate(idx)
+        kk = np.concatenate(kk)
+        kr = np.sqrt(kx[idx] ** 2 + kk ** 2)
+        Gc = flex(ground, kr, Om[idx]) * kr
+        pos = 0
+        for i, e in enumerate(edges_all):
+            if e is None:
+                continue
+            npan = e.size - 1
+            g = Gc[pos:pos + npan * _NC].reshape(npan, _NC)
+            pos += npan * _NC
+            total = 0.0 + 0.0j
+            for p in range(npan):
+                a, bb = e[p], e[p + 1]
+                m = max(1, int(math.ceil((bb - a) / osc)))
+                fe = np.linspace(-1.0, 1.0, m + 1)
+                t = (0.5 * (fe[:-1] + fe[1:])[:, None] + 0.5 * (fe[1:] - fe[:-1])[:, None] * _XF[None, :]).ravel()
+                wt = (0.5 * (fe[1:] - fe[:-1])[:, None] * _WF[None, :]).ravel() * 0.5 * (bb - a)
+                M = _interp_matrix(_XC, t)
+                gi = M @ g[p]
+                ky = 0.5 * (a + bb) + 0.5 * (bb - a) * t
+                krf = np.sqrt(kx[i] ** 2 + ky ** 2)
+                total += np.sum(wt * gi / krf * weight(ky))
+            Jt[i] = total
+
+    # --- dynamic range [0, kcore]: adaptive G7-K15 ---------------------------------------
+    lo, hi, line = [], [], []
+    for i in range(L):
+        if kcore[i] <= 0:
+            continue
+        bp = [0.0, kcore[i]]
+        f = feats[:, i]
+        f = f[np.isfinite(f) & (f > abs(kx[i]))]
+        bp.extend(np.sqrt(f ** 2 - kx[i] ** 2))
+        if kx[i] != 0:
+            bp.extend([abs(kx[i]), 0.25 * abs(kx[i])])
+        bp = np.unique(np.clip(bp, 0.0, kcore[i]))
+        h = min(osc, kd[i] / 12.0)
+        a, bb = _panels_between(bp, h)
+        lo.extend(a)
+        hi.extend(bb)
+        line.extend([i] * len(a))
+    lo, hi, line = np.array(lo), np.array(hi), np.array(line, int)
+
+    def fun(ln, ky):
+        kr = np.sqrt(kx[ln][:, None] ** 2 + ky ** 2)
+        om = np.broadcast_to(Om[ln][:, None], kr.shape)
+        g = flex(ground, kr, om)
+        sing = ~np.isfinite(g)
+        if sing.any():
+            g = np.where(sing, 0.0, g)
+        return g * weight(ky)
+
+    # tolerance: relative to a scale of |J| from the smooth part and a static estimate
+    scale = np.abs(Jt)
+    g_ref = np.abs(flex(ground, np.maximum(kd, 1e-6), Om)) * kd  # |G| kr at the dynamic edge
+    scale = np.maximum(scale, 2.0 * s0 * g_ref)
+    tol_abs = tol * scale / 4.0
+    if lo.size == 0:
+        return Jt
+    val, ln = _adaptive(fun, lo, hi, line, tol_abs, stats=stats)
+    Jd = np.bincount(ln, weights=val.real, minlength=L) + 1j * np.bincount(ln, weights=val.imag, minlength=L)
+    return Jd + Jt
+
+
+# ----------------------------------------------------------------------------------------
+# line path
+# ----------------------------------------------------------------------------------------
+@dataclass
+class LineResult:
+    """Line-path result: x [m], soil u_z(x, y0) [m], info, and with a track the rail,
+    sleeper and ballast deflections along x [m] (``track_lines``)."""
+    x: np.ndarray
+    u: np.ndarray
+    info: dict
+    track_lines: dict = None
+
+
+def _doppler_points(ground, load):
+    """kx where a feature meets the kx axis after the Doppler shift, and omega/c."""
+    omega, c = load.omega, load.speed
+    pts = [0.0]
+    if c > 0 and omega > 0:
+        pts.append(omega / c)
+    if omega > 0:
+        for v in _feature_speeds(ground, omega):
+            pts.append(omega / (v + c))
+            pts.append(-omega / (v + c))
+            if c > 0 and abs(c - v) > 1e-9 * v:
+                pts.append(omega / (c - v))
+    return np.array(pts)
+
+
+def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
+                  tolerance: float = DEFAULT_TOLERANCE, window: float | None = None,
+                  nx: int = 801, ky_max=None, track=None):
+    """u_z(x, y0) along a line y = y0 by ky quadrature and a direct kx sum (see module doc).
+
+    With a ``track`` (poro_model.track.Track) the load is a rail line load over |x| < a; the
+    ground is loaded by the ballast over |y| < L with the force F(kx) = (F/q) q(kx) of the
+    track equations, which need the ground's line flexibility A6(kx, Omega) =
+    2 pi J0(kx) / Q0 (J0: the ky integral on y = 0 with the ballast width). The rail,
+    sleeper and ballast deflections along x come out of the same kx nodes.
+
+    Parameters
+    ----------
+    x : array_like or None
+        Points [m]; None: nx points uniformly over [-window, window].
+    y : float
+        The line y = y0 [m].
+    kmax : float or None
+        Truncation of |kx| (and of |ky|, scaled by a/b); None: the automatic rule
+        kmax = N/a, N = sqrt(0.3/tol) (>= 20).
+    tolerance : float
+        Adaptive tolerance (relative), default 1e-4.
+
+    Returns
+    -------
+    LineResult(x, u, info, track_lines) with info keys ``evaluations``, ``kmax_x``, ``kmax_y``, ``kx_lines``,
+    ``window``, ``tolerance``.
+    """
+    flex0 = flexibility if flexibility is not None else surface_flexibility
+    flex = CountingFlexibility(flex0)
+    if track is not None:  # the ground sees the ballast width; the rail load is a line load
+        load = replace(load, half_width=track.ballast_half_width)
+    a, b = load.half_length, load.half_width
+    omega, c = load.omega, load.speed
+    N = _truncation_number(tolerance)
+    # automatic truncation at kmax a = (n + 1/2) pi, where the leading term of the sinc tail,
+    # ~ cos(kmax a) / (kmax a)^2, vanishes (the error is then O((kmax a)^-3))
+    half_pi = lambda L: (math.ceil(N / math.pi - 0.5) + 0.5) * math.pi / L  # noqa: E731
+    kx_max = float(kmax) if kmax is not None else half_pi(a)
+    ky_lim = float(ky_max) if ky_max is not None else (kx_max * a / b if kmax is not None else half_pi(b))
+    X = float(window) if window is not None else default_window(ground, load)
+    if x is None:
+        xs = np.linspace(-X, X, nx)
+    else:
+        xs = np.atleast_1d(np.asarray(x, float))
+        X = max(X, float(np.max(np.abs(xs)))) if xs.size else X
+    stats = _Stats()
+    tol = tolerance
+
+    # dynamic kx range: the Doppler points and the dynamic kr range at omega
+    dop = _doppler_points(ground, load)
+    kd0 = float(_kdyn(ground, np.array([omega]), load)[0])
+    KA = max(1.5 * np.max(np.abs(dop[np.abs(dop) < 0.5 * kx_max])) if dop.size else 0.0, kd0, 2.0 / X)
+    KA = min(KA, kx_max)
+    # x-resolution of the kx panels: width * X <= 6 keeps G7-K15 exact on exp(i kx x)
+    hx = min(6.0 / X, KA / 8.0, math.pi / (2 * a))
+    bp = np.concatenate([[-KA, KA], dop[np.abs(dop) < KA]])
+    bp = np.unique(bp)
+    lo, hi = _panels_between(bp, hx)
+    lo, hi = np.array(lo), np.array(hi)
+    xcheck = np.linspace(-X, X, 9)
+    sx = lambda kx: load.spectrum(kx, 0.0) / load.spectrum(0.0, 0.0)  # noqa: E731
+    names = ("soil",) if track is None else ("soil", "rail", "sleeper", "ballast")
+
+    def integrands(kx, J, J0):
+        """(n_out, ...) kx-integrands: soil = J sinc(kx a) [F/q]; rail etc. = (w/q) q(kx)."""
+        s = sx(kx)
+        if track is None:
+            return (J * s)[None]
+        a6 = 2.0 * math.pi * J0 / load.amplitude
+        tr = track_response(track, kx, omega - kx * c, a6)
+        q = load.amplitude * s / (2.0 * math.pi)
+        return np.stack([tr["force"] * J * s, tr["rail"] * q, tr["sleeper"] * q, tr["ballast"] * q])
+
+    def ky(kxs):
+        """J at y and J0 at y = 0 (the same integral when y = 0 or without a track)."""
+        J = _ky_integrals(flex, ground, load, kxs, y, tol, ky_lim, stats)
+        J0 = J if (track is None or y == 0.0) else _ky_integrals(flex, ground, load, kxs, 0.0, tol, ky_lim, stats)
+        return J, J0
+
+    # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
+    fine_k, fine_w = [], []
+    if KA < kx_max:
+        e = _geometric_edges(KA, kx_max)
+        ca, cb = e[:-1], e[1:]
+        cnodes = 0.5 * (ca + cb)[:, None] + 0.5 * (cb - ca)[:, None] * _XC[None, :]
+        ck = np.concatenate([cnodes.ravel(), -cnodes.ravel()])
+        Jc, J0c = ky(ck)
+        Jp, Jm = Jc[:cnodes.size].reshape(cnodes.shape), Jc[cnodes.size:].reshape(cnodes.shape)
+        J0p, J0m = J0c[:cnodes.size].reshape(cnodes.shape), J0c[cnodes.size:].reshape(cnodes.shape)
+        oscx = min(6.0 / X, math.pi / (2 * a))
+        for p in range(ca.size):
+            m = max(1, int(math.ceil((cb[p] - ca[p]) / oscx)))
+            fe = np.linspace(-1.0, 1.0, m + 1)
+            t = (0.5 * (fe[:-1] + fe[1:])[:, None] + 0.5 * (fe[1:] - fe[:-1])[:, None] * _XF[None, :]).ravel()
+            wt = (0.5 * (fe[1:] - fe[:-1])[:, None] * _WF[None, :]).ravel() * 0.5 * (cb[p] - ca[p])
+            M = _interp_matrix(_XC, t)
+            kf = 0.5 * (ca[p] + cb[p]) + 0.5 * (cb[p] - ca[p]) * t
+            for sign, Jrow, J0row in ((1.0, Jp[p], J0p[p]), (-1.0, Jm[p], J0m[p])):
+                fine_k.append(sign * kf)
+                fine_w.append(wt * integrands(sign * kf, M @ Jrow, M @ J0row))
+        fine_k = np.concatenate(fine_k)
+        fine_w = np.concatenate(fine_w, axis=1)
+    else:
+        fine_k, fine_w = np.zeros(0), np.zeros((len(names), 0), complex)
+
+    # --- dynamic kx range: adaptive G7-K15 on u at check points ---------------------------
+    # check values: every output at the check points, each scaled by its own magnitude
+    tail_check = (np.exp(1j * np.outer(fine_k, xcheck))[None] * fine_w[:, :, None]).sum(axis=1) \
+        if fine_k.size else np.zeros((len(names), xcheck.size))
+    store_k, store_I = [], []
+    col_scale = np.ones(len(names))
+
+    def funx(ln, kxn):
+        J, J0 = ky(kxn.ravel())
+        I = integrands(kxn.ravel(), J, J0).reshape((len(names),) + kxn.shape)
+        store_k.append(kxn.ravel())
+        store_I.append(I.reshape(len(names), -1))
+        ph = np.exp(1j * kxn[:, :, None] * xcheck[None, None, :])
+        v = I[:, :, :, None] * ph[None] / col_scale[:, None, None, None]
+        return np.moveaxis(v, 0, 2).reshape(kxn.shape + (len(names) * xcheck.size,))
+
+    # scale: a first estimate of |u| from one coarse pass of the dynamic range
+    line0 = np.zeros(lo.size, int)
+    kmid = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * GK_NODES[None, :]
+    v0 = funx(line0, kmid)
+    wk = 0.5 * (hi - lo)[:, None] * GK_WK[None, :]
+    wg = 0.5 * (hi - lo)[:, None] * GK_WG[None, :]
+    sk = np.einsum("pn,pnm->pm", wk, v0)
+    sg = np.einsum("pn,pnm->pm", wg, v0)
+    # per-output magnitude estimates from this first pass; errors are judged relative to them
+    est = np.abs(sk.sum(axis=0).reshape(len(names), xcheck.size) + tail_check).max(axis=1)
+    col_scale = np.where(est > 0, est, 1.0)
+    scl = np.repeat(col_scale, xcheck.size)[None, :]
+    sk, sg = sk / scl, sg / scl
+    tolx = np.array([tol / 4.0])
+    err = np.abs(sk - sg).max(axis=1)
+    ok = err <= tolx[0]
+    # keep nodes & weights of accepted panels to form u at any x by a direct sum
+    acc_nodes = [kmid[ok].ravel()]
+    acc_weights = [wk[ok].ravel()]
+    acc_I = [store_I[-1].reshape((len(names),) + kmid.shape)[:, ok].reshape(len(names), -1)]
+    blo, bhi = lo[~ok], hi[~ok]
+    level = 0
+    while blo.size and level < 30:
+        mid = 0.5 * (blo + bhi)
+        nlo, nhi = np.concatenate([blo, mid]), np.concatenate([mid, bhi])
+        km = 0.5 * (nlo + nhi)[:, None] + 0.5 * (nhi - nlo)[:, None] * GK_NODES[None, :]
+        v = funx(np.zeros(nlo.size, int), km)
+        wk = 0.5 * (nhi - nlo)[:, None] * GK_WK[None, :]
+        wg = 0.5 * (nhi - nlo)[:, None] * GK_WG[None, :]
+        sk = np.einsum("pn,pnm->pm", wk, v)
+        sg = np.einsum("pn,pnm->pm", wg, v)
+        err = np.abs(sk - sg).max(axis=1)
+        ok = (err <= tolx[0]) | (level >= 29)
+        acc_nodes.append(km[ok].ravel())
+        acc_weights.append(wk[ok].ravel())
+        acc_I.append(store_I[-1].reshape((len(names),) + km.shape)[:, ok].reshape(len(names), -1))
+        blo, bhi = nlo[~ok], nhi[~ok]
+        level += 1
+    kn = np.concatenate(acc_nodes + [fine_k])
+    wI = np.concatenate([np.concatenate(acc_weights)[None] * np.concatenate(acc_I, axis=1), fine_w], axis=1)
+    u = np.zeros((len(names), xs.size), complex)
+    for s in range(0, xs.size, 256):
+        xx = xs[s:s + 256]
+        u[:, s:s + 256] = (np.exp(1j * np.outer(xx, kn)) @ wI.T).T
+    info = {"evaluations": flex.count, "kmax_x": kx_max, "kmax_y": ky_lim,
+            "kx_nodes": int(kn.size), "kx_lines_evaluated": int(sum(a.size for a in store_k)) + (fine_k.size and 2 * _NC * (ca.size)),
+            "kx_dynamic": KA, "window": X, "tolerance": tol, "kx_levels": level,
+            "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
+    lines = {n: u[i] for i, n in enumerate(names[1:], start=1)}
+    return LineResult(xs, u[0], info, lines)
