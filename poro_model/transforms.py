@@ -56,6 +56,7 @@ __all__ = [
     "feature_wavenumbers",
     "auto_fft2_grid",
     "DEFAULT_TOLERANCE",
+    "line_flexibility",
 ]
 
 DEFAULT_TOLERANCE = 1e-4
@@ -435,15 +436,16 @@ def _geometric_edges(a, b, ratio=1.6):
     return a * (b / a) ** (np.arange(m + 1) / m)
 
 
-def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats):
-    """J(kx) = 2 int_0^ky_max G(kr, omega - kx c) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2.
+def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
+    """J(kx) = 2 int_0^ky_max G(kr, Omega) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2,
+    Omega = omega - kx c (or the given ``Om`` per kx).
 
     (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex.
     """
     kx = np.asarray(kx, float)
     L = kx.size
     omega, c, b = load.omega, load.speed, load.half_width
-    Om = omega - kx * c
+    Om = omega - kx * c if Om is None else np.broadcast_to(np.asarray(Om, float), kx.shape)
     s0 = load.spectrum(0.0, 0.0)
     kd = _kdyn(ground, Om, load)
     kcore = np.minimum(np.sqrt(np.maximum(kd ** 2 - kx ** 2, 0.0)), ky_max)
@@ -555,6 +557,29 @@ class LineResult:
     u: np.ndarray
     info: dict
     track_lines: dict = None
+
+
+def line_flexibility(ground: Ground, kx, omega, half_width: float, y: float = 0.0, *,
+                     tolerance: float = DEFAULT_TOLERANCE, ky_max: float | None = None,
+                     flexibility=None):
+    """Line flexibility A(kx, Omega) = (1/2 pi) int G(sqrt(kx^2 + ky^2), Omega) sinc(ky L) e^{i ky y} dky.
+
+    The ground's vertical displacement on the line y [m] per unit line force [N/m]
+    spread uniformly over |y'| < L (the seed's A6 at y = 0, eq. (25) with our Fourier pair),
+    at wavenumber kx [rad/m] and frequency Omega [rad/s] (arrays, broadcast); the same
+    adaptive ky quadrature as the line path. Unit: m per (N/m), i.e. m^2/N.
+
+    Returns (values, info) with info {'evaluations', 'ky_max'}.
+    """
+    from .loads import RectangularLoad
+
+    kx_b, om_b = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
+    load = RectangularLoad(amplitude=2.0 * math.pi, half_length=half_width, half_width=half_width)
+    kym = float(ky_max) if ky_max is not None else \
+        (math.ceil(_truncation_number(tolerance) / math.pi - 0.5) + 0.5) * math.pi / half_width
+    flex = CountingFlexibility(flexibility if flexibility is not None else surface_flexibility)
+    J = _ky_integrals(flex, ground, load, kx_b.ravel(), y, tolerance, kym, _Stats(), Om=om_b.ravel())
+    return J.reshape(kx_b.shape), {"evaluations": flex.count, "ky_max": kym}
 
 
 def _doppler_points(ground, load):
