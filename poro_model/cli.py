@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from typing import Sequence
 
@@ -72,6 +73,16 @@ def _number_list(text: str) -> list[float]:
             raise argparse.ArgumentTypeError(
                 f"must be a comma-separated list of finite numbers, got {text!r} (bad item {p.strip()!r})") from None
     return out
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--workers must be an integer >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--workers must be an integer >= 1, got {n}")
+    return n
 
 
 def _speeds(text: str) -> list[float]:
@@ -138,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(p)
     p.add_argument("--speeds", type=_speeds, required=True, metavar="START:STOP:N",
                    help="N >= 1 speeds [m/s] from START to STOP, 0 <= START <= STOP")
+    p.add_argument("--workers", type=_workers, default=None, metavar="N",
+                   help="processes to use (default: all cores); progress goes to stderr on a terminal")
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
     p.set_defaults(func=cmd_sweep)
@@ -305,8 +318,13 @@ def cmd_sweep(args) -> str:
     with_zero = speeds[0] == 0.0
     run_speeds = speeds if with_zero else [0.0] + speeds
     kwargs = _solver_kwargs(sweep, case)
+    def progress(done, total):
+        if sys.stderr.isatty() or os.environ.get("PORO_MODEL_PROGRESS"):
+            print(f"\rsweep: {done}/{total} speeds", end="\n" if done == total else "",
+                  file=sys.stderr, flush=True)
+
     res = sweep(case.ground, case.load, run_speeds, method=_method(args, case),
-                numerics=case.numerics, **kwargs)
+                numerics=case.numerics, workers=args.workers, progress=progress, **kwargs)
     u_all = [float(u) for u in res.u_max]
     if len(u_all) != len(run_speeds):
         raise RuntimeError(f"sweep returned {len(u_all)} values for {len(run_speeds)} speeds")

@@ -14,6 +14,7 @@ on the line path, the same square on fft2), ``nk`` (fft2 grid size), ``method``,
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass, field, replace
 
@@ -215,25 +216,58 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
                               ballast=lines.get("ballast"))
 
 
+def _sweep_one(args):
+    """Worker: u_max (and the G evaluation count) at one speed (module-level for pickling)."""
+    ground, load, c, method, numerics, track = args
+    res = moving_load_response(ground, replace(load, speed=float(c)), method=method,
+                               numerics=numerics, track=track)
+    return res.u_max, int(res.grid.get("evaluations", 0)), res.method
+
+
 def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility=None,
-          track=None) -> SweepResult:
-    """u_max at each speed, normalised by u_max at c = 0 (computed even if 0 is not listed)."""
+          track=None, workers: int | None = None, progress=None) -> SweepResult:
+    """u_max at each speed, normalised by u_max at c = 0 (computed even if 0 is not listed).
+
+    Parameters
+    ----------
+    speeds : sequence of float
+        Load speeds [m/s].
+    workers : int or None
+        Processes to use (None: the machine's cores, at most the number of distinct speeds;
+        1: in this process). Each speed is independent, so the sweep scales with cores.
+    progress : callable or None
+        Called as progress(done, total) after each speed.
+    """
     speeds = np.asarray(list(speeds), float)
-    cache = {}
-    evals = 0
-    used = method
+    todo = sorted(set([0.0] + [float(c) for c in speeds]))
+    if workers is None:
+        workers = min(os.cpu_count() or 1, len(todo))
+    jobs = [(ground, load, c, method, numerics, track) for c in todo]
+    results = {}
+    if workers <= 1 or flexibility is not None or len(todo) == 1:
+        for i, job in enumerate(jobs):
+            if flexibility is not None:
+                res = moving_load_response(ground, replace(load, speed=job[2]), method=method,
+                                           numerics=numerics, flexibility=flexibility, track=track)
+                results[job[2]] = (res.u_max, int(res.grid.get("evaluations", 0)), res.method)
+            else:
+                results[job[2]] = _sweep_one(job)
+            if progress:
+                progress(i + 1, len(jobs))
+    else:
+        import concurrent.futures as cf
+        import multiprocessing as mp
 
-    def run(c):
-        nonlocal evals, used
-        if c not in cache:
-            r = moving_load_response(ground, replace(load, speed=float(c)), method=method,
-                                     numerics=numerics, flexibility=flexibility, track=track)
-            evals += int(r.grid.get("evaluations", 0))
-            used = r.method
-            cache[c] = r.u_max
-        return cache[c]
-
-    u0 = run(0.0)
-    u = np.array([run(float(c)) for c in speeds])
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futs = {pool.submit(_sweep_one, job): job[2] for job in jobs}
+            for i, fut in enumerate(cf.as_completed(futs)):
+                results[futs[fut]] = fut.result()
+                if progress:
+                    progress(i + 1, len(jobs))
+    u0 = results[0.0][0]
+    u = np.array([results[float(c)][0] for c in speeds])
+    evals = sum(v[1] for v in results.values())
+    used = results[0.0][2]
     return SweepResult(speed=speeds, u_max=u, u_max_normalized=u / u0, frequency=float(load.frequency),
                        u_max_at_zero_speed=u0, method=used, evaluations=evals)
