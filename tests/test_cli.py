@@ -182,7 +182,7 @@ def fake_solvers(monkeypatch):
                                      frequency=load.frequency, omega=load.omega, method="line",
                                      grid={"nk": np.int64(64), "kmax": np.float64(40.0)})
 
-    def sweep(ground, load, speeds, *, method="auto", numerics=None):
+    def sweep(ground, load, speeds, *, method="auto", numerics=None, workers=None, progress=None):
         rec.calls.append(("sweep", load, method, list(speeds), numerics))
         speeds = np.asarray(speeds, dtype=float)
         return types.SimpleNamespace(speed=speeds, u_max=2e-9 * (1 + speeds / 100.0))
