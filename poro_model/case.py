@@ -70,13 +70,15 @@ _BASE_MODELS = ("elastic", "biot", "rigid")
 
 _TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ballast_mass",
                    "ballast_stiffness", "ballast_half_width")
-_TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0}
+_TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0, "damping": "hysteretic",
+                   "damping_frequency": 64.0}
+_TRACK_DAMPING = ("hysteretic", "viscous")
 # (lower bound, open?) of each track parameter
 _TRACK_RANGES = {
     "E": (0.0, True), "I": (0.0, True), "rail_mass": (0.0, True),
     "pad_stiffness": (0.0, True), "sleeper_mass": (0.0, False), "ballast_mass": (0.0, False),
     "ballast_stiffness": (0.0, True), "ballast_half_width": (0.0, True),
-    "pad_loss": (0.0, False), "ballast_loss": (0.0, False),
+    "pad_loss": (0.0, False), "ballast_loss": (0.0, False), "damping_frequency": (0.0, True),
 }
 
 _NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
@@ -244,11 +246,19 @@ def _parse_track(raw: Any) -> Track:
     where = "track"
     table = _table(raw, "[track]")
     _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
-    track = {k: _number(table, k, where) for k in table}
+    track = {k: _number(table, k, where) for k in table if k != "damping"}
+    if "damping" in table:
+        damping = table["damping"]
+        if damping not in _TRACK_DAMPING:
+            raise CaseError(f"track.damping = {damping!r} must be one of "
+                            f"{', '.join(repr(m) for m in _TRACK_DAMPING)}")
+        track["damping"] = damping
     for k, v in _TRACK_OPTIONAL.items():
         track.setdefault(k, v)
     try:
         for key in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL):
+            if key == "damping":
+                continue
             lo, lo_open = _TRACK_RANGES[key]
             _check(key, track[key], lo, None, lo_open=lo_open)
     except ParameterError as exc:

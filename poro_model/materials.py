@@ -261,7 +261,13 @@ class BiotMedium:
         return ElasticMedium(self.lambda0, self.mu, self.rho, self.loss_factor)
 
     def undrained(self) -> ElasticMedium:
-        """The undrained limit K -> 0 as an elastic medium (lambda_u, mu, rho)."""
+        """The undrained limit K -> 0 as an elastic medium (lambda_u, mu, rho).
+
+        Exact for loss_factor = 0. With a frame loss factor the K -> 0 limit has the loss on
+        lambda0 and mu only, (lambda0 (1 + i eta) + m beta^2), which an ElasticMedium with one
+        loss factor cannot express; this returns eta on the whole lambda_u (an approximation:
+        e.g. 2.3 % in the kr = 0 surface flexibility at eta = 0.05, 64 Hz).
+        """
         return ElasticMedium(self.lambda_u, self.mu, self.rho, self.loss_factor)
 
     def rayleigh_speed(self) -> float:

@@ -37,11 +37,13 @@ half plane system under a moving load. Arch. Appl. Mech. 68, 158-168.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Literal
 
 import numpy as np
 
-from .materials import _check, loss_sign
+from .receptance import sheng_transfer, track_springs
+from .materials import ParameterError, _check
 
 __all__ = ["Track", "track_coefficients", "track_response"]
 
@@ -72,6 +74,12 @@ class Track:
         Ballast loss factor eta_B [-], in [0, 10].
     ballast_half_width : float
         Half-width L of the ballast-ground contact [m], > 0.
+    damping : {'hysteretic', 'viscous'}
+        Loss law of pads and ballast: 'hysteretic' k (1 + i eta sgn Omega) (the seed's; not
+        causal), or 'viscous' k (1 + i eta Omega / Omega_ref) (causal), equal at
+        Omega_ref = 2 pi damping_frequency.
+    damping_frequency : float
+        Reference frequency of the viscous law [Hz], > 0; default 64.
     """
 
     E: float
@@ -84,8 +92,13 @@ class Track:
     ballast_stiffness: float
     ballast_loss: float
     ballast_half_width: float
+    damping: Literal["hysteretic", "viscous"] = "hysteretic"
+    damping_frequency: float = 64.0
 
     def __post_init__(self) -> None:
+        if self.damping not in ("hysteretic", "viscous"):
+            raise ParameterError(f"damping = {self.damping!r} must be 'hysteretic' or 'viscous'")
+        _check("damping_frequency", self.damping_frequency, 0.0, None, lo_open=True)
         _check("E", self.E, 0.0, None, lo_open=True)
         _check("I", self.I, 0.0, None, lo_open=True)
         _check("rail_mass", self.rail_mass, 0.0, None)
@@ -96,6 +109,10 @@ class Track:
         _check("ballast_stiffness", self.ballast_stiffness, 0.0, None, lo_open=True)
         _check("ballast_loss", self.ballast_loss, 0.0, 10.0)
         _check("ballast_half_width", self.ballast_half_width, 0.0, None, lo_open=True)
+
+    def as_dict(self) -> dict:
+        """Plain dict of the parameters (JSON-able; what tables and the FMU carry)."""
+        return asdict(self)
 
     @property
     def EI(self) -> float:
@@ -114,13 +131,11 @@ class Track:
 def track_coefficients(track: Track, kx, omega):
     """A1, A3, A4, A5 and the complex pad stiffness at (kx, Omega) (seed eqs. (19)-(21)).
 
-    Omega = omega - kx c is the fixed-frame frequency; losses carry sgn(Omega).
+    Omega = omega - kx c is the fixed-frame frequency; losses follow the track's damping law.
     """
     kx = np.asarray(kx, float)
     omega = np.asarray(omega, float)
-    sg = loss_sign(omega)
-    kp = track.pad_stiffness * (1 + 1j * track.pad_loss * sg)
-    kb = track.ballast_stiffness * (1 + 1j * track.ballast_loss * sg)
+    kp, kb = track_springs(track.as_dict(), omega)
     w2 = omega ** 2
     A1 = track.EI * kx ** 4 - track.rail_mass * w2 + kp
     A3 = track.sleeper_mass * w2 + track.ballast_mass * w2 / 3.0 - kp - kb
@@ -140,20 +155,12 @@ def track_response(track: Track, kx, omega, a6):
     omega : array_like
         Omega = omega - kx c [rad/s], broadcast with kx.
     a6 : array_like
-        Ground line flexibility seen by the ballast [m2/N per (rad/m)... i.e. w_B = A6 F];
-        0 for rigid ground.
+        Ground line flexibility seen by the ballast [m2/N] (w_B = A6 F); 0 for rigid ground.
 
     Returns
     -------
     dict with 'force' (F/q: force on the ground per rail load, downward), 'rail', 'sleeper',
-    'ballast' (w/q [m per N/m]).
+    'ballast' (w/q [m per N/m]). The algebra is :func:`poro_model.receptance.sheng_transfer`
+    (shared with the FMU run time).
     """
-    A1, A3, A4, A5, kp = track_coefficients(track, kx, omega)
-    a6 = np.asarray(a6, complex)
-    one = 1.0 - A5 * a6
-    den = A1 * A4 ** 2 * a6 + one * (A1 * A3 + kp ** 2)
-    F = -kp * A4 / den                       # corrected seed eq. (27), our signs
-    w_b = a6 * F
-    w_s = one * F / A4
-    w_r = -(A3 * w_s + A4 * w_b) / kp
-    return {"force": F, "rail": w_r, "sleeper": w_s, "ballast": w_b}
+    return sheng_transfer(track.as_dict(), kx, omega, a6)
