@@ -1,0 +1,440 @@
+"""FMI 2.0 co-simulation slave of the track-ground system (pythonfmu), run time: numpy only.
+
+This file is a template. ``poro_model.fmu_build.build_fmu`` renders it into one self-contained
+module per FMU: the ``from kernels import ...`` line below is replaced by the source of
+``fmu_src/kernels.py`` and the class name ``PoroTrackSlave`` by a unique name, which pythonfmu
+uses as module name, model identifier and binary name, so that two FMUs load in one process.
+
+Algorithm (overlap-add of precomputed step responses, see kernels.py for the format): each
+step's wheel forces F are spread over the future steps they act on and summed into future
+accumulators; the outputs at the end of a step are the accumulators' current entries, and
+rail_free_displacement the next entries before the next forces are added.
+- rail and ballast: the memory is split at a block length B (kernels.choose_block). The head
+  (lags < B) is applied at every step (one matrix-vector product and one add); the tail (lags
+  >= B) is applied once per block of B steps by one FFT convolution of the block's forces. Its
+  first entries are for the step after the block, so every output is exact (up to round-off).
+- soil: at every step, the kernel rows of each (observer, wheel) pair are interpolated linearly at
+  the pair's xi and added; steps at which no wheel is within an observer's xi range add nothing.
+The accumulators are "sliding" buffers of 2 W steps (W >= n_mem + B, a multiple of B): contiguous
+adds, and every W steps the upper half is moved down (amortised O(1)). Memory is flat.
+
+Error reporting: pythonfmu (0.7) turns every Python exception into fmi2Fatal, and its native
+side then drops its references to the Python instance while still holding the pointers (and
+drops them again in fmi2FreeInstance/fmi2Reset). So every entry point is guarded: on an
+exception it first parks one extra reference to the instance, its log queue and its class
+(_NATIVE_KEEPALIVE), which keeps the host alive. Refusing a communication step is done without
+an exception: do_step logs the reason and returns False (fmi2Discard, nothing is advanced).
+"""
+
+import io
+import os
+import sys
+from functools import partial
+
+import numpy as np
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+
+from kernels import KERNEL_FILE_NAME, KernelFileError, load_kernels  # @@KERNELS@@
+
+_STATE_FORMAT = 1
+_SPEED_RTOL = 1e-9
+_POSITION_RTOL = 1e-9   # relative to max(1 m, |build value|)
+_STEP_RTOL = 1e-9       # communication step size vs the kernels' dt
+_TIME_RTOL = 1e-3       # current communication point vs the expected one, relative to dt
+
+_KERNEL_CACHE = {}       # kernel file (path, mtime, size) -> Kernels, shared by the instances
+_NATIVE_KEEPALIVE = []   # see the module docstring
+
+
+def _kernels_for(resources):
+    path = os.path.join(resources, KERNEL_FILE_NAME)
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise KernelFileError(f"kernel file not found in the FMU resources: {path} ({e})") from None
+    key = (path, st.st_mtime_ns, st.st_size)
+    k = _KERNEL_CACHE.get(key)
+    if k is None:
+        k = load_kernels(path)
+        _KERNEL_CACHE[key] = k
+    return k
+
+
+def _guarded(method):
+    def entry_point(self, *args):
+        try:
+            return method(self, *args)
+        except BaseException:
+            _NATIVE_KEEPALIVE.append((self, self.log_queue, type(self)))
+            raise
+    entry_point.__name__ = method.__name__
+    entry_point.__doc__ = method.__doc__
+    return entry_point
+
+
+class PoroFMUError(RuntimeError):
+    """A refused request (bad parameter, wrong use); its reason has been logged."""
+
+
+class PoroTrackSlave(Fmi2Slave):
+
+    author = "poro-model"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        K = _kernels_for(self.resources)
+        self._K = K
+        nw, no, n_mem = K.nw, K.no, K.n_mem
+        self.description = (
+            f"Railway track-ground system, {nw} wheel(s), {no} ground observer(s); precomputed step "
+            f"responses: dt = {K.dt:.6g} s (fixed communication step), speed = {K.speed:.6g} m/s, "
+            f"memory {n_mem} steps. Forces and displacements downward positive, SI units.")
+        self.default_experiment = DefaultExperiment(start_time=0.0, step_size=K.dt)
+
+        # --- state ---
+        self._speed = [K.speed]
+        self._wheel_position = K.wheel_position.tolist()
+        self._observer_x = K.observer_x.tolist()
+        self._observer_y = K.observer_y.tolist()
+        self._forces = [0.0] * nw
+        W = K.window
+        self._track = np.zeros((2 * W, 2 * nw))   # rail | ballast, row = future step
+        self._soil = np.zeros((no, 2 * W))        # row = observer, column = future step
+        self._block = np.zeros((K.block, nw))     # forces of the current block
+        self._p = 0            # buffer row of the current step
+        self._n = 0            # steps done
+        self._t0 = None        # time of the first step
+        self._initialized = False
+        self._params_ok = True
+        # outputs: rail (nw), ballast (nw), soil (no), free rail (nw); one list updated in place
+        self._y = [0.0] * (3 * nw + no)
+        self._compliance = K.compliance.ravel().tolist()
+
+        # --- scratch arrays of the step (no allocation of large temporaries per step) ---
+        self._head_tmp = np.empty(K.block * 2 * nw)
+        self._head_tmp2d = self._head_tmp.reshape(K.block, 2 * nw)
+        self._soil_contrib = np.empty((no, 1, n_mem))
+        self._setup_geometry()
+
+        # --- variables (the names are a contract) ---
+        P, I, O = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
+        fixed, exact = Fmi2Variability.fixed, Fmi2Initial.exact
+
+        def reg(name, causality, description, getter, setter=None, **kw):
+            self.register_variable(Real(name, causality=causality, description=description,
+                                        getter=getter, setter=setter, **kw))
+
+        reg("speed", P, "train speed [m/s]; the wheels move towards +x; must equal the build value "
+            f"{K.speed:.17g} m/s (relative tolerance {_SPEED_RTOL:g})",
+            partial(list.__getitem__, self._speed, 0),
+            self._parameter_setter(self._speed, 0, "speed"), variability=fixed)
+        for i in range(nw):
+            reg(f"wheel_position_{i + 1}", P, f"position of wheel {i + 1} along the track at t = 0 [m]",
+                partial(list.__getitem__, self._wheel_position, i),
+                self._parameter_setter(self._wheel_position, i, f"wheel_position_{i + 1}"),
+                variability=fixed)
+        for j in range(no):
+            reg(f"observer_x_{j + 1}", P, f"x of ground-surface observer {j + 1} (fixed point) [m]",
+                partial(list.__getitem__, self._observer_x, j),
+                self._parameter_setter(self._observer_x, j, f"observer_x_{j + 1}"), variability=fixed)
+            reg(f"observer_y_{j + 1}", P,
+                f"y (distance across the track) of ground-surface observer {j + 1} [m]",
+                partial(list.__getitem__, self._observer_y, j),
+                self._parameter_setter(self._observer_y, j, f"observer_y_{j + 1}"), variability=fixed)
+        for i in range(nw):
+            reg(f"wheel_force_{i + 1}", I,
+                f"force of wheel {i + 1} on the rail [N], downward positive, held over the step",
+                partial(list.__getitem__, self._forces, i), partial(list.__setitem__, self._forces, i))
+        y = self._y
+        for i in range(nw):
+            reg(f"rail_displacement_{i + 1}", O,
+                f"rail displacement at wheel {i + 1} at the end of the step [m], downward positive",
+                partial(list.__getitem__, y, i), initial=exact)
+        for i in range(nw):
+            reg(f"ballast_displacement_{i + 1}", O,
+                f"ballast displacement under wheel {i + 1} at the end of the step [m], downward positive",
+                partial(list.__getitem__, y, nw + i), initial=exact)
+        for j in range(no):
+            reg(f"soil_displacement_{j + 1}", O,
+                f"ground-surface displacement at observer {j + 1} at the end of the step [m], "
+                "downward positive", partial(list.__getitem__, y, 2 * nw + j), initial=exact)
+        for i in range(nw):
+            reg(f"rail_free_displacement_{i + 1}", O,
+                f"rail displacement at wheel {i + 1} at the end of the next step if all wheel forces "
+                "are zero over it [m], downward positive",
+                partial(list.__getitem__, y, 2 * nw + no + i), initial=exact)
+        c = self._compliance
+        for i in range(nw):
+            for k in range(nw):
+                reg(f"rail_compliance_{i + 1}_{k + 1}", O,
+                    f"end-of-step rail displacement at wheel {i + 1} per unit force at wheel {k + 1} "
+                    "held over one step [m/N]; rail_displacement = rail_free_displacement + "
+                    "sum_k rail_compliance_i_k * wheel_force_k",
+                    partial(list.__getitem__, c, i * nw + k), initial=exact)
+        self._real_getters = [v.getter for v in self.vars.values()]
+        self._real_setters = [v.setter or self._read_only_setter(v.name) for v in self.vars.values()]
+
+    # ------------------------------------------------------------------ helpers
+    def _setup_geometry(self):
+        K = self._K
+        nw, no = K.nw, K.no
+        x0 = np.asarray(self._wheel_position)
+        xo = np.asarray(self._observer_x)
+        # xi at time t (mid-step): (xo - x0) - speed * t_mid
+        self._xi_base = xo[:, None] - x0[None, :]
+        self._xi = np.empty((no, nw))
+        # padded row index of (observer j, grid point k) is j (n_xi + 3) + k; rows k and k+1
+        self._row_offsets = (np.arange(no) * (K.n_xi + 3))[:, None, None] + np.array([0, 1])
+        self._coef = np.empty((no, nw, 2))
+        # time window in which some wheel is within some observer's xi range (outside it the soil
+        # kernels are zero and the step adds nothing to the soil accumulator)
+        lo, hi = float(K.soil_xi_padded[0]), float(K.soil_xi_padded[-1])
+        speed, dt = K.speed, K.dt
+        if no == 0:
+            self._soil_window = (np.inf, -np.inf)
+        elif speed > 0.0:
+            self._soil_window = (float(np.min((self._xi_base - hi) / speed)) - 1.5 * dt,
+                                 float(np.max((self._xi_base - lo) / speed)) + 0.5 * dt)
+        elif np.any((self._xi_base >= lo) & (self._xi_base <= hi)):
+            self._soil_window = (-np.inf, np.inf)
+        else:
+            self._soil_window = (np.inf, -np.inf)
+
+    def _parameter_setter(self, values, index, name):
+        def setter(value):
+            if self._initialized:
+                self._fail(f"parameter {name} has variability 'fixed': it cannot be changed after "
+                           f"initialization (got {value!r})")
+            values[index] = float(value)
+        return setter
+
+    def _read_only_setter(self, name):
+        def setter(value):
+            self._fail(f"{name} is an output: it cannot be set (got {value!r})")
+        return setter
+
+    def _fail(self, message):
+        self._report(message)
+        raise PoroFMUError(message)
+
+    def _report(self, message):
+        self.log(message, Fmi2Status.error)
+        # pythonfmu passes messages on only when the host enabled logging: say it on stderr too
+        print(f"[{type(self).__name__} {self.instance_name}] error: {message}", file=sys.stderr,
+              flush=True)
+
+    def _check_parameters(self):
+        K = self._K
+        problems = []
+        speed = self._speed[0]
+        if not (speed == K.speed
+                or (np.isfinite(speed) and abs(speed - K.speed) <= _SPEED_RTOL * abs(K.speed))):
+            problems.append(
+                f"speed = {speed!r} m/s differs from the build value {K.speed!r} m/s; this FMU's "
+                "responses were computed for that speed only (rebuild the FMU for another speed)")
+        for name, values, build in (("wheel_position", self._wheel_position, K.wheel_position),
+                                    ("observer_x", self._observer_x, K.observer_x),
+                                    ("observer_y", self._observer_y, K.observer_y)):
+            for i, (v, b) in enumerate(zip(values, build.tolist())):
+                if not (np.isfinite(v) and abs(v - b) <= _POSITION_RTOL * max(1.0, abs(b))):
+                    problems.append(
+                        f"{name}_{i + 1} = {v!r} m differs from the build value {b!r} m; this "
+                        "FMU's responses were computed for the build geometry only (rebuild the FMU "
+                        "for another one)")
+        return problems
+
+    # ------------------------------------------------------------------ FMI entry points
+    @_guarded
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        pass
+
+    @_guarded
+    def enter_initialization_mode(self):
+        pass
+
+    @_guarded
+    def exit_initialization_mode(self):
+        problems = self._check_parameters()
+        self._params_ok = not problems
+        self._initialized = True
+        if problems:
+            self._fail("invalid parameter(s): " + "; ".join(problems))
+        self._setup_geometry()
+
+    @_guarded
+    def terminate(self):
+        pass
+
+    @_guarded
+    def do_step(self, current_time, step_size):
+        K = self._K
+        if not self._initialized:
+            self.exit_initialization_mode()
+        if not self._params_ok:
+            self._report("doStep refused: the parameters are invalid (see the initialization error)")
+            return False
+        dt = K.dt
+        if abs(step_size - dt) > _STEP_RTOL * dt:
+            self._report(
+                f"doStep refused: communication step size {step_size!r} s differs from the FMU's "
+                f"fixed step {dt!r} s (the responses were computed for that step; "
+                "canHandleVariableCommunicationStepSize is false)")
+            return False
+        n = self._n
+        if self._t0 is None:
+            self._t0 = current_time
+        elif abs(current_time - (self._t0 + n * dt)) > _TIME_RTOL * dt:
+            self._report(
+                f"doStep refused: current communication point {current_time!r} s is not the end "
+                f"of the previous step ({self._t0 + n * dt!r} s); to go back in time use "
+                "fmi2SetFMUstate")
+            return False
+
+        n_mem, nw, no, B = K.n_mem, K.nw, K.no, K.block
+        p = self._p
+        track = self._track
+        F = np.array(self._forces)
+        # rail and ballast, head of the memory (lags < B): one matrix-vector product, one add
+        np.dot(F, K.head_kernel_t, out=self._head_tmp)
+        window = track[p:p + B]
+        np.add(window, self._head_tmp2d, out=window)
+        track_now = track[p].tolist()
+        if K.tail_spectrum is not None:
+            b = p % B
+            self._block[b] = F
+            if b == B - 1:
+                # the block is complete: its tail (lags >= B) reaches the steps from the next on
+                L = K.tail_fft_len
+                spectrum = np.fft.rfft(self._block, n=L, axis=0)
+                tail = np.fft.irfft(np.matmul(K.tail_spectrum, spectrum[:, :, None])[:, :, 0],
+                                    n=L, axis=0)
+                future = track[p + 1:p + n_mem]
+                np.add(future, tail[:n_mem - 1], out=future)
+        t_lo, t_hi = self._soil_window
+        if t_lo <= current_time <= t_hi:
+            xi = np.subtract(self._xi_base, K.speed * (current_time + 0.5 * dt), out=self._xi)
+            u = np.interp(xi, K.soil_xi_padded, K.soil_index_padded)     # (no, nw), in [0, n_xi+1]
+            k = u.astype(np.intp)
+            # weights (no, nw, 2) of padded rows k, k+1: F (1 - w), F w
+            coef = self._coef
+            Fw = np.multiply(np.subtract(u, k, out=u), F, out=u)
+            coef[:, :, 1] = Fw
+            np.subtract(F, Fw, out=coef[:, :, 0])
+            rows = K.soil_rows_padded[(k[:, :, None] + self._row_offsets).reshape(no, 2 * nw)]
+            np.matmul(coef.reshape(no, 1, 2 * nw), rows, out=self._soil_contrib)
+            swin = self._soil[:, p:p + n_mem]
+            np.add(swin, self._soil_contrib[:, 0, :], out=swin)
+        soil_now = self._soil[:, p].tolist() if no else []
+        free_next = track[p + 1, :nw].tolist()
+        self._y[:] = track_now + soil_now + free_next
+        p += 1
+        W = K.window
+        if p == W:   # slide: the future half becomes the present half
+            track[:W] = track[W:]
+            track[W:] = 0.0
+            if no:
+                self._soil[:, :W] = self._soil[:, W:]
+                self._soil[:, W:] = 0.0
+            p = 0
+        self._p = p
+        self._n = n + 1
+        return True
+
+    # The native side calls these on the instance (get/set) and on the class (serialization).
+    @_guarded
+    def _get_fmu_state(self):
+        return {
+            "format": _STATE_FORMAT,
+            "class": type(self).__name__,
+            "track": self._track.copy(),
+            "soil": self._soil.copy(),
+            "block": self._block.copy(),
+            "p": self._p,
+            "n": self._n,
+            "t0": np.nan if self._t0 is None else self._t0,
+            "initialized": self._initialized,
+            "params_ok": self._params_ok,
+            "speed": list(self._speed),
+            "wheel_position": list(self._wheel_position),
+            "observer_x": list(self._observer_x),
+            "observer_y": list(self._observer_y),
+            "forces": list(self._forces),
+            "y": list(self._y),
+        }
+
+    @_guarded
+    def _set_fmu_state(self, state):
+        if not isinstance(state, dict) or state.get("format") != _STATE_FORMAT \
+                or state.get("class") != type(self).__name__:
+            why = state.get("error") if isinstance(state, dict) and "error" in state else \
+                "it was not made by this FMU"
+            self._fail(f"fmi2SetFMUstate: cannot restore this state: {why}")
+        arrays = [(self._track, np.asarray(state["track"])), (self._soil, np.asarray(state["soil"])),
+                  (self._block, np.asarray(state["block"]))]
+        if any(mine.shape != theirs.shape for mine, theirs in arrays):
+            self._fail("fmi2SetFMUstate: cannot restore this state: its buffers do not fit this FMU")
+        for mine, theirs in arrays:
+            np.copyto(mine, theirs)
+        self._p = int(state["p"])
+        self._n = int(state["n"])
+        t0 = float(state["t0"])
+        self._t0 = None if np.isnan(t0) else t0
+        self._initialized = bool(state["initialized"])
+        self._params_ok = bool(state["params_ok"])
+        for name in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y"):
+            getattr(self, "_" + name)[:] = [float(v) for v in state[name]]
+        self._setup_geometry()
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        buf = io.BytesIO()
+        arrays = {}
+        for key, value in state.items():
+            arrays[key] = np.asarray(value)
+        np.savez(buf, **arrays)
+        return buf.getvalue()
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        # must not raise (the native side would then drop its instance); a bad state is reported
+        # by _set_fmu_state
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                state = {}
+                for key in npz.files:
+                    a = npz[key]
+                    state[key] = a.item() if a.ndim == 0 else a
+            for key in ("class",):
+                state[key] = str(state[key])
+            for key in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y"):
+                state[key] = np.asarray(state[key], dtype=np.float64).tolist()
+            return state
+        except Exception as e:
+            return {"error": f"the serialized state cannot be read ({type(e).__name__}: {e})"}
+
+    # Variable access: leaner than pythonfmu's (one list look-up per variable; all variables are
+    # Real), guarded like the other entry points.
+    def get_real(self, vrs):
+        try:
+            getters = self._real_getters
+            return [getters[vr]() for vr in vrs]
+        except BaseException:
+            _NATIVE_KEEPALIVE.append((self, self.log_queue, type(self)))
+            raise
+
+    def set_real(self, vrs, values):
+        try:
+            setters = self._real_setters
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        except BaseException:
+            _NATIVE_KEEPALIVE.append((self, self.log_queue, type(self)))
+            raise
+
+    get_integer = _guarded(Fmi2Slave.get_integer)
+    set_integer = _guarded(Fmi2Slave.set_integer)
+    get_boolean = _guarded(Fmi2Slave.get_boolean)
+    set_boolean = _guarded(Fmi2Slave.set_boolean)
+    get_string = _guarded(Fmi2Slave.get_string)
+    set_string = _guarded(Fmi2Slave.set_string)
