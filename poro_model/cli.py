@@ -61,6 +61,13 @@ def _nonnegative(text: str) -> float:
     return value
 
 
+def _positive(text: str) -> float:
+    value = _finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return value
+
+
 def _number_list(text: str) -> list[float]:
     parts = text.split(",")
     if not text.strip() or any(not p.strip() for p in parts):
@@ -161,6 +168,46 @@ def build_parser() -> argparse.ArgumentParser:
                                    "first) and of the base, at the load frequency.")
     common(p)
     p.set_defaults(func=cmd_waves)
+
+    p = sub.add_parser("table", help="stationary receptance table T(kx, Omega) of a track case",
+                       description="Compute the stationary track-ground transfer functions per unit "
+                                   "rail point force (rail, sleeper, ballast; soil at offsets y) on a "
+                                   "(kx, Omega) grid sized for a validity envelope, and write them "
+                                   "to FILE (format: README 'Receptance tables').")
+    p.add_argument("case", metavar="CASE", help="case file (TOML) with a [track]")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="table file to write (.npz)")
+    p.add_argument("--band", type=_positive, default=250.0, metavar="HZ",
+                   help="frequency band seen by the wheels [Hz], > 0 (default 250)")
+    p.add_argument("--max-speed", type=_nonnegative, default=100.0, metavar="C",
+                   help="largest load speed [m/s], >= 0 (default 100)")
+    p.add_argument("--max-spacing", type=_positive, default=20.0, metavar="D",
+                   help="largest wheel spacing [m], > 0 (default 20)")
+    p.add_argument("--offsets", type=_number_list, default=[5.0, 10.0], metavar="Y1,Y2,...",
+                   help="soil offsets from the track centre line [m], >= 0 (default 5,10)")
+    p.add_argument("--dk", type=_positive, metavar="DK", help="kx spacing [rad/m] (default: the rule)")
+    p.add_argument("--domega", type=_positive, metavar="DW", help="Omega spacing [rad/s] (default: the rule)")
+    p.add_argument("--workers", type=_workers, default=None, metavar="N", help="processes (default: all cores)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_table)
+
+    p = sub.add_parser("receptance", help="moving-frame receptance from a table",
+                       description="Displacement at distance D ahead of (D > 0) or behind a unit "
+                                   "harmonic rail force moving at speed C, from a table.")
+    p.add_argument("table", metavar="TABLE", help="table file written by 'poro-model table'")
+    p.add_argument("--speed", type=_nonnegative, required=True, metavar="C", help="load speed [m/s], >= 0")
+    p.add_argument("--frequency", type=_number_list, required=True, metavar="F1,F2,...",
+                   help="frequencies [Hz] (moving frame)")
+    p.add_argument("--offset", type=_finite, default=0.0, metavar="D",
+                   help="distance along the track from the force [m] (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_receptance)
+
+    p = sub.add_parser("demo", help="vehicle on the track-ground FMU of the default case",
+                       description="Build (or reuse) the FMU of the built-in default case and run "
+                                   "the four-axle vehicle example on it; prints a summary, writes plots.")
+    from .demo import add_arguments as demo_arguments
+    demo_arguments(p)
+    p.set_defaults(func=cmd_demo)
     return parser
 
 
@@ -348,6 +395,81 @@ def cmd_sweep(args) -> str:
                         ("u_max(c=0)", f"{u0:.6e} m")])
     rows = [[f"{c:g}", _fmt(u), _fmt(v, "10.4f")] for c, u, v in zip(speeds, u_max, norm)]
     return head + "\n\n" + _table(["speed [m/s]", "u_max [m]", "u_max/u_max(c=0)"], rows)
+
+
+def cmd_table(args) -> str:
+    case = _load(args)
+    if case.track is None:
+        raise UsageError(f"case '{case.source}' has no [track]: a receptance table is of a track")
+    if any(y < 0 for y in args.offsets):
+        raise UsageError(f"--offsets must be >= 0, got {args.offsets}")
+    out_dir = os.path.dirname(os.path.abspath(args.output))
+    if not os.path.isdir(out_dir):
+        raise UsageError(f"-o {args.output}: directory {out_dir} does not exist")
+    from .store import save_table
+    from .tables import Envelope, compute_table
+
+    env = Envelope(args.band, args.max_speed, args.max_spacing, args.offsets)
+    with open(case.source, encoding="utf-8") as fh:
+        text = fh.read()
+
+    def progress(done, total):
+        if sys.stderr.isatty() or os.environ.get("PORO_MODEL_PROGRESS"):
+            print(f"\rtable: {done}/{total} chunks", end="\n" if done == total else "",
+                  file=sys.stderr, flush=True)
+
+    tab = compute_table(case.ground, case.track, env, dk=args.dk, dw=args.domega,
+                        workers=args.workers, case_text=text, progress=progress)
+    save_table(args.output, tab)
+    meta = tab["meta"]
+    out = {"file": args.output, "envelope": meta["envelope"], "grid": meta["grid"],
+           "seconds": meta["seconds"], "evaluations": meta["evaluations"]}
+    if args.json:
+        return _dumps(out)
+    g = meta["grid"]
+    return _key_values([("file", args.output),
+                        ("envelope", f"{env['band_hz']:g} Hz, c <= {env['max_speed']:g} m/s, "
+                                     f"d <= {env['max_spacing']:g} m, y = {env['offsets']}"),
+                        ("grid", f"{g['n_kx']} kx (dk {g['dk']:.3g} rad/m) x {g['n_omega']} Omega "
+                                 f"(dW {g['domega']:.3g} rad/s)"),
+                        ("seconds", f"{meta['seconds']:.1f}")])
+
+
+def cmd_demo(args) -> str:
+    from . import demo
+    return demo.run(args)
+
+
+def cmd_receptance(args) -> str:
+    from .receptance import TableFormatError, load_table, moving_receptance
+
+    try:
+        table = load_table(args.table)
+    except (TableFormatError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    env = table.meta["envelope"]
+    if args.speed > env["max_speed"] * (1 + 1e-9):
+        raise UsageError(f"--speed = {args.speed:g} m/s is outside the table's envelope "
+                         f"[0, {env['max_speed']:g}] m/s")
+    freqs = list(args.frequency)
+    for f in freqs:
+        if abs(f) > env["band_hz"] * (1 + 1e-9):
+            raise UsageError(f"--frequency {f:g} Hz is outside the table's band [-{env['band_hz']:g}, "
+                             f"{env['band_hz']:g}] Hz")
+    if abs(args.offset) > env["max_spacing"] * (1 + 1e-9):
+        raise UsageError(f"--offset = {args.offset:g} m is outside the table's envelope "
+                         f"[-{env['max_spacing']:g}, {env['max_spacing']:g}] m")
+    import numpy as np
+
+    w = 2 * math.pi * np.asarray(freqs, float)
+    out = {"table": args.table, "speed": args.speed, "offset": args.offset, "frequency": freqs}
+    for q in ("rail", "sleeper", "ballast"):
+        out[q] = [_cplx(v) for v in moving_receptance(table, args.speed, w, args.offset, q)]
+    if args.json:
+        return _dumps(out)
+    rows = [[f"{f:g}"] + [f"{out[q][i][0]:.4e} {out[q][i][1]:+.4e}i" for q in ("rail", "sleeper", "ballast")]
+            for i, f in enumerate(freqs)]
+    return _table(["f [Hz]", "rail [m/N]", "sleeper [m/N]", "ballast [m/N]"], rows)
 
 
 def _wave_cell(entry) -> tuple[str, str]:

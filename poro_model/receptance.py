@@ -20,9 +20,13 @@ From a table, for a load speed c (model spec section 6):
   r[l] = (1/2 pi) int H(d, w) Z(w) exp(i w (l + 1) dt) dw,  Z(w) = (1 - exp(-i w dt)) / (i w)
   (zoh_kernels), and the fixed observer's kernel along the wheel path (observer_kernels).
 
-Interpolation in the table: Catmull-Rom cubic on the uniform grid, with mirrored ghost nodes
-(even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the last 15 % of
-each axis (outside the validity envelope the table was sized for).
+Table axes: nodes uniform in the mapped coordinates u(kx) = kx/dk + a_k asinh(kx/k_s) and
+v(Omega) = Omega/dW + a_w asinh(Omega/W_s): uniform far out, logarithmically dense near 0,
+where T has structure on ever smaller scales (the soil's ridges Omega = c kx meet at the
+origin, and a Biot soil passes from drained to undrained across Omega ~ c_v kx^2).
+Interpolation: Catmull-Rom cubic in (u, v), with mirrored ghost nodes (the maps are odd; T
+even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the last 15 % of each
+axis (outside the validity envelope the table was sized for).
 """
 
 from __future__ import annotations
@@ -99,6 +103,24 @@ def _catmull_rom(s):
     return ((-s3 + 2 * s2 - s) / 2, (3 * s3 - 5 * s2 + 2) / 2, (-3 * s3 + 4 * s2 + s) / 2, (s3 - s2) / 2)
 
 
+def axis_map(x, d, a, s):
+    """Mapped coordinate u = x/d + a asinh(x/s) (odd, increasing)."""
+    return np.asarray(x, float) / d + a * np.arcsinh(np.asarray(x, float) / s)
+
+
+def axis_nodes(x_max, d, a, s):
+    """Nodes x_j with axis_map(x_j) = j, j = 0..N-1, N - 1 = ceil(axis_map(x_max))."""
+    n = int(math.ceil(float(axis_map(x_max, d, a, s)))) + 1
+    u = np.arange(n, dtype=float)
+    lo, hi = np.zeros(n), np.full(n, max(x_max, d) * 2 + 1.0)
+    for _ in range(200):  # bisection: robust for any (d, a, s)
+        mid = 0.5 * (lo + hi)
+        big = axis_map(mid, d, a, s) > u
+        hi = np.where(big, mid, hi)
+        lo = np.where(big, lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def _taper(n):
     """1 on the first 85 % of n nodes, raised cosine to 0 at the last node."""
     x = np.arange(n) / max(n - 1, 1)
@@ -117,8 +139,11 @@ class ReceptanceTable:
         self.omega = np.asarray(omega, float)
         self.offsets = np.asarray(offsets, float)
         self.track = meta["track"]
-        self.dk = float(self.kx[1] - self.kx[0])
-        self.dw = float(self.omega[1] - self.omega[0])
+        g = meta["grid"]
+        self.map_k = (g["dk"], g.get("map_k", [0.0, 1.0])[0], g.get("map_k", [0.0, 1.0])[1])
+        self.map_w = (g["domega"], g.get("map_omega", [0.0, 1.0])[0], g.get("map_omega", [0.0, 1.0])[1])
+        self.dk = float(g["dk"])
+        self.dw = float(g["domega"])
         taper = _taper(self.kx.size)[:, None] * _taper(self.omega.size)[None, :]
         self._pad = {q: self._padded(np.asarray(delta[q]) * taper) for q in TRACK_QUANTITIES}
         self._pad_soil = [self._padded(np.asarray(s) * taper) for s in soil]
@@ -140,8 +165,8 @@ class ReceptanceTable:
         kx = np.abs(np.asarray(kx, float))
         om = np.asarray(omega, float)
         neg = om < 0
-        u = kx / self.dk
-        v = np.abs(om) / self.dw
+        u = axis_map(kx, *self.map_k)
+        v = axis_map(np.abs(om), *self.map_w)
         nk, nw = pad.shape[0] - 4, pad.shape[1] - 4
         inside = (u <= nk - 1) & (v <= nw - 1)
         u = np.where(inside, u, 0.0)
@@ -210,14 +235,16 @@ def _rigid_kmax(table, wmax):
 def _kx_rules(table, speed, wmax, dmax):
     """Trapezoid nodes and weights for the dT part (|kx| <= table range) and T_rigid part."""
     h = min(table.dk / 4, 2 * math.pi / max(8 * dmax, 1e-9))
-    kd = np.arange(-table.kx_max, table.kx_max + h / 2, h)
+    n = int(math.ceil(table.kx_max / h))
+    kd = h * np.arange(-n, n + 1)          # symmetric nodes: H(d, 0) real, H(d) = H(-d) at c = 0
     kr_max = _rigid_kmax(table, wmax + table.kx_max * speed)
     t = table.track
     EI = t["E"] * t["I"]
     # resolve the damped free-track poles: width ~ eta k / 4 at the beam wavenumber
     hr = min(h, 0.05 * (t["pad_stiffness"] / EI) ** 0.25 * max(t["pad_loss"], 0.05))
     hr = max(hr, kr_max / 40000)
-    kr = np.arange(-kr_max, kr_max + hr / 2, hr)
+    nr = int(math.ceil(kr_max / hr))
+    kr = hr * np.arange(-nr, nr + 1)
     return (kd, np.full(kd.size, h)), (kr, np.full(kr.size, hr))
 
 
@@ -297,12 +324,19 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
     Two frequency grids: a long one (period period_factor * n_mem * dt) for |w| up to
     W_lo = min(oversample pi/dt, 2 pi 800 Hz) with the full T, and, above W_lo/2, a short one
     (0.25 s) for T_rigid only, joined by a raised-cosine crossover; so steps down to 1e-4 s
-    see the rail on its pads at high frequency. With keep_static the truncated memory is
-    corrected so that sum_l r[l] = H(d, 0), the static moving-load deflection (the residual,
-    reported in ``info``, is spread over the last tenth of the taps).
+    see the rail on its pads at high frequency.
+
+    Causality: hysteretic (sgn Omega) losses make the response start before the force. Its
+    energy share is small, but its integral is not (about 20 % of the static deflection for
+    the seed track at 20 m/s): the 1/t-like tails of a loss that jumps at Omega = 0. The part
+    before t = 0 is folded into the first tap (the response cannot precede the step in a
+    time-stepping host), and reported. The causal 'viscous' track law has none of it.
+    With keep_static, the memory truncation is corrected so that sum_l r[l] = H(d, 0), the
+    static moving-load deflection (the residual is spread over the last tenth of the taps).
 
     Returns (r, info): r (n_mem, n_d) [m/N]; info with 'precursor' (energy of the response
-    before t = 0 relative to the total, per d), 'static', 'residual', 'hf_tail'.
+    before t = 0 relative to the total, per d), 'precursor_static_share' (its integral
+    relative to H(d, 0)), 'static', 'residual' (memory truncation), 'hf_tail'.
     """
     d = np.atleast_1d(np.asarray(distances, float))
     w_nyq = oversample * math.pi / dt
@@ -336,12 +370,15 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
         r_full[-(half - 1):] += r_hf[-(half - 1):] if half > 1 else 0
     # r at the end of step l is the value at t = (l + 1) dt -> index l + 1
     r = r_full[1:n_mem + 1].copy()
-    pre = r_full[n_fold // 2 + 1:]          # t < 0 (the periodic image before the pulse)
+    pre = np.concatenate([r_full[n_fold // 2 + 1:], r_full[:1]])   # t <= 0 (before the pulse acts)
     info["precursor"] = (np.sum(pre ** 2, axis=0) / np.maximum(np.sum(r_full ** 2, axis=0), 1e-300)).tolist()
     static = _transfer_matrix(table, quantity, speed, np.array([0.0]), d)[0].real
     info["static"] = static.tolist()
+    scale = np.where(static != 0, np.abs(static), 1.0)
+    info["precursor_static_share"] = (pre.sum(axis=0) / scale).tolist()
+    r[0] += pre.sum(axis=0)
     resid = static - r.sum(axis=0)
-    info["residual"] = (resid / np.where(static != 0, np.abs(static), 1.0)).tolist()
+    info["residual"] = (resid / scale).tolist()
     if keep_static:
         m = max(1, n_mem // 10)
         w = np.zeros(n_mem)

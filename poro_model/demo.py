@@ -1,0 +1,206 @@
+"""``poro-model demo``: a four-axle vehicle on the track-ground FMU of the built-in default case.
+
+Builds the co-simulation FMU of ``poro_model.cosim.DEFAULT_CASE`` with
+``poro_model.cosim.build_case_fmu`` (wheels ``DEFAULT_WHEELS``, observers ``DEFAULT_OBSERVERS``,
+the other build settings at their defaults) - or reuses the one cached in the output folder -
+then runs the vehicle example (``examples/vehicle/vehicle.py``: Hertzian contact, a sinusoidal
+and a random rail roughness, explicit and implicit coupling through fmpy), prints a summary and
+writes the plots (PNG) and ``summary.json`` into the output folder.
+
+Cache: ``<out>/fmu/track.fmu`` with ``<out>/fmu/track.fmu.json`` beside it, which holds a SHA-256
+fingerprint of what the FMU depends on: the case file's bytes, the build arguments, the sources
+of the FMU runtime (``fmu_src/``) and of ``poro_model/cosim.py``, and the package version. The
+FMU is rebuilt when the fingerprint differs, when the FMU is missing, or with ``--rebuild``.
+
+Needs fmpy, pythonfmu, scipy and matplotlib, and a source checkout (the FMU runtime sources and
+the example live outside the package).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main", "run", "add_arguments", "ensure_fmu", "fingerprint"]
+
+REPO = Path(__file__).resolve().parent.parent
+VEHICLE_EXAMPLE = REPO / "examples" / "vehicle" / "vehicle.py"
+FMU_SRC = REPO / "fmu_src"
+DEFAULT_OUT = "demo-output"
+DEFAULT_DURATION = 2.0
+FMU_NAME = "track.fmu"
+
+
+def _positive(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def _nonnegative(text):
+    value = _positive(text) if text.strip() not in ("0", "0.0") else 0.0
+    return value
+
+
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The demo's options (shared by ``poro-model demo`` and ``python -m poro_model.demo``)."""
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                   help="output folder: plots, summary.json and the cached FMU (default %(default)s)")
+    p.add_argument("--duration", type=_positive, default=DEFAULT_DURATION, metavar="T",
+                   help="simulated time [s] (default %(default)s; the first 0.2 s hold the static loads)")
+    p.add_argument("--speed", type=_nonnegative, default=None, metavar="C",
+                   help="train speed [m/s] the FMU is built for (default: the case's)")
+    p.add_argument("--rebuild", action="store_true", help="rebuild the FMU even if the cached one fits")
+    return p
+
+
+def _jsonable(value):
+    try:
+        import numpy as np
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+        if isinstance(value, np.generic):
+            return value.item()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, (tuple, set)):
+        return list(value)
+    return repr(value)
+
+
+def fingerprint(case_path, build_kwargs: dict) -> str:
+    """SHA-256 of what the FMU depends on (case bytes, build arguments, runtime and builder sources)."""
+    from . import __version__
+    h = hashlib.sha256()
+    h.update(b"poro-model demo fmu v1\0")
+    h.update(__version__.encode())
+    h.update(b"\0case\0")
+    h.update(Path(case_path).read_bytes())
+    h.update(b"\0kwargs\0")
+    h.update(json.dumps(build_kwargs, sort_keys=True, default=_jsonable).encode())
+    sources = sorted(FMU_SRC.glob("*.py")) + [Path(__file__).resolve().parent / "cosim.py",
+                                              Path(__file__).resolve().parent / "fmu_build.py"]
+    for src in sources:
+        if src.is_file():
+            h.update(b"\0" + src.name.encode() + b"\0")
+            h.update(src.read_bytes())
+    return h.hexdigest()
+
+
+def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None):
+    """The FMU of the default case in ``<out_dir>/fmu/``: (path, reused?, seconds spent)."""
+    from .cosim import DEFAULT_CASE, DEFAULT_OBSERVERS, DEFAULT_WHEELS, build_case_fmu
+    log = log or (lambda msg: None)
+    fmu_dir = Path(out_dir) / "fmu"
+    fmu = fmu_dir / FMU_NAME
+    meta = fmu_dir / (FMU_NAME + ".json")
+    kwargs = {"wheels": DEFAULT_WHEELS, "observers": DEFAULT_OBSERVERS}
+    if speed is not None:
+        kwargs["speed"] = float(speed)
+    digest = fingerprint(DEFAULT_CASE, kwargs)
+    t0 = time.perf_counter()
+    if not rebuild and fmu.is_file() and meta.is_file():
+        try:
+            stored = json.loads(meta.read_text()).get("fingerprint")
+        except (OSError, ValueError):
+            stored = None
+        if stored == digest:
+            log(f"reusing the FMU {fmu} (fingerprint matches)")
+            return fmu, True, time.perf_counter() - t0
+        log(f"the case or the build changed: rebuilding {fmu}")
+    else:
+        log(f"building the FMU of the default case {DEFAULT_CASE} -> {fmu}"
+            + (" (--rebuild)" if rebuild and fmu.is_file() else ""))
+    fmu_dir.mkdir(parents=True, exist_ok=True)
+    meta.unlink(missing_ok=True)
+    built = Path(build_case_fmu(DEFAULT_CASE, fmu, **kwargs))
+    if built.resolve() != fmu.resolve():   # the builder chose another name: keep ours
+        built.replace(fmu)
+    meta.write_text(json.dumps({"fingerprint": digest, "case": str(DEFAULT_CASE),
+                                "build_kwargs": kwargs}, indent=2, default=_jsonable))
+    return fmu, False, time.perf_counter() - t0
+
+
+def _load_vehicle_example():
+    if not VEHICLE_EXAMPLE.is_file():
+        raise FileNotFoundError(f"the vehicle example is not here: {VEHICLE_EXAMPLE} (the demo runs "
+                                "from a source checkout)")
+    name = "poro_example_vehicle"
+    mod = sys.modules.get(name)
+    if mod is None:
+        spec = importlib.util.spec_from_file_location(name, VEHICLE_EXAMPLE)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return mod
+
+
+def run(args) -> str:
+    """Run the demo for parsed arguments (out, duration, speed, rebuild); returns the summary text.
+
+    Progress goes to stderr; the plots and ``summary.json`` go to ``args.out``.
+    """
+    t_start = time.perf_counter()
+    if not (args.duration > 0):
+        raise ValueError(f"--duration must be > 0, got {args.duration}")
+    if args.speed is not None and not (args.speed >= 0):
+        raise ValueError(f"--speed must be >= 0, got {args.speed}")
+
+    def log(msg):
+        print(f"[demo] {msg}", file=sys.stderr, flush=True)
+
+    veh = _load_vehicle_example()
+    out = Path(args.out)
+    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log)
+    log(f"running the vehicle ({args.duration:g} s, explicit and implicit coupling)")
+    report = veh.run_example(fmu, out, duration=args.duration, couplings=("explicit", "implicit"),
+                             verbose=False)
+    lines = [f"poro-model demo: four-axle vehicle (half vehicle, one rail) on {fmu}",
+             f"  FMU {'reused' if reused else 'built'} in {t_build:.1f} s"]
+    v = report.get("vehicle", {})
+    if v:
+        lines.append(
+            f"  vehicle: car {v['car_mass_kg'] / 1e3:g} t, bogies {v['bogie_mass_kg'] / 1e3:g} t, wheels "
+            f"{v['wheel_mass_kg'] / 1e3:g} t (one rail's share); static wheel load "
+            f"{v['static_wheel_loads_N'][0] / 1e3:.2f} kN")
+    for case, by_coupling in report["cases"].items():
+        for coupling, s in by_coupling.items():
+            lines.append(veh.format_summary(s, f"{case} roughness / {coupling} coupling"))
+    lines.append("files:")
+    lines += [f"  {p}" for p in report["files"]]
+    lines.append(f"total {time.perf_counter() - t_start:.1f} s")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = add_arguments(argparse.ArgumentParser(
+        prog="poro-model demo", description="Vehicle on the track-ground FMU of the default case."))
+    args = p.parse_args(argv)
+    try:
+        text = run(args)
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("poro_model.cosim"):
+            print("poro-model demo: error: needs poro_model.cosim (build_case_fmu), which this "
+                  "version does not have yet", file=sys.stderr)
+            return 1
+        raise
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"poro-model demo: error: {exc}", file=sys.stderr)
+        return 2
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

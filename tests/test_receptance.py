@@ -1,0 +1,141 @@
+"""Stationary receptance tables and the moving Green's functions built from them (issue 5).
+
+One small table (module fixture): the default case's ground and track (seed 4.2 track on the
+18 m Biot layer with soil loss 0.03) for a small envelope (60 Hz, c <= 30 m/s, spacings <= 10
+m, soil offset 5 m) on the default grid rule; about 4M flexibility evaluations.
+"""
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from poro_model.case import load_case
+from poro_model.cosim import DEFAULT_CASE
+from poro_model.receptance import (TableFormatError, load_table, moving_receptance, zoh_kernels,
+                                   _Z)
+from poro_model.response import moving_load_response
+from poro_model.store import save_table
+from poro_model.tables import Envelope, compute_table
+
+CASE = load_case(DEFAULT_CASE)
+
+
+@pytest.fixture(scope="module")
+def table_path(tmp_path_factory):
+    tab = compute_table(CASE.ground, CASE.track, Envelope(60.0, 30.0, 10.0, (5.0,)),
+                        case_text=DEFAULT_CASE.read_text())
+    path = tmp_path_factory.mktemp("tables") / "small.npz"
+    save_table(path, tab)
+    return path
+
+
+@pytest.fixture(scope="module")
+def table(table_path):
+    return load_table(table_path)
+
+
+def test_file_carries_provenance_and_checks_version(table_path, table, tmp_path):
+    m = table.meta
+    for key in ("format", "format_version", "package_version", "created", "case_text", "track",
+                "envelope", "grid", "seconds", "evaluations"):
+        assert key in m
+    assert m["envelope"]["band_hz"] == 60.0 and m["envelope"]["offsets"] == [5.0]
+    assert "[track]" in m["case_text"]
+    # a future format version is refused with a clear message
+    z = dict(np.load(table_path))
+    meta = json.loads(str(z["meta"]))
+    meta["format_version"] = 99
+    z["meta"] = np.array(json.dumps(meta))
+    bad = tmp_path / "v99.npz"
+    np.savez(bad, **z)
+    with pytest.raises(TableFormatError, match="format_version 99"):
+        load_table(bad)
+    with pytest.raises(TableFormatError):
+        load_table(tmp_path / "missing.npz")
+
+
+def test_stationary_symmetry(table):
+    # c = 0: T even in kx -> H(d) = H(-d) to round-off
+    w = 2 * math.pi * np.array([0.0, 10.0, 45.0])
+    for q in ("rail", "ballast"):
+        h = moving_receptance(table, 0.0, w, np.array([-3.0, 3.0]), q)
+        assert np.allclose(h[:, 0], h[:, 1], rtol=1e-10)
+
+
+def test_front_back_asymmetry_sign(table):
+    # A constant load moving on a damped track: the deflection bowl lags behind the load
+    # (|w| behind > ahead), as in the direct moving-load solution.
+    h = moving_receptance(table, 25.0, [0.0], np.array([-2.0, 2.0]), "rail")[0].real
+    direct = moving_load_response(CASE.ground, replace(CASE.load, half_length=0.01, frequency=0.0,
+                                                      speed=25.0), x=[-2.0, 2.0], track=CASE.track)
+    assert h[0] > h[1]
+    assert direct.rail[0].real > direct.rail[1].real
+
+
+@pytest.mark.parametrize("f, c", [(0.0, 25.0), (20.0, 15.0), (45.0, 25.0), (55.0, 0.0)])
+def test_doppler_identity(table, f, c):
+    # Moving-frame receptance from the stationary table = the direct moving-load response of
+    # the track issue (point-like load a = 1 cm, same case, speed and frequency). The table's
+    # error is its interpolation across the soil's narrow (kx, Omega) ridges; on this grid it
+    # is measured at <= 0.5 % for the rail and shrinks with the grid (benchmark).
+    x = np.array([0.0, -2.5, 2.5])
+    direct = moving_load_response(CASE.ground, replace(CASE.load, half_length=0.01, frequency=f, speed=c),
+                                  x=x, track=CASE.track)
+    h = moving_receptance(table, c, [2 * math.pi * f], x, "rail")[0]
+    assert np.max(np.abs(h - direct.rail)) < 5e-3 * abs(direct.rail[0])
+
+
+def test_zoh_sum_is_static_moving_deflection(table):
+    # sum_l r[l] = H(d, 0) (kept exact), and the truncated memory lacked little of it
+    dt, n = 2e-3, 1000
+    d = np.array([0.0, -2.5, 2.5])
+    r, info = zoh_kernels(table, 20.0, dt, d, n, "rail")
+    static = moving_receptance(table, 20.0, [0.0], d, "rail")[0].real
+    assert np.allclose(r.sum(axis=0), static, rtol=1e-12)
+    assert max(abs(v) for v in info["residual"]) < 1e-2
+
+
+def test_harmonic_force_through_zoh_kernels(table):
+    # A force e^{i w t} held per step: the discrete responses give, at the end of each step,
+    # the steady amplitude R = sum_l r[l] e^{-i w l dt}, which must equal the continuous
+    # H(w) Z(w) e^{i w dt} / dt up to the aliases above the internal band (< 1e-3 here).
+    dt, n = 1e-3, 2000
+    w = 2 * math.pi * 30.0
+    r, _ = zoh_kernels(table, 20.0, dt, [0.0], n, "rail")
+    R = np.sum(r[:, 0] * np.exp(-1j * w * dt * np.arange(n)))
+    H = moving_receptance(table, 20.0, [w], 0.0, "rail")[0]
+    expect = H * _Z(w, dt) * np.exp(1j * w * dt) / dt
+    assert abs(R - expect) < 2e-3 * abs(expect)
+
+
+def test_instantaneous_compliance_small_steps(table):
+    # Steps down to 1e-4 s: the first tap is the rail's response within one step, governed by
+    # the track at high frequency (T_rigid beyond the band). Refining the internal frequency
+    # grid (oversample 8 -> 16) changes it by < 1 % (measured 0.02 %), and it is inertia-
+    # dominated: doubling dt multiplies it by more than 2^1.5 (a free beam's t^1.5; a mass's
+    # t^2 would give 4; a spring-like response would give ~1). Measured: 5.2.
+    r1, _ = zoh_kernels(table, 20.0, 1e-4, [0.0], 2000, "rail", oversample=8)
+    r2, _ = zoh_kernels(table, 20.0, 1e-4, [0.0], 2000, "rail", oversample=16)
+    assert abs(r1[0, 0] - r2[0, 0]) < 1e-2 * abs(r2[0, 0])
+    assert r1[0, 0] > 0
+    r3, _ = zoh_kernels(table, 20.0, 2e-4, [0.0], 1000, "rail", oversample=8)
+    assert r3[0, 0] / r1[0, 0] > 2 ** 1.5
+
+
+def test_precursor_is_measured_and_causal_law_removes_it(table):
+    # The seed's hysteretic (sgn Omega) loss is not causal: with ballast loss 1.0 the response
+    # before t = 0 holds ~20 % of the static deflection (1/t-like tails of the loss's jump at
+    # Omega = 0), folded into the first tap. The default case's causal viscous law leaves only
+    # the soil's small hysteretic share (< 2 %). A coarse hysteretic table suffices to show it
+    # (the share is a property of the track law, not of the soil's fine structure).
+    _, info_v = zoh_kernels(table, 20.0, 1e-3, [0.0], 2000, "rail")
+    track_h = replace(CASE.track, damping="hysteretic")
+    tab = compute_table(CASE.ground, track_h, Envelope(60.0, 30.0, 10.0, (5.0,)), dk=0.4, dw=2 * math.pi * 4)
+    from poro_model.receptance import ReceptanceTable
+    th = ReceptanceTable(tab["meta"], tab["kx"], tab["omega"], tab["delta"], tab["soil"], tab["offsets"])
+    _, info_h = zoh_kernels(th, 20.0, 1e-3, [0.0], 2000, "rail")
+    assert abs(info_h["precursor_static_share"][0]) > 0.1
+    assert abs(info_v["precursor_static_share"][0]) < 0.02
