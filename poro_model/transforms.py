@@ -25,6 +25,25 @@ Two paths:
   smooth J(kx) = I(kx)/sinc(kx a) plus interpolation beyond it, then a direct sum at the
   requested x.  All G evaluations of one refinement pass go in one batched call.
 
+Implementation notes (speed; none of them changes the criterion below):
+
+* No Python loops over kx lines or panels: the panels of all lines (smooth-range geometric
+  panels, dynamic-range breakpoints) are built by ragged array expansion; the interpolation
+  from the _NC coarse nodes to m fine sub-panels depends on m only and is cached per m
+  (``_sub_rule``), and a group of panels with the same m is one matrix product giving
+  effective weights W with  int interp(kr G) w(ky)/kr dky = W . (kr G)(coarse nodes).
+* The one-pole fit of ``_pole_subtracted`` solves its least-squares problem in closed form
+  (fixed projector off the polynomials, then a 1-D problem for the pole), not by batched
+  SVDs; an accepted fit is still judged by |K15 - G7| of its remainder.
+* Symmetry in kx: when Omega does not depend on kx (c = 0), I(-kx) = I(kx); when omega = 0,
+  I(-kx) = conj(I(kx)) (real input, model.md s.1). Then only kx >= 0 is integrated (half
+  the G evaluations) and the nodes are mirrored for the sum. The check points are symmetric
+  (-X..X), so the per-panel check bounds the error of a panel and of its mirror alike: the
+  same criterion as the two-sided integral.
+* Not done: starting the ky bisection from wider panels (K_dyn/6 instead of K_dyn/12) saves
+  ~9 % of the G evaluations but lets |K15 - G7| accept falsely converged panels (A6 at
+  tol 1e-4 then misses by 4e-4, tests/test_track.py); the initial widths stay as they were.
+
 Convergence criterion (stated once, used by the automatic choice): every adaptive panel
 meets |K15 - G7| <= tol * scale (scale = the largest panel-sum magnitude of that integral
 level), and the truncation of the k-range at kmax = N/a (N/b across) keeps the neglected
@@ -327,6 +346,9 @@ class _Stats:
 
 _T = GK_NODES
 _POLY = 8  # polynomial terms of the smooth part in the one-pole fit
+_POLY_V = _T[:, None] ** np.arange(_POLY)[None, :]
+_POLY_PINV = np.linalg.pinv(_POLY_V)                 # (POLY, 15)
+_POLY_PERP = np.eye(_T.size) - _POLY_V @ _POLY_PINV   # projector off the polynomials
 
 
 def _pole_subtracted(v, half):
@@ -339,22 +361,18 @@ def _pole_subtracted(v, half):
     the limit Im tau -> 0+- is the principal value -+ i pi alpha), the remainder by K15 with
     |K15 - G7| of the remainder as the error. Returns (integrals, error estimates).
     """
-    P = v.shape[0]
     scale = np.abs(v).max(axis=1)
     scale = np.where(scale > 0, scale, 1.0)
     f = v / scale[:, None]
-    A = np.empty((P, _T.size, _POLY + 1), complex)
-    A[:, :, 0] = f
-    A[:, :, 1:] = _T[None, :, None] ** np.arange(_POLY)[None, None, :]
     b = f * _T[None, :]
     with np.errstate(all="ignore"):
-        try:
-            sol = np.linalg.pinv(A, rcond=1e-13) @ b[:, :, None]
-        except np.linalg.LinAlgError:
-            return np.zeros(P, complex), np.full(P, np.inf)
-        sol = sol[:, :, 0]
-        tau = sol[:, 0]
-        alpha = (sol[:, 1:] * tau[:, None] ** np.arange(_POLY)[None, :]).sum(axis=1)
+        # the least-squares problem in closed form: project the polynomial part out (fixed
+        # matrices), tau from the 1-D problem left, then the polynomial coefficients
+        fr = f @ _POLY_PERP.T
+        br = b @ _POLY_PERP.T
+        tau = np.einsum("pn,pn->p", fr.conj(), br) / np.einsum("pn,pn->p", fr.conj(), fr).real
+        d = (b - tau[:, None] * f) @ _POLY_PINV.T
+        alpha = (d * tau[:, None] ** np.arange(_POLY)[None, :]).sum(axis=1)
         r = f - alpha[:, None] / (_T[None, :] - tau[:, None])
         rk = (GK_WK[None, :] * r).sum(axis=1)
         rg = (GK_WG[None, :] * r).sum(axis=1)
@@ -436,11 +454,62 @@ def _geometric_edges(a, b, ratio=1.6):
     return a * (b / a) ** (np.arange(m + 1) / m)
 
 
+def _sub_rule(m):
+    """Fine rule of the smooth ranges: m equal sub-panels of [-1, 1], _NF Gauss nodes each.
+
+    Returns (t, w, M): nodes t (m _NF,), weights w on [-1, 1], and the Lagrange matrix M
+    (m _NF, _NC) from the coarse nodes _XC to t. Cached per m (it depends on m only).
+    """
+    r = _SUB_RULES.get(m)
+    if r is None:
+        c = -1.0 + (2.0 * np.arange(m) + 1.0) / m
+        t = (c[:, None] + _XF[None, :] / m).ravel()
+        w = np.tile(_WF, m) / m
+        r = (t, w, _interp_matrix(_XC, t))
+        _SUB_RULES[m] = r
+    return r
+
+
+_SUB_RULES = {}
+_KY_DIV = 12.0  # first ky panels of the dynamic range: width <= min(osc, kd / _KY_DIV)
+_KY_TOL = 0.25  # ky panels: abs tolerance tol * scale * _KY_TOL
+
+
+def _ragged(counts):
+    """(owner, rank) for a ragged expansion: row r repeated counts[r] times, rank 0..counts[r]-1."""
+    counts = np.asarray(counts, int)
+    owner = np.repeat(np.arange(counts.size), counts)
+    start = np.cumsum(counts) - counts
+    return owner, np.arange(owner.size) - start[owner]
+
+
+def _split_intervals(bp, h):
+    """Panels of width <= h between consecutive breakpoints of each row of bp (NaN: none).
+
+    bp (L, nb) sorted per row (NaN last), h (L,). Returns lo, hi, line (panels in row order,
+    ascending within a row), as the loop ``np.linspace(a, b, m + 1)`` per interval would.
+    """
+    a, b = bp[:, :-1], bp[:, 1:]
+    d = b - a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = np.where(d > 0, np.ceil(d / h[:, None]), 0.0)
+    m = np.maximum(m, np.where(d > 0, 1.0, 0.0)).astype(int).ravel()
+    iv, j = _ragged(m)
+    af, bf, mf = a.ravel()[iv], b.ravel()[iv], m[iv]
+    step = (bf - af) / mf
+    lo = af + j * step
+    hi = np.where(j + 1 == mf, bf, af + (j + 1) * step)
+    line = iv // a.shape[1]
+    return lo, hi, line
+
+
 def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     """J(kx) = 2 int_0^ky_max G(kr, Omega) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2,
     Omega = omega - kx c (or the given ``Om`` per kx).
 
-    (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex.
+    (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex. All kx lines are handled by array
+    operations: one G call for the coarse samples of every smooth range, one per adaptive
+    pass of the dynamic ranges.
     """
     kx = np.asarray(kx, float)
     L = kx.size
@@ -451,79 +520,58 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     kcore = np.minimum(np.sqrt(np.maximum(kd ** 2 - kx ** 2, 0.0)), ky_max)
     feats = feature_wavenumbers(ground, Om)  # (nf, L)
     osc = math.pi / (2.0 * max(b, abs(y0)))  # quarter period of the oscillating weight
-    static = (Om == 0) & (not isinstance(ground.base, Rigid))
+    kxa = np.abs(kx)
 
     def weight(ky):
         return 2.0 * load.spectrum(0.0, ky) * np.cos(ky * y0)
 
     # --- smooth range [kcore, ky_max]: coarse samples of kr*G, interpolated ---------------
+    # per line: one panel [s1, e1], then geometric panels (ratio <= 1.6) from e1 to ky_max
     Jt = np.zeros(L, complex)
-    coarse_lines, coarse_k, fine_lines, fine_k, fine_w, maps = [], [], [], [], [], []
-    edges_all = []
-    for i in range(L):
-        if kcore[i] >= ky_max:
-            edges_all.append(None)
-            continue
-        s1 = kcore[i]
-        e1 = s1 + max(0.5 * s1, 0.5 * abs(kx[i]), 0.05 * kd[i], 1e-9)
-        if e1 >= ky_max:
-            e = np.array([s1, ky_max])
-        else:
-            e = np.concatenate([[s1], _geometric_edges(e1, ky_max)])
-        edges_all.append(e)
-    # evaluate coarse nodes of all lines at once
-    idx, kk = [], []
-    for i, e in enumerate(edges_all):
-        if e is None:
-            continue
-        a, bb = e[:-1], e[1:]
-        nodes = 0.5 * (a + bb)[:, None] + 0.5 * (bb - a)[:, None] * _XC[None, :]
-        idx.append(np.full(nodes.size, i))
-        kk.append(nodes.ravel())
-    if idx:
-        idx = np.concatenate(idx)
-        kk = np.concatenate(kk)
-        kr = np.sqrt(kx[idx] ** 2 + kk ** 2)
-        Gc = flex(ground, kr, Om[idx]) * kr
-        pos = 0
-        for i, e in enumerate(edges_all):
-            if e is None:
-                continue
-            npan = e.size - 1
-            g = Gc[pos:pos + npan * _NC].reshape(npan, _NC)
-            pos += npan * _NC
-            total = 0.0 + 0.0j
-            for p in range(npan):
-                a, bb = e[p], e[p + 1]
-                m = max(1, int(math.ceil((bb - a) / osc)))
-                fe = np.linspace(-1.0, 1.0, m + 1)
-                t = (0.5 * (fe[:-1] + fe[1:])[:, None] + 0.5 * (fe[1:] - fe[:-1])[:, None] * _XF[None, :]).ravel()
-                wt = (0.5 * (fe[1:] - fe[:-1])[:, None] * _WF[None, :]).ravel() * 0.5 * (bb - a)
-                M = _interp_matrix(_XC, t)
-                gi = M @ g[p]
-                ky = 0.5 * (a + bb) + 0.5 * (bb - a) * t
-                krf = np.sqrt(kx[i] ** 2 + ky ** 2)
-                total += np.sum(wt * gi / krf * weight(ky))
-            Jt[i] = total
+    tl = np.flatnonzero(kcore < ky_max)
+    if tl.size:
+        s1 = kcore[tl]
+        e1 = s1 + np.maximum.reduce([0.5 * s1, 0.5 * kxa[tl], 0.05 * kd[tl], np.full(tl.size, 1e-9)])
+        one = e1 >= ky_max
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mg = np.where(one, 0, np.maximum(1, np.ceil(np.log(ky_max / e1) / math.log(1.6)))).astype(int)
+        owner, j = _ragged(mg + 1)
+        s1o, e1o, mgo = s1[owner], e1[owner], mg[owner]
+        first = j == 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = ky_max / e1o
+            ea = e1o * ratio ** ((j - 1) / np.maximum(mgo, 1))
+            eb = e1o * ratio ** (j / np.maximum(mgo, 1))
+        pa = np.where(first, s1o, ea)
+        pb = np.where(first, np.where(one[owner], ky_max, e1o), eb)
+        pl = tl[owner]                                     # line of each panel
+        mid, half = 0.5 * (pa + pb), 0.5 * (pb - pa)
+        nodes = mid[:, None] + half[:, None] * _XC[None, :]
+        kr = np.sqrt(kx[pl][:, None] ** 2 + nodes ** 2)
+        Gc = flex(ground, kr, np.broadcast_to(Om[pl][:, None], kr.shape)) * kr
+        # effective weights W (P, _NC): int over panel of interp(kr G) weight / kr = W . g
+        m = np.maximum(1, np.ceil((pb - pa) / osc)).astype(int)
+        tot = np.empty(pa.size, complex)
+        for mm in np.unique(m):  # one array operation per sub-panel count (a few dozen)
+            sel = np.flatnonzero(m == mm)
+            t, wt, M = _sub_rule(int(mm))
+            ky = mid[sel, None] + half[sel, None] * t[None, :]
+            krf = np.sqrt(kx[pl[sel]][:, None] ** 2 + ky ** 2)
+            W = ((half[sel, None] * wt[None, :]) * weight(ky) / krf) @ M
+            tot[sel] = np.einsum("pj,pj->p", W, Gc[sel])
+        Jt = np.bincount(pl, weights=tot.real, minlength=L) + 1j * np.bincount(pl, weights=tot.imag, minlength=L)
 
     # --- dynamic range [0, kcore]: adaptive G7-K15 ---------------------------------------
-    lo, hi, line = [], [], []
-    for i in range(L):
-        if kcore[i] <= 0:
-            continue
-        bp = [0.0, kcore[i]]
-        f = feats[:, i]
-        f = f[np.isfinite(f) & (f > abs(kx[i]))]
-        bp.extend(np.sqrt(f ** 2 - kx[i] ** 2))
-        if kx[i] != 0:
-            bp.extend([abs(kx[i]), 0.25 * abs(kx[i])])
-        bp = np.unique(np.clip(bp, 0.0, kcore[i]))
-        h = min(osc, kd[i] / 12.0)
-        a, bb = _panels_between(bp, h)
-        lo.extend(a)
-        hi.extend(bb)
-        line.extend([i] * len(a))
-    lo, hi, line = np.array(lo), np.array(hi), np.array(line, int)
+    # breakpoints per line: 0, kcore, sqrt(k_f^2 - kx^2) of the features above |kx|, and
+    # |kx|, |kx|/4 (kx != 0), clipped to [0, kcore]
+    with np.errstate(invalid="ignore"):
+        fb = np.where(np.isfinite(feats) & (feats > kxa[None, :]), np.sqrt(np.maximum(feats ** 2 - kx[None, :] ** 2, 0.0)), np.nan)
+    nz = np.where(kx != 0, 1.0, np.nan)
+    bp = np.concatenate([np.zeros((L, 1)), kcore[:, None], fb.T, (kxa * nz)[:, None], (0.25 * kxa * nz)[:, None]], axis=1)
+    bp = np.minimum(np.maximum(bp, 0.0), kcore[:, None])  # NaN stays NaN
+    bp[kcore <= 0] = np.nan
+    bp.sort(axis=1)
+    lo, hi, line = _split_intervals(bp, np.minimum(osc, kd / _KY_DIV))
 
     def fun(ln, ky):
         kr = np.sqrt(kx[ln][:, None] ** 2 + ky ** 2)
@@ -538,7 +586,7 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     scale = np.abs(Jt)
     g_ref = np.abs(flex(ground, np.maximum(kd, 1e-6), Om)) * kd  # |G| kr at the dynamic edge
     scale = np.maximum(scale, 2.0 * s0 * g_ref)
-    tol_abs = tol * scale / 4.0
+    tol_abs = tol * scale * _KY_TOL
     if lo.size == 0:
         return Jt
     val, ln = _adaptive(fun, lo, hi, line, tol_abs, stats=stats)
@@ -653,7 +701,13 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     KA = min(KA, kx_max)
     # x-resolution of the kx panels: width * X <= 6 keeps G7-K15 exact on exp(i kx x)
     hx = min(6.0 / X, KA / 8.0, math.pi / (2 * a))
-    bp = np.concatenate([[-KA, KA], dop[np.abs(dop) < KA]])
+    # symmetry of the kx integrand: with Omega independent of kx (c = 0) I(-kx) = I(kx); with
+    # omega = 0 (real input) I(-kx) = conj(I(kx)). Then only kx > 0 is evaluated.
+    mirror = "even" if c == 0 else ("conj" if omega == 0 else None)
+    if mirror:
+        bp = np.concatenate([[0.0, KA], dop[(dop > 0) & (dop < KA)]])
+    else:
+        bp = np.concatenate([[-KA, KA], dop[np.abs(dop) < KA]])
     bp = np.unique(bp)
     lo, hi = _panels_between(bp, hx)
     lo, hi = np.array(lo), np.array(hi)
@@ -678,94 +732,114 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         return J, J0
 
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
-    fine_k, fine_w = [], []
+    nout = len(names)
+    signs = (1.0,) if mirror else (1.0, -1.0)
     if KA < kx_max:
         e = _geometric_edges(KA, kx_max)
         ca, cb = e[:-1], e[1:]
-        cnodes = 0.5 * (ca + cb)[:, None] + 0.5 * (cb - ca)[:, None] * _XC[None, :]
-        ck = np.concatenate([cnodes.ravel(), -cnodes.ravel()])
+        cmid, chalf = 0.5 * (ca + cb), 0.5 * (cb - ca)
+        cnodes = cmid[:, None] + chalf[:, None] * _XC[None, :]
+        ck = np.concatenate([s * cnodes.ravel() for s in signs])
         Jc, J0c = ky(ck)
-        Jp, Jm = Jc[:cnodes.size].reshape(cnodes.shape), Jc[cnodes.size:].reshape(cnodes.shape)
-        J0p, J0m = J0c[:cnodes.size].reshape(cnodes.shape), J0c[cnodes.size:].reshape(cnodes.shape)
+        Jc = Jc.reshape(len(signs), ca.size, _NC)
+        J0c = J0c.reshape(len(signs), ca.size, _NC)
         oscx = min(6.0 / X, math.pi / (2 * a))
-        for p in range(ca.size):
-            m = max(1, int(math.ceil((cb[p] - ca[p]) / oscx)))
-            fe = np.linspace(-1.0, 1.0, m + 1)
-            t = (0.5 * (fe[:-1] + fe[1:])[:, None] + 0.5 * (fe[1:] - fe[:-1])[:, None] * _XF[None, :]).ravel()
-            wt = (0.5 * (fe[1:] - fe[:-1])[:, None] * _WF[None, :]).ravel() * 0.5 * (cb[p] - ca[p])
-            M = _interp_matrix(_XC, t)
-            kf = 0.5 * (ca[p] + cb[p]) + 0.5 * (cb[p] - ca[p]) * t
-            for sign, Jrow, J0row in ((1.0, Jp[p], J0p[p]), (-1.0, Jm[p], J0m[p])):
-                fine_k.append(sign * kf)
-                fine_w.append(wt * integrands(sign * kf, M @ Jrow, M @ J0row))
-        fine_k = np.concatenate(fine_k)
-        fine_w = np.concatenate(fine_w, axis=1)
+        m = np.maximum(1, np.ceil((cb - ca) / oscx)).astype(int)
+        fk, fJ, fJ0, fw = [], [], [], []
+        for mm in np.unique(m):  # one array operation per sub-panel count
+            sel = np.flatnonzero(m == mm)
+            t, wt, M = _sub_rule(int(mm))
+            kf = cmid[sel, None] + chalf[sel, None] * t[None, :]
+            w = chalf[sel, None] * wt[None, :]
+            for si, s in enumerate(signs):
+                fk.append((s * kf).ravel())
+                fJ.append((Jc[si, sel] @ M.T).ravel())
+                fJ0.append((J0c[si, sel] @ M.T).ravel())
+                fw.append(w.ravel())
+        fine_k = np.concatenate(fk)
+        fine_w = np.concatenate(fw)[None] * integrands(fine_k, np.concatenate(fJ), np.concatenate(fJ0))
+        n_tail_lines = ck.size
     else:
-        fine_k, fine_w = np.zeros(0), np.zeros((len(names), 0), complex)
+        fine_k, fine_w = np.zeros(0), np.zeros((nout, 0), complex)
+        n_tail_lines = 0
+
+    def full(S):
+        """Values at the (symmetric) check points of a one-sided sum plus its mirror image."""
+        if mirror == "even":
+            return S + S[..., ::-1]
+        if mirror == "conj":
+            return S + np.conj(S)
+        return S
 
     # --- dynamic kx range: adaptive G7-K15 on u at check points ---------------------------
     # check values: every output at the check points, each scaled by its own magnitude
     tail_check = (np.exp(1j * np.outer(fine_k, xcheck))[None] * fine_w[:, :, None]).sum(axis=1) \
-        if fine_k.size else np.zeros((len(names), xcheck.size))
-    store_k, store_I = [], []
-    col_scale = np.ones(len(names))
+        if fine_k.size else np.zeros((nout, xcheck.size))
+    tail_check = full(tail_check)
+    n_lines = [0]
+    col_scale = np.ones(nout)
 
-    def funx(ln, kxn):
+    def funx(kxn):
+        """Integrands I (nout, P, 15) at the kx nodes and the check values (P, 15, nout*9)."""
         J, J0 = ky(kxn.ravel())
-        I = integrands(kxn.ravel(), J, J0).reshape((len(names),) + kxn.shape)
-        store_k.append(kxn.ravel())
-        store_I.append(I.reshape(len(names), -1))
+        n_lines[0] += kxn.size
+        I = integrands(kxn.ravel(), J, J0).reshape((nout,) + kxn.shape)
         ph = np.exp(1j * kxn[:, :, None] * xcheck[None, None, :])
         v = I[:, :, :, None] * ph[None] / col_scale[:, None, None, None]
-        return np.moveaxis(v, 0, 2).reshape(kxn.shape + (len(names) * xcheck.size,))
+        return I, np.moveaxis(v, 0, 2).reshape(kxn.shape + (nout * xcheck.size,))
 
     # scale: a first estimate of |u| from one coarse pass of the dynamic range
-    line0 = np.zeros(lo.size, int)
     kmid = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * GK_NODES[None, :]
-    v0 = funx(line0, kmid)
+    I0, v0 = funx(kmid)
     wk = 0.5 * (hi - lo)[:, None] * GK_WK[None, :]
     wg = 0.5 * (hi - lo)[:, None] * GK_WG[None, :]
     sk = np.einsum("pn,pnm->pm", wk, v0)
     sg = np.einsum("pn,pnm->pm", wg, v0)
     # per-output magnitude estimates from this first pass; errors are judged relative to them
-    est = np.abs(sk.sum(axis=0).reshape(len(names), xcheck.size) + tail_check).max(axis=1)
+    est = np.abs(full(sk.sum(axis=0).reshape(nout, xcheck.size)) + tail_check).max(axis=1)
     col_scale = np.where(est > 0, est, 1.0)
     scl = np.repeat(col_scale, xcheck.size)[None, :]
     sk, sg = sk / scl, sg / scl
-    tolx = np.array([tol / 4.0])
+    tolx = tol / 4.0
+    # per panel, max over the check points; with a mirror the check points are symmetric, so
+    # this bounds the error of the panel and of its mirror image alike
     err = np.abs(sk - sg).max(axis=1)
-    ok = err <= tolx[0]
+    ok = err <= tolx
     # keep nodes & weights of accepted panels to form u at any x by a direct sum
     acc_nodes = [kmid[ok].ravel()]
     acc_weights = [wk[ok].ravel()]
-    acc_I = [store_I[-1].reshape((len(names),) + kmid.shape)[:, ok].reshape(len(names), -1)]
+    acc_I = [I0[:, ok].reshape(nout, -1)]
     blo, bhi = lo[~ok], hi[~ok]
     level = 0
     while blo.size and level < 30:
         mid = 0.5 * (blo + bhi)
         nlo, nhi = np.concatenate([blo, mid]), np.concatenate([mid, bhi])
         km = 0.5 * (nlo + nhi)[:, None] + 0.5 * (nhi - nlo)[:, None] * GK_NODES[None, :]
-        v = funx(np.zeros(nlo.size, int), km)
+        Iv, v = funx(km)
         wk = 0.5 * (nhi - nlo)[:, None] * GK_WK[None, :]
         wg = 0.5 * (nhi - nlo)[:, None] * GK_WG[None, :]
         sk = np.einsum("pn,pnm->pm", wk, v)
         sg = np.einsum("pn,pnm->pm", wg, v)
         err = np.abs(sk - sg).max(axis=1)
-        ok = (err <= tolx[0]) | (level >= 29)
+        ok = (err <= tolx) | (level >= 29)
         acc_nodes.append(km[ok].ravel())
         acc_weights.append(wk[ok].ravel())
-        acc_I.append(store_I[-1].reshape((len(names),) + km.shape)[:, ok].reshape(len(names), -1))
+        acc_I.append(Iv[:, ok].reshape(nout, -1))
         blo, bhi = nlo[~ok], nhi[~ok]
         level += 1
     kn = np.concatenate(acc_nodes + [fine_k])
     wI = np.concatenate([np.concatenate(acc_weights)[None] * np.concatenate(acc_I, axis=1), fine_w], axis=1)
-    u = np.zeros((len(names), xs.size), complex)
+    if mirror:  # the nodes of kx < 0: I(-kx) = I(kx) (c = 0) or conj(I(kx)) (omega = 0)
+        kn = np.concatenate([kn, -kn])
+        wI = np.concatenate([wI, wI if mirror == "even" else np.conj(wI)], axis=1)
+    u = np.zeros((nout, xs.size), complex)
     for s in range(0, xs.size, 256):
         xx = xs[s:s + 256]
         u[:, s:s + 256] = (np.exp(1j * np.outer(xx, kn)) @ wI.T).T
     info = {"evaluations": flex.count, "kmax_x": kx_max, "kmax_y": ky_lim,
-            "kx_nodes": int(kn.size), "kx_lines_evaluated": int(sum(a.size for a in store_k)) + (fine_k.size and 2 * _NC * (ca.size)),
+            "kx_nodes": int(kn.size), "kx_lines_evaluated": int(n_lines[0] + n_tail_lines),
             "kx_dynamic": KA, "window": X, "tolerance": tol, "kx_levels": level,
+            "kx_mirror": mirror or "none",
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
     lines = {n: u[i] for i, n in enumerate(names[1:], start=1)}
     return LineResult(xs, u[0], info, lines)
