@@ -38,11 +38,13 @@ DEFAULT_ENVELOPE = {"band_hz": 120.0, "max_speed": 40.0, "max_spacing": 20.0}
 
 
 def make_kernels(table, speed: float, dt: float, wheels, observers, memory: float,
-                 xi_range: float = 60.0, xi_step: float = 0.25) -> tuple[dict, dict]:
+                 xi_range: float = 60.0, xi_step: float = 0.1) -> tuple[dict, dict]:
     """Kernel arrays (the FMU's kernels.npz v1) from a table; returns (arrays, info).
 
     rail[l, j, i] / ballast[l, j, i]: ZOH responses at wheel j to wheel i (d = x_j - x_i);
-    soil[o, k, l]: the observer kernel on xi in [-xi_range, xi_range] (xi = x_obs - x_wheel).
+    soil[o, k, l]: the observer kernel on xi in [-xi_range, xi_range] (xi = x_obs - x_wheel),
+    step xi_step: the FMU interpolates it linearly, and the soil's content up to the table's
+    kx range (~10 rad/m) needs ~0.1 m (0.25 m left ~3 % ripples on a passage).
     """
     env = table.meta["envelope"]
     if speed < 0 or speed > env["max_speed"] * (1 + 1e-9):
@@ -70,9 +72,12 @@ def make_kernels(table, speed: float, dt: float, wheels, observers, memory: floa
     xi = np.arange(-xi_range, xi_range + xi_step / 2, xi_step)
     arrays["soil_xi"] = xi
     soil = np.zeros((obs.shape[0], xi.size, n_mem))
+    done = {}
     for o, (_, y) in enumerate(obs):
         j = _offset_index(table, abs(y))
-        soil[o] = observer_kernels(table, speed, dt, j, xi, n_mem)
+        if j not in done:            # observers at the same offset share their kernel
+            done[j] = observer_kernels(table, speed, dt, j, xi, n_mem)
+        soil[o] = done[j]
     arrays["soil"] = soil
     return arrays, info
 
@@ -86,7 +91,7 @@ def _offset_index(table, y):
 
 
 def write_kernel_file(path, arrays: dict) -> str:
-    np.savez(path, **arrays)
+    np.savez_compressed(path, **arrays)
     return os.fspath(path)
 
 

@@ -388,13 +388,17 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
 
 
 def observer_kernels(table: ReceptanceTable, speed: float, dt: float, offset_index: int,
-                     xi, n_mem: int, period_factor: float = 2.0):
+                     xi, n_mem: int, period_factor: float = 8.0):
     """Fixed-observer kernel soil[k, l]: soil displacement at the observer (offset y of
     the table's ``offset_index``) at the end of step n + l per unit force held during step n
     by a wheel whose mid-step position is x_obs - xi[k] (the wheel moves at ``speed`` during
     the step; included exactly):
 
         soil[k, l] = (1/4 pi^2) int dW e^{i W (l+1) dt} int dk T_soil(k, W) e^{i k (xi_k + c dt/2)} Z(W + k c).
+
+    The frequency grid's period is period_factor x the memory: the soil's slow consolidation
+    (drained/undrained transition at Omega ~ c_v kx^2) gives long tails, whose wrap-around
+    put ~7 % errors on the passage peak with a period of 2x the memory and ~1 % with 8x.
 
     Returns (n_xi, n_mem) [m/N].
     """

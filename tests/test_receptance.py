@@ -24,12 +24,8 @@ CASE = load_case(DEFAULT_CASE)
 
 
 @pytest.fixture(scope="module")
-def table_path(tmp_path_factory):
-    tab = compute_table(CASE.ground, CASE.track, Envelope(60.0, 30.0, 10.0, (5.0,)),
-                        case_text=DEFAULT_CASE.read_text())
-    path = tmp_path_factory.mktemp("tables") / "small.npz"
-    save_table(path, tab)
-    return path
+def table_path(small_table_path):
+    return small_table_path
 
 
 @pytest.fixture(scope="module")
