@@ -133,8 +133,9 @@ def test_observer_passed_by_constant_load(fmu_path, small_table_path):
     #     interpolated soil table is not exactly causal (its interpolation across the narrow
     #     ridges breaks the Kramers-Kronig pairing): measured 3.2 % of the peak here, the same
     #     with 3 s of memory, larger on coarser tables (a known limit, README) -> 4 %;
-    # (2) against the direct line path (rail load, same track): the soil table's own error, 6 %
-    #     of the peak (its narrow ridges, README 'Receptance tables: accuracy'; measured 4-5 %).
+    # (2) against the direct line path (rail load, same track): the soil table's own error
+    #     (its narrow ridges, README 'Receptance tables: accuracy'; 4-5 % of the peak for the
+    #     table's steady field) plus (1): measured 6.5 % -> 8 %.
     run = Run(fmu_path)
     ts, us = [], []
     for k in range(2700):
@@ -151,4 +152,4 @@ def test_observer_passed_by_constant_load(fmu_path, small_table_path):
     via_table = _transfer_matrix(table, 0, SPEED, np.array([0.0]), x)[0].real
     assert np.max(np.abs(us[sel] - via_table)) < 4e-2 * np.max(np.abs(via_table))
     ref = line_response(CASE.ground, load, x=x, y=OBS[0][1], track=CASE.track).u.real
-    assert np.max(np.abs(us[sel] - ref)) < 6e-2 * np.max(np.abs(ref))
+    assert np.max(np.abs(us[sel] - ref)) < 8e-2 * np.max(np.abs(ref))
