@@ -50,13 +50,11 @@ Biot (1956) J. Acoust. Soc. Am. 28, 168-191. Kausel & Roesset (1981) Bull. Seism
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .layers import Ground, Rigid
 from .materials import BiotMedium, ElasticMedium
-from .smallmat import invf, mm, mmf, solvef
+from .smallmat import invf, mmf, solvef
 
 __all__ = [
     "surface_flexibility",

@@ -53,13 +53,11 @@ sinc tail below tol; with the default tol = 1e-4 u_max is converged to about 0.1
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .layers import Ground, Rigid
-from .materials import BiotMedium
 from .track import track_response
 
 try:  # the lead's module; the stand-in is only for development

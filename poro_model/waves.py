@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from .layers import Ground, Rigid
-from .materials import BiotMedium, ElasticMedium, rayleigh_speed_elastic
+from .materials import BiotMedium, rayleigh_speed_elastic
 
 __all__ = ["media_waves", "rayleigh_wavenumber", "medium_waves"]
 
