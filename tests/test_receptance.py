@@ -135,3 +135,21 @@ def test_precursor_is_measured_and_causal_law_removes_it(table):
     _, info_h = zoh_kernels(th, 20.0, 1e-3, [0.0], 2000, "rail")
     assert abs(info_h["precursor_static_share"][0]) > 0.1
     assert abs(info_v["precursor_static_share"][0]) < 0.02
+
+
+@pytest.mark.slow
+def test_table_grid_convergence(table):
+    # Halving both table spacings changes the moving-frame rail receptance by less than 1 % of
+    # its maximum over the envelope (speeds 0, 15, 30 m/s; 0-60 Hz; d = 0 and 10 m). The
+    # benchmark (band 250 Hz, 100 m/s, 20 m) measured 0.61 %.
+    from poro_model.receptance import ReceptanceTable
+    g = table.meta["grid"]
+    tab = compute_table(CASE.ground, CASE.track, Envelope(60.0, 30.0, 10.0, ()),
+                        dk=g["dk"] / 2, dw=g["domega"] / 2)
+    fine = ReceptanceTable(tab["meta"], tab["kx"], tab["omega"], tab["delta"], tab["soil"], tab["offsets"])
+    w = 2 * math.pi * np.linspace(0, 60, 13)
+    for c in (0.0, 15.0, 30.0):
+        ref = np.max(np.abs(moving_receptance(fine, c, w, 0.0, "rail")))
+        for d in (0.0, 10.0):
+            diff = moving_receptance(table, c, w, d, "rail") - moving_receptance(fine, c, w, d, "rail")
+            assert np.max(np.abs(diff)) < 1e-2 * ref
