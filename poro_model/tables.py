@@ -23,7 +23,7 @@ maximum speed c_max [m/s], a maximum wheel spacing d_max [m] and the soil offset
   kx quadrature of the moving-frame transforms, which interpolates the table, not the table
   grid); the benchmark (benchmarks/receptance_table.py) reports the change when both are
   halved.
-* Each entry's ky integral (the ground's A6) is converged to the line path's tolerance.
+* Each entry's ky integral (the ground's A6) is converged to a relative tolerance of 1e-3.
 """
 
 from __future__ import annotations
@@ -99,7 +99,7 @@ def _a6_chunk(args):
 
 
 def compute_table(ground: Ground, track: Track, envelope: Envelope | None = None, *,
-                  dk=None, dw=None, tolerance: float = 1e-4, workers: int | None = None,
+                  dk=None, dw=None, tolerance: float = 1e-3, workers: int | None = None,
                   case_text: str | None = None, progress=None) -> dict:
     """Compute a receptance table; returns the dict that poro_model.store.save_table writes.
 
@@ -108,7 +108,9 @@ def compute_table(ground: Ground, track: Track, envelope: Envelope | None = None
     ground, track : the case's ground and track
     envelope : Envelope (default: 250 Hz, 100 m/s, 20 m, offsets 5 and 10 m)
     dk, dw : table spacing [rad/m], [rad/s] (default: the stated rule)
-    tolerance : relative tolerance of each ky integral
+    tolerance : relative tolerance of each ky integral (default 1e-3: against 1e-4 it saves
+        16 % of the evaluations and changes the moving rail receptance by 1.3e-5, far below
+        the table's interpolation error of ~0.5 %)
     workers : processes (default: all cores)
     case_text : the case file as given (stored as provenance)
     """
