@@ -308,8 +308,7 @@ def _series(H_pos, omegas, dt, dw, n_fold):
     n = np.rint(omegas / dw).astype(int)
     N = n_fold
     acc = np.zeros((N, H_pos.shape[1]), complex)
-    wts = np.where(n == 0, 1.0, 1.0)[:, None]
-    np.add.at(acc, n % N, c_pos * wts)
+    np.add.at(acc, n % N, c_pos)
     neg = n > 0
     np.add.at(acc, (-n[neg]) % N, np.conj(c_pos[neg]))
     r = np.fft.ifft(acc, axis=0) * N * dw / (2 * math.pi)

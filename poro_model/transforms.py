@@ -786,13 +786,16 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         v = I[:, :, :, None] * ph[None] / col_scale[:, None, None, None]
         return I, np.moveaxis(v, 0, 2).reshape(kxn.shape + (nout * xcheck.size,))
 
+    def gk_pass(plo, phi):
+        """G7-K15 on panels [plo, phi]: nodes, integrands, Kronrod weights, K15 and G7 sums."""
+        km = 0.5 * (plo + phi)[:, None] + 0.5 * (phi - plo)[:, None] * GK_NODES[None, :]
+        Iv, v = funx(km)
+        wk = 0.5 * (phi - plo)[:, None] * GK_WK[None, :]
+        wg = 0.5 * (phi - plo)[:, None] * GK_WG[None, :]
+        return km, Iv, wk, np.einsum("pn,pnm->pm", wk, v), np.einsum("pn,pnm->pm", wg, v)
+
     # scale: a first estimate of |u| from one coarse pass of the dynamic range
-    kmid = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * GK_NODES[None, :]
-    I0, v0 = funx(kmid)
-    wk = 0.5 * (hi - lo)[:, None] * GK_WK[None, :]
-    wg = 0.5 * (hi - lo)[:, None] * GK_WG[None, :]
-    sk = np.einsum("pn,pnm->pm", wk, v0)
-    sg = np.einsum("pn,pnm->pm", wg, v0)
+    kmid, I0, wk, sk, sg = gk_pass(lo, hi)
     # per-output magnitude estimates from this first pass; errors are judged relative to them
     est = np.abs(full(sk.sum(axis=0).reshape(nout, xcheck.size)) + tail_check).max(axis=1)
     col_scale = np.where(est > 0, est, 1.0)
@@ -812,12 +815,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     while blo.size and level < 30:
         mid = 0.5 * (blo + bhi)
         nlo, nhi = np.concatenate([blo, mid]), np.concatenate([mid, bhi])
-        km = 0.5 * (nlo + nhi)[:, None] + 0.5 * (nhi - nlo)[:, None] * GK_NODES[None, :]
-        Iv, v = funx(km)
-        wk = 0.5 * (nhi - nlo)[:, None] * GK_WK[None, :]
-        wg = 0.5 * (nhi - nlo)[:, None] * GK_WG[None, :]
-        sk = np.einsum("pn,pnm->pm", wk, v)
-        sg = np.einsum("pn,pnm->pm", wg, v)
+        km, Iv, wk, sk, sg = gk_pass(nlo, nhi)
         err = np.abs(sk - sg).max(axis=1)
         ok = (err <= tolx) | (level >= 29)
         acc_nodes.append(km[ok].ravel())
