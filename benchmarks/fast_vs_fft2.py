@@ -35,8 +35,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from poro_model import transforms as T  # noqa: E402
 from poro_model.case import load_case  # noqa: E402
+from poro_model.ground.stiffness import surface_flexibility  # noqa: E402
 from poro_model.response import ResolutionWarning, moving_load_response  # noqa: E402
-from poro_model.stiffness import surface_flexibility  # noqa: E402
 
 CASES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples", "cases")
 
@@ -98,7 +98,8 @@ def run_case(name, speeds, nk, kmax, tol, track_case):
             row.update(rail_max_line=rl.rail_max, rail_max_fft2=rf.rail_max)
             extra = f"  rail {rl.rail_max:.5e} / {rf.rail_max:.5e}"
         rows.append(row)
-        print(f"  c = {c:7.2f} m/s  t_line {row['t_line']:6.2f} s  t_fft2 {row['t_fft2']:6.2f} s  ratio {row['ratio']:6.1f}"
+        print(f"  c = {c:7.2f} m/s  t_line {row['t_line']:6.2f} s  t_fft2 {row['t_fft2']:6.2f} s  "
+              f"ratio {row['ratio']:6.1f}"
               f"  u_max line {rl.u_max:.5e}  fft2 {rf.u_max:.5e}  diff {100 * row['rel_diff']:+7.3f} %{extra}"
               f"  G evals line {row['evals_line']}", flush=True)
     return case, rows

@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from poro_model.layers import Ground, Layer
-from poro_model.materials import BiotMedium, ElasticMedium
-from poro_model.smallmat import invf, mm, mmf
-from poro_model.stiffness import surface_flexibility
+from poro_model.ground._smallmat import invf, mmf
+from poro_model.ground.layers import Ground, Layer
+from poro_model.ground.materials import BiotMedium, ElasticMedium
+from poro_model.ground.stiffness import surface_flexibility
 
 SOIL = BiotMedium(2.33e8, 1e8, 1816.0, 1000.0, 0.4, 1.0, 5.56e9, 1.0, 1e-9)
 BASE = ElasticMedium(2.33e11, 1e11, 2000.0)
@@ -51,7 +51,7 @@ def main():
                                   Layer(SOIL, 5.0), Layer(SOIL, 8.0)), BASE),
     }
     for name, g in grounds.items():
-        t = timed(lambda: surface_flexibility(g, kr, om))
+        t = timed(lambda g=g: surface_flexibility(g, kr, om))
         figures[f"evals_per_s_{name}"] = n / t
         print(f"{name:>20}: {n / t:12.0f} evaluations/s")
 
@@ -60,7 +60,7 @@ def main():
     times = []
     for N in ns:
         g = Ground(tuple(Layer(SOIL, 18.0 / N) for _ in range(N)), BASE)
-        times.append(timed(lambda: surface_flexibility(g, kr[:m], om[:m]), repeat=2))
+        times.append(timed(lambda g=g: surface_flexibility(g, kr[:m], om[:m]), repeat=2))
         print(f"  N = {N:2d} layers: {times[-1] * 1e3:8.1f} ms for {m} points")
     slope = np.polyfit(np.log(ns), np.log(times), 1)[0]
     slope_tail = np.polyfit(np.log(ns[2:]), np.log(times[2:]), 1)[0]
@@ -71,12 +71,10 @@ def main():
     a = rng.standard_normal((4096, 3, 3)) + 1j * rng.standard_normal((4096, 3, 3))
     af = np.ascontiguousarray(np.moveaxis(a, 0, -1))
     t_np = timed(lambda: np.linalg.solve(a, a), 5) / 4096 * 1e9
-    t_mm = timed(lambda: mm(a, a), 5) / 4096 * 1e9
     t_mmf = timed(lambda: mmf(af, af), 5) / 4096 * 1e9
     t_inv = timed(lambda: invf(af), 5) / 4096 * 1e9
-    print(f"3x3 complex, ns per matrix: numpy.linalg.solve {t_np:.0f}, mm (N,3,3) {t_mm:.0f}, "
-          f"mmf (3,3,N) {t_mmf:.0f}, invf {t_inv:.0f}")
-    figures.update(ns_linalg_solve_3x3=t_np, ns_mm_last=t_mm, ns_mm_first=t_mmf, ns_inv_first=t_inv)
+    print(f"3x3 complex, ns per matrix: numpy.linalg.solve {t_np:.0f}, mmf (3,3,N) {t_mmf:.0f}, invf {t_inv:.0f}")
+    figures.update(ns_linalg_solve_3x3=t_np, ns_mm_first=t_mmf, ns_inv_first=t_inv)
     print(json.dumps(figures))
 
 

@@ -35,7 +35,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from poro_model.fmu_build import MODEL_OPTIONS, build_fmu  # noqa: E402
+from poro_model.fmu.build import MODEL_OPTIONS, VARIABLES_FILE_NAME, build_fmu, render_slave_source  # noqa: E402
+from poro_model.fmu.kernel_file import write_kernel_file  # noqa: E402
+from poro_model.fmu.variables import fmu_variables  # noqa: E402
 
 NW, NO, DT, MEMORY_S, SPEED = 4, 2, 1e-3, 2.0, 30.0
 
@@ -50,21 +52,17 @@ def make_kernels(path, speed=SPEED):
     xi = np.linspace(-40.0, 40.0, 401)
     soil = np.stack([1e-10 * np.exp(-(xi[:, None] / (5.0 + j)) ** 2) * np.exp(-lag / 300.0)[None, :]
                      for j in range(NO)])
-    np.savez(path, format_version=1, dt=DT, speed=speed, n_mem=n_mem,
-             wheel_position=np.array([-12.0, -9.5, 9.5, 12.0]), observer_x=np.array([0.0, 5.0]),
-             observer_y=np.array([3.0, 6.0]), rail=rail, ballast=0.4 * rail, soil_xi=xi, soil=soil)
+    write_kernel_file(path, dict(
+        format_version=1, dt=DT, speed=speed, n_mem=n_mem,
+        wheel_position=np.array([-12.0, -9.5, 9.5, 12.0]), observer_x=np.array([0.0, 5.0]),
+        observer_y=np.array([3.0, 6.0]), rail=rail, ballast=0.4 * rail, soil_xi=xi, soil=soil))
     return n_mem
 
 
 def variable_names():
-    params = ["speed"] + [f"wheel_position_{i}" for i in range(1, NW + 1)] + \
-        [n for j in range(1, NO + 1) for n in (f"observer_x_{j}", f"observer_y_{j}")]
-    inputs = [f"wheel_force_{i}" for i in range(1, NW + 1)]
-    outputs = [f"rail_displacement_{i}" for i in range(1, NW + 1)] + \
-        [f"ballast_displacement_{i}" for i in range(1, NW + 1)] + \
-        [f"soil_displacement_{j}" for j in range(1, NO + 1)] + \
-        [f"rail_free_displacement_{i}" for i in range(1, NW + 1)] + \
-        [f"rail_compliance_{i}_{k}" for i in range(1, NW + 1) for k in range(1, NW + 1)]
+    table = fmu_variables(NW, NO)
+    params, inputs, outputs = ([v.name for v in table if v.causality == c]
+                               for c in ("parameter", "input", "output"))
     return params, inputs, outputs
 
 
@@ -149,12 +147,13 @@ class Runner:
 
 def do_step_only(kernels_npz):
     """In-process cost of ours' do_step (no FMI layer), wheels away from the observers."""
-    from poro_model.fmu_build import render_slave_source
     name = f"BenchDirect_{uuid.uuid4().hex[:12]}"
     with tempfile.TemporaryDirectory(prefix="fmu_step_direct_") as d:
         d = Path(d)
         (d / f"{name}.py").write_text(render_slave_source(name))
         (d / "kernels.npz").write_bytes(Path(kernels_npz).read_bytes())
+        (d / VARIABLES_FILE_NAME).write_text(json.dumps(
+            {"variables": [v.as_dict() for v in fmu_variables(NW, NO)]}))
         sys.path.insert(0, str(d))
         try:
             mod = __import__(name)

@@ -25,7 +25,7 @@ Tables:
 
 Every problem raises :class:`CaseError` with one line naming the offending key: unknown keys
 (typos must not pass silently), missing required keys, wrong types, values out of range
-(from the dataclasses' :class:`~poro_model.materials.ParameterError`, with the key's path
+(from the dataclasses' :class:`~poro_model.ground.materials.ParameterError`, with the key's path
 prepended, e.g. ``layers[1].porosity = 1.3 is outside the allowed range (0, 1)``). Layers are
 numbered from 0 (``layers[0]`` is the top layer).
 """
@@ -38,10 +38,10 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
-from .layers import Ground, Layer, Rigid
-from .track import Track
+from .ground.layers import Ground, Layer, Rigid
+from .ground.materials import BiotMedium, ElasticMedium, ParameterError, _check
 from .loads import RectangularLoad
-from .materials import BiotMedium, ElasticMedium, ParameterError, _check
+from .track import Track
 
 __all__ = ["Case", "CaseError", "load_case", "NUMERICS_METHODS"]
 

@@ -1,26 +1,28 @@
 """``poro-model demo``: a four-axle vehicle on the track-ground FMU of the built-in default case.
 
-Builds the co-simulation FMU of ``poro_model.cosim.DEFAULT_CASE`` with
-``poro_model.cosim.build_case_fmu`` (wheels ``DEFAULT_WHEELS``, observers ``DEFAULT_OBSERVERS``,
-the other build settings at their defaults) - or reuses the one cached in the output folder -
-then runs the vehicle example (``examples/vehicle/vehicle.py``: Hertzian contact, a sinusoidal
-and a random rail roughness, explicit and implicit coupling through fmpy), prints a summary and
-writes the plots (PNG) and ``summary.json`` into the output folder.
+Builds the co-simulation FMU of ``poro_model.fmu.build.DEFAULT_CASE`` (wheels ``DEFAULT_WHEELS``,
+observers ``DEFAULT_OBSERVERS``, the other build settings at their defaults) - or reuses the one
+cached in the output folder - then runs the vehicle (:mod:`poro_model.vehicle`: Hertzian contact,
+a sinusoidal and a random rail roughness, coupled through fmpy), prints a summary and writes the
+plots (PNG) and ``summary.json`` into the output folder.
+
+Coupling: implicit by default (the contact law solved at the end of each step with the FMU's
+``rail_free_displacement`` and ``rail_compliance`` outputs; stable at any step). ``--coupling
+explicit`` adds the explicit scheme (forces from the previous step's rail displacement) on
+purpose: with Hertz contact at dt = 1 ms it is unstable (stability number k_H (c_ii - d_ii) > 2),
+and the summary says so.
 
 Cache: ``<out>/fmu/track.fmu`` with ``<out>/fmu/track.fmu.json`` beside it, which holds a SHA-256
-fingerprint of what the FMU depends on: the case file's bytes, the build arguments, the sources
-of the FMU runtime (``fmu_src/``) and of ``poro_model/cosim.py``, and the package version. The
-FMU is rebuilt when the fingerprint differs, when the FMU is missing, or with ``--rebuild``.
-
-Needs fmpy, pythonfmu, scipy and matplotlib, and a source checkout (the FMU runtime sources and
-the example live outside the package).
+fingerprint of what the FMU depends on: the case file's bytes, the build arguments, the package
+version and the sources of every module that changes the kernels or the FMU (the whole package
+but the command line, the demo and the vehicle). The FMU is rebuilt when the fingerprint
+differs, when the FMU is missing or damaged, or with ``--rebuild``.
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
-import importlib.util
 import json
 import sys
 import time
@@ -28,9 +30,9 @@ from pathlib import Path
 
 __all__ = ["main", "run", "add_arguments", "ensure_fmu", "fingerprint"]
 
-REPO = Path(__file__).resolve().parent.parent
-VEHICLE_EXAMPLE = REPO / "examples" / "vehicle" / "vehicle.py"
-FMU_SRC = REPO / "fmu_src"
+PACKAGE = Path(__file__).resolve().parent
+#: package modules that do not change the FMU (left out of the cache fingerprint)
+_NOT_IN_FMU = {"cli.py", "demo.py", "vehicle.py", "__main__.py"}
 DEFAULT_OUT = "demo-output"
 DEFAULT_DURATION = 2.0
 FMU_NAME = "track.fmu"
@@ -60,18 +62,19 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--speed", type=_nonnegative, default=None, metavar="C",
                    help="train speed [m/s] the FMU is built for (default: the case's)")
     p.add_argument("--rebuild", action="store_true", help="rebuild the FMU even if the cached one fits")
+    p.add_argument("--coupling", choices=("implicit", "explicit", "both"), default="implicit",
+                   help="vehicle-track coupling (default %(default)s; 'explicit' shows on purpose that "
+                        "the explicit scheme is unstable with Hertz contact at the demo's 1 ms step)")
     return p
 
 
 def _jsonable(value):
-    try:
-        import numpy as np
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-        if isinstance(value, np.generic):
-            return value.item()
-    except ImportError:  # pragma: no cover
-        pass
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, (tuple, set)):
@@ -89,18 +92,17 @@ def fingerprint(case_path, build_kwargs: dict) -> str:
     h.update(Path(case_path).read_bytes())
     h.update(b"\0kwargs\0")
     h.update(json.dumps(build_kwargs, sort_keys=True, default=_jsonable).encode())
-    sources = sorted(FMU_SRC.glob("*.py")) + [Path(__file__).resolve().parent / "cosim.py",
-                                              Path(__file__).resolve().parent / "fmu_build.py"]
+    sources = [p for p in sorted(PACKAGE.rglob("*")) if p.suffix in (".py", ".c", ".h")
+               and p.name not in _NOT_IN_FMU and "__pycache__" not in p.parts]
     for src in sources:
-        if src.is_file():
-            h.update(b"\0" + src.name.encode() + b"\0")
-            h.update(src.read_bytes())
+        h.update(b"\0" + src.relative_to(PACKAGE).as_posix().encode() + b"\0")
+        h.update(src.read_bytes())
     return h.hexdigest()
 
 
 def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None):
     """The FMU of the default case in ``<out_dir>/fmu/``: (path, reused?, seconds spent)."""
-    from .cosim import DEFAULT_CASE, DEFAULT_OBSERVERS, DEFAULT_WHEELS, build_case_fmu
+    from .fmu.build import DEFAULT_CASE, DEFAULT_OBSERVERS, DEFAULT_WHEELS, build_case_fmu
     log = log or (lambda msg: None)
     fmu_dir = Path(out_dir) / "fmu"
     fmu = fmu_dir / FMU_NAME
@@ -132,20 +134,6 @@ def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None):
     return fmu, False, time.perf_counter() - t0
 
 
-def _load_vehicle_example():
-    if not VEHICLE_EXAMPLE.is_file():
-        raise FileNotFoundError(f"the vehicle example is not here: {VEHICLE_EXAMPLE} (the demo runs "
-                                "from a source checkout)")
-    name = "poro_example_vehicle"
-    mod = sys.modules.get(name)
-    if mod is None:
-        spec = importlib.util.spec_from_file_location(name, VEHICLE_EXAMPLE)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return mod
-
-
 def run(args) -> str:
     """Run the demo for parsed arguments (out, duration, speed, rebuild); returns the summary text.
 
@@ -160,12 +148,14 @@ def run(args) -> str:
     def log(msg):
         print(f"[demo] {msg}", file=sys.stderr, flush=True)
 
-    veh = _load_vehicle_example()
+    from . import vehicle as veh
+
+    couplings = {"implicit": ("implicit",), "explicit": ("explicit",),
+                 "both": ("implicit", "explicit")}[getattr(args, "coupling", "implicit")]
     out = Path(args.out)
     fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log)
-    log(f"running the vehicle ({args.duration:g} s, explicit and implicit coupling)")
-    report = veh.run_example(fmu, out, duration=args.duration, couplings=("explicit", "implicit"),
-                             verbose=False)
+    log(f"running the vehicle ({args.duration:g} s, {' and '.join(couplings)} coupling)")
+    report = veh.run_example(fmu, out, duration=args.duration, couplings=couplings, verbose=False)
     lines = [f"poro-model demo: four-axle vehicle (half vehicle, one rail) on {fmu}",
              f"  FMU {'reused' if reused else 'built'} in {t_build:.1f} s"]
     v = report.get("vehicle", {})
@@ -177,6 +167,14 @@ def run(args) -> str:
     for case, by_coupling in report["cases"].items():
         for coupling, s in by_coupling.items():
             lines.append(veh.format_summary(s, f"{case} roughness / {coupling} coupling"))
+    lines += [
+        "what to look at:",
+        "  dynamic factor   the largest wheel-rail contact force over the static wheel load: how much",
+        "                   the roughness amplifies the load (1 = none; loss of contact if the minimum is 0)",
+        "  max |rail|       the rail deflection under the wheels: the track's stiffness as the vehicle sees it",
+        "  max |soil|       the ground vibration at the observers (7.5 m from the track): what neighbours feel",
+        "  the plots        contact forces, rail and soil displacements against time, per roughness case",
+    ]
     lines.append("files:")
     lines += [f"  {p}" for p in report["files"]]
     lines.append(f"total {time.perf_counter() - t_start:.1f} s")
@@ -189,12 +187,6 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     try:
         text = run(args)
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("poro_model.cosim"):
-            print("poro-model demo: error: needs poro_model.cosim (build_case_fmu), which this "
-                  "version does not have yet", file=sys.stderr)
-            return 1
-        raise
     except (ValueError, FileNotFoundError) as exc:
         print(f"poro-model demo: error: {exc}", file=sys.stderr)
         return 2

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .materials import _check
+from .ground.materials import _check
 
 __all__ = ["RectangularLoad"]
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import transforms as T
+from .parallel import parallel_map
 from .transforms import ResolutionWarning
 
 __all__ = ["MovingLoadResponse", "SweepResult", "moving_load_response", "sweep", "ResolutionWarning"]
@@ -218,9 +219,9 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
 
 def _sweep_one(args):
     """Worker: u_max (and the G evaluation count) at one speed (module-level for pickling)."""
-    ground, load, c, method, numerics, track = args
+    ground, load, c, method, numerics, track, flexibility = args
     res = moving_load_response(ground, replace(load, speed=float(c)), method=method,
-                               numerics=numerics, track=track)
+                               numerics=numerics, track=track, flexibility=flexibility)
     return res.u_max, int(res.grid.get("evaluations", 0)), res.method
 
 
@@ -243,28 +244,14 @@ def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility
     if workers is None:
         workers = min(os.cpu_count() or 1, len(todo))
     jobs = [(ground, load, c, method, numerics, track) for c in todo]
+    if flexibility is not None:   # a user's flexibility function: evaluated in this process
+        workers = 1
     results = {}
-    if workers <= 1 or flexibility is not None or len(todo) == 1:
-        for i, job in enumerate(jobs):
-            if flexibility is not None:
-                res = moving_load_response(ground, replace(load, speed=job[2]), method=method,
-                                           numerics=numerics, flexibility=flexibility, track=track)
-                results[job[2]] = (res.u_max, int(res.grid.get("evaluations", 0)), res.method)
-            else:
-                results[job[2]] = _sweep_one(job)
-            if progress:
-                progress(i + 1, len(jobs))
-    else:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futs = {pool.submit(_sweep_one, job): job[2] for job in jobs}
-            for i, fut in enumerate(cf.as_completed(futs)):
-                results[futs[fut]] = fut.result()
-                if progress:
-                    progress(i + 1, len(jobs))
+    for done, (i, res) in enumerate(parallel_map(_sweep_one, [j + (flexibility,) for j in jobs],
+                                                 workers), 1):
+        results[todo[i]] = res
+        if progress:
+            progress(done, len(jobs))
     u0 = results[0.0][0]
     u = np.array([results[float(c)][0] for c in speeds])
     evals = sum(v[1] for v in results.values())

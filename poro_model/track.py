@@ -25,7 +25,7 @@ leading minus sign. Check: at kx = 0, Omega = 0 the expression gives F = q, the 
 reaches the ground, whatever A6.
 
 A6(kx, Omega) = (1/2 pi) int G(sqrt(kx^2 + ky^2), Omega) sinc(ky L) dky with our Fourier
-pair (model spec section 4); it is computed by :func:`poro_model.transforms.line_kernel`.
+pair; it is computed by :func:`poro_model.transforms.line_flexibility`.
 
 References
 ----------
@@ -37,15 +37,15 @@ half plane system under a moving load. Arch. Appl. Mech. 68, 158-168.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
 
-from .receptance import sheng_transfer, track_springs
-from .materials import ParameterError, _check
+from .ground.materials import ParameterError, _check
 
-__all__ = ["Track", "track_coefficients", "track_response"]
+__all__ = ["Track", "track_springs", "track_coefficients", "track_response"]
 
 
 @dataclass(frozen=True)
@@ -128,16 +128,33 @@ class Track:
         return (4.0 * k * self.EI / m ** 2) ** 0.25
 
 
+def track_springs(track: Track, omega):
+    """Complex pad and ballast stiffness k_P, k_B [N/m2] at Omega under the track's damping law.
+
+    'hysteretic': k (1 + i eta sgn Omega) (the seed's, not causal);
+    'viscous': k (1 + i eta Omega / Omega_ref), Omega_ref = 2 pi damping_frequency (causal,
+    the same loss at the reference frequency).
+    """
+    omega = np.asarray(omega, float)
+    if track.damping == "viscous":
+        f = omega / (2 * math.pi * track.damping_frequency)
+    else:
+        f = np.sign(omega)
+    kp = track.pad_stiffness * (1 + 1j * track.pad_loss * f)
+    kb = track.ballast_stiffness * (1 + 1j * track.ballast_loss * f)
+    return kp, kb
+
+
 def track_coefficients(track: Track, kx, omega):
-    """A1, A3, A4, A5 and the complex pad stiffness at (kx, Omega) (seed eqs. (19)-(21)).
+    """A1, A3, A4, A5 and the complex pad stiffness k_P at (kx, Omega) (seed eqs. (19)-(21)).
 
     Omega = omega - kx c is the fixed-frame frequency; losses follow the track's damping law.
     """
     kx = np.asarray(kx, float)
     omega = np.asarray(omega, float)
-    kp, kb = track_springs(track.as_dict(), omega)
+    kp, kb = track_springs(track, omega)
     w2 = omega ** 2
-    A1 = track.EI * kx ** 4 - track.rail_mass * w2 + kp
+    A1 = track.EI * kx ** 4 - track.rail_mass * w2 + kp                     # seed A1
     A3 = track.sleeper_mass * w2 + track.ballast_mass * w2 / 3.0 - kp - kb
     A4 = track.ballast_mass * w2 / 6.0 + kb
     A5 = track.ballast_mass * w2 / 3.0 - kb
@@ -146,6 +163,10 @@ def track_coefficients(track: Track, kx, omega):
 
 def track_response(track: Track, kx, omega, a6):
     """Track transfer functions per unit rail load at (kx, Omega), given the ground's A6.
+
+    Our signs (down positive), seed eqs. (19)-(27) with the leading minus of eq. (27) removed:
+    F = -k_P A4 / [A1 A4^2 A6 + (1 - A5 A6)(A1 A3 + k_P^2)], w_B = A6 F,
+    w_S = (1 - A5 A6) F / A4, w_R = -(A3 w_S + A4 w_B) / k_P.
 
     Parameters
     ----------
@@ -160,7 +181,13 @@ def track_response(track: Track, kx, omega, a6):
     Returns
     -------
     dict with 'force' (F/q: force on the ground per rail load, downward), 'rail', 'sleeper',
-    'ballast' (w/q [m per N/m]). The algebra is :func:`poro_model.receptance.sheng_transfer`
-    (shared with the FMU run time).
+    'ballast' (w/q [m per N/m]).
     """
-    return sheng_transfer(track.as_dict(), kx, omega, a6)
+    A1, A3, A4, A5, kp = track_coefficients(track, kx, omega)
+    a6 = np.asarray(a6, complex)
+    one = 1.0 - A5 * a6
+    F = -kp * A4 / (A1 * A4 ** 2 * a6 + one * (A1 * A3 + kp ** 2))       # corrected eq. (27)
+    w_b = a6 * F
+    w_s = one * F / A4
+    w_r = -(A3 * w_s + A4 * w_b) / kp
+    return {"force": F, "rail": w_r, "sleeper": w_s, "ballast": w_b}

@@ -57,13 +57,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .layers import Ground, Rigid
+from .ground.layers import Ground, Rigid
+from .ground.stiffness import surface_flexibility
 from .track import track_response
-
-try:  # the lead's module; the stand-in is only for development
-    from .stiffness import surface_flexibility
-except ImportError:  # pragma: no cover
-    surface_flexibility = None
 
 __all__ = [
     "ResolutionWarning",
@@ -563,9 +559,11 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     # breakpoints per line: 0, kcore, sqrt(k_f^2 - kx^2) of the features above |kx|, and
     # |kx|, |kx|/4 (kx != 0), clipped to [0, kcore]
     with np.errstate(invalid="ignore"):
-        fb = np.where(np.isfinite(feats) & (feats > kxa[None, :]), np.sqrt(np.maximum(feats ** 2 - kx[None, :] ** 2, 0.0)), np.nan)
+        fb = np.where(np.isfinite(feats) & (feats > kxa[None, :]),
+                      np.sqrt(np.maximum(feats ** 2 - kx[None, :] ** 2, 0.0)), np.nan)
     nz = np.where(kx != 0, 1.0, np.nan)
-    bp = np.concatenate([np.zeros((L, 1)), kcore[:, None], fb.T, (kxa * nz)[:, None], (0.25 * kxa * nz)[:, None]], axis=1)
+    bp = np.concatenate([np.zeros((L, 1)), kcore[:, None], fb.T, (kxa * nz)[:, None],
+                         (0.25 * kxa * nz)[:, None]], axis=1)
     bp = np.minimum(np.maximum(bp, 0.0), kcore[:, None])  # NaN stays NaN
     bp[kcore <= 0] = np.nan
     bp.sort(axis=1)

@@ -55,13 +55,12 @@ def small_table_path(tmp_path_factory):
     """A small receptance table of the built-in default case, shared by the table and FMU tests:
     envelope 60 Hz, c <= 30 m/s, spacings <= 10 m, soil offset 5 m, default grid rule."""
     from poro_model.case import load_case
-    from poro_model.cosim import DEFAULT_CASE
-    from poro_model.store import save_table
-    from poro_model.tables import Envelope, compute_table
+    from poro_model.fmu.build import DEFAULT_CASE
+    from poro_model.receptance import Envelope, ReceptanceTable
 
     case = load_case(DEFAULT_CASE)
-    tab = compute_table(case.ground, case.track, Envelope(60.0, 30.0, 10.0, (5.0,)),
-                        case_text=DEFAULT_CASE.read_text())
+    tab = ReceptanceTable.compute(case.ground, case.track, Envelope(60.0, 30.0, 10.0, (5.0,)),
+                                  case_text=DEFAULT_CASE.read_text())
     path = tmp_path_factory.mktemp("tables") / "small.npz"
-    save_table(path, tab)
+    tab.save(path)
     return path

@@ -1,13 +1,12 @@
-"""poro_model.stiffness.surface_flexibility for layers on a rigid base vs the references."""
+"""poro_model.ground.stiffness.surface_flexibility for layers on a rigid base vs the references."""
 
+import analytic as A
 import numpy as np
 import pytest
 
-stiffness = pytest.importorskip("poro_model.stiffness")
-
-import analytic as A
-from poro_model.layers import Ground, Layer, Rigid
-from poro_model.materials import BiotMedium, ElasticMedium
+from poro_model.ground import stiffness
+from poro_model.ground.layers import Ground, Layer, Rigid
+from poro_model.ground.materials import BiotMedium, ElasticMedium
 
 surface_flexibility = stiffness.surface_flexibility
 

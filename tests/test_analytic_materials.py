@@ -1,10 +1,10 @@
-"""poro_model.materials checked against the independent references of tests/analytic.py."""
+"""poro_model.ground.materials checked against the independent references of tests/analytic.py."""
 
+import analytic as A
 import numpy as np
 import pytest
 
-import analytic as A
-from poro_model.materials import BiotMedium, ElasticMedium
+from poro_model.ground.materials import BiotMedium, ElasticMedium
 
 # Section 4.1 soil of the seed paper (Theodorakopoulos' parameters), K in m^3 s/kg.
 SOIL = dict(lambda0=2.33e8, mu=1e8, rho_s=1816.0, rho_f=1000.0, porosity=0.4, beta=1.0,
@@ -225,7 +225,8 @@ def test_negative_frequency_symmetry(K, eta):
         k2m = med.wavenumbers_squared(-w)
         for a, b in zip(k2p, k2m):
             assert b == pytest.approx(np.conj(a), rel=1e-13)
-        assert complex(med.mode_ratios(-w, k2m[1])) == pytest.approx(np.conj(complex(med.mode_ratios(w, k2p[1]))), rel=1e-11)
+        assert complex(med.mode_ratios(-w, k2m[1])) == \
+            pytest.approx(np.conj(complex(med.mode_ratios(w, k2p[1]))), rel=1e-11)
     e = ElasticMedium(2.33e8, 1e8, 1800.0, loss_factor=eta)
     for w in OMEGAS:
         assert e.body_wavenumbers(-w)["S"] == pytest.approx(np.conj(e.body_wavenumbers(w)["S"]), rel=1e-14)

@@ -4,11 +4,10 @@ These tests do not touch the code under test (no poro_model import except none a
 make sure the expected values used by the other test files are themselves right.
 """
 
+import analytic as A
 import numpy as np
 import pytest
 from scipy import integrate
-
-import analytic as A
 
 # Section 4.1 drained frame (seed paper) and a few other Poisson ratios.
 LAM, MU, RHO = 2.33e8, 1.0e8, 1489.6
@@ -62,7 +61,8 @@ def test_love_centre_via_wavenumber_integral_checks_fourier_pair(a, b):
     """
     q = 1.0e4
     nu = LAM / (2 * (LAM + MU))
-    f = lambda th: 1.0 / max(a * np.cos(th), b * np.sin(th))
+    def f(th):
+        return 1.0 / max(a * np.cos(th), b * np.sin(th))
     th_c = np.arctan2(a, b)  # kink
     v = integrate.quad(f, 0, th_c, epsrel=1e-13)[0] + integrate.quad(f, th_c, np.pi / 2, epsrel=1e-13)[0]
     u = 2 * q * a * b * (1 - nu) / (np.pi * MU) * v
@@ -140,7 +140,8 @@ def test_rayleigh_speed_cubic_vs_bisection_of_unsquared(lam, mu, rho):
     Viktorov approximation (0.87 + 1.12 nu)/(1 + nu) to its stated ~0.5 % (nu >= 0)."""
     from scipy.optimize import brentq
     gam = mu / (lam + 2 * mu)
-    f = lambda xi: (2 - xi) ** 2 - 4 * np.sqrt(1 - xi) * np.sqrt(1 - gam * xi)
+    def f(xi):
+        return (2 - xi) ** 2 - 4 * np.sqrt(1 - xi) * np.sqrt(1 - gam * xi)
     xi = brentq(f, 0.3, 0.999999, xtol=1e-15, rtol=1e-15)
     cS = np.sqrt(mu / rho)
     cR = A.rayleigh_speed(lam, mu, rho)
@@ -204,7 +205,8 @@ def test_line_load_log_difference_vs_fourier_quadrature():
     P, C = 1e5, A.moving_line_load_coefficient(LAM, MU, RHO, 150.0)
     x1, x2 = 0.7, 2.3
     # split: [0, 1] regular integrand (removable at 0), [1, inf) Fourier-weighted tails
-    f = lambda k: (np.cos(k * x1) - np.cos(k * x2)) / k if k > 0 else 0.0
+    def f(k):
+        return (np.cos(k * x1) - np.cos(k * x2)) / k if k > 0 else 0.0
     head = integrate.quad(f, 0, 1, epsabs=1e-14, limit=200)[0]
     t1 = integrate.quad(lambda k: 1 / k, 1, np.inf, weight="cos", wvar=x1)[0]
     t2 = integrate.quad(lambda k: 1 / k, 1, np.inf, weight="cos", wvar=x2)[0]
@@ -292,7 +294,9 @@ def test_biot_low_frequency_expansions_vs_determinant():
     for f in [0.01, 0.1, 1.0]:
         w = 2 * np.pi * f
         k0, k1, r2 = A.biot_fast_wave_k2_low_frequency(soil, w)
-        rel = lambda k2: abs(A.biot_dispersion_determinant(soil, w, np.sqrt(k2))) / A.biot_determinant_scale(soil, w, np.sqrt(k2))
+        def rel(k2, w=w):
+            k = np.sqrt(k2)
+            return abs(A.biot_dispersion_determinant(soil, w, k)) / A.biot_determinant_scale(soil, w, k)
         assert rel(k1) < rel(k0) or rel(k0) < 1e-15
         s0, s1, r1 = A.biot_slow_wave_k2_diffusive(soil, w)
         assert rel(s1) < rel(s0)

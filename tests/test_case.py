@@ -3,19 +3,18 @@ CaseError whose one-line message names the offending key."""
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import math
 import tomllib
 from pathlib import Path
 
 import pytest
 
-from poro_model.track import Track
-
 from poro_model.case import Case, CaseError, load_case
-from poro_model.layers import Ground, Layer, Rigid
+from poro_model.ground.layers import Ground, Layer, Rigid
+from poro_model.ground.materials import BiotMedium, ElasticMedium
 from poro_model.loads import RectangularLoad
-from poro_model.materials import BiotMedium, ElasticMedium
+from poro_model.track import Track
 
 CASES_DIR = Path(__file__).resolve().parent.parent / "examples" / "cases"
 
@@ -135,7 +134,7 @@ def test_numerics_table():
 
 def test_case_is_frozen():
     case = load_case(_doc())
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         case.load = None
 
 

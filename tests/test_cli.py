@@ -11,7 +11,6 @@ Three groups:
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import sys
@@ -22,13 +21,13 @@ import numpy as np
 import pytest
 
 from poro_model import cli
+from poro_model.cli import common
+from poro_model.response import MovingLoadResponse, SweepResult
 
 CASES = Path(__file__).resolve().parent.parent / "examples" / "cases"
 SEED = CASES / "seed_4_1_K1e-9.toml"
 TRACK = CASES / "seed_4_2_track_K1e-9.toml"
 
-HAVE_RESPONSE = importlib.util.find_spec("poro_model.response") is not None
-HAVE_WAVES = importlib.util.find_spec("poro_model.waves") is not None
 
 
 def _case_text(**edits) -> str:
@@ -150,14 +149,14 @@ def test_bad_options(cli, args, needles):
 # --- option parsing (in process) ----------------------------------------------------------------
 
 def test_speeds_parsing():
-    assert cli._speeds("0:300:4") == [0.0, 100.0, 200.0, 300.0]
-    assert cli._speeds("50:50:1") == [50.0]
-    s = cli._speeds("0:1:11")
+    assert common.speeds_option("0:300:4") == [0.0, 100.0, 200.0, 300.0]
+    assert common.speeds_option("50:50:1") == [50.0]
+    s = common.speeds_option("0:1:11")
     assert len(s) == 11 and s[0] == 0.0 and s[-1] == 1.0
 
 
 def test_x_parsing():
-    assert cli._number_list("-5, 0,2.5") == [-5.0, 0.0, 2.5]
+    assert common.number_list("-5, 0,2.5") == [-5.0, 0.0, 2.5]
 
 
 # --- output shape with stand-in solvers (in process) ---------------------------------------------
@@ -169,27 +168,31 @@ class _Recorder:
 
 @pytest.fixture
 def fake_solvers(monkeypatch):
-    """Stand-in poro_model.response and poro_model.waves modules recording their calls."""
+    """Stand-in poro_model.response and poro_model.ground.waves modules recording their calls."""
     rec = _Recorder()
     resp = types.ModuleType("poro_model.response")
 
-    def moving_load_response(ground, load, *, method="auto", x=None, numerics=None):
-        rec.calls.append(("response", load, method, x, numerics))
+    def moving_load_response(ground, load, *, method="auto", x=None, numerics=None, track=None):
+        rec.calls.append(("response", load, method, x, numerics, track))
         xs = np.asarray(x if x is not None else np.linspace(-10, 10, 5), dtype=float)
         u = (1e-9 + 2e-10j) * np.exp(-xs ** 2)
-        return types.SimpleNamespace(x=xs, u_z=u, u_max=float(np.abs(u).max()), x_at_max=0.0,
-                                     u_origin=complex(1e-9, 2e-10), speed=load.speed,
-                                     frequency=load.frequency, omega=load.omega, method="line",
-                                     grid={"nk": np.int64(64), "kmax": np.float64(40.0)})
+        lines = {q: 2 * u for q in ("rail", "sleeper", "ballast")} if track is not None else {}
+        return MovingLoadResponse(x=xs, u_z=u, y=0.0, speed=load.speed, frequency=load.frequency,
+                                  omega=load.omega, method="line",
+                                  grid={"nk": np.int64(64), "kmax": np.float64(40.0)},
+                                  u_origin=complex(1e-9, 2e-10), **lines)
 
-    def sweep(ground, load, speeds, *, method="auto", numerics=None, workers=None, progress=None):
+    def sweep(ground, load, speeds, *, method="auto", numerics=None, track=None, workers=None,
+              progress=None):
         rec.calls.append(("sweep", load, method, list(speeds), numerics))
         speeds = np.asarray(speeds, dtype=float)
-        return types.SimpleNamespace(speed=speeds, u_max=2e-9 * (1 + speeds / 100.0))
+        u = 2e-9 * (1 + speeds / 100.0)
+        return SweepResult(speed=speeds, u_max=u, u_max_normalized=u / 2e-9, frequency=load.frequency,
+                           u_max_at_zero_speed=2e-9, method=method)
 
     resp.moving_load_response = moving_load_response
     resp.sweep = sweep
-    waves = types.ModuleType("poro_model.waves")
+    waves = types.ModuleType("poro_model.ground.waves")
 
     def media_waves(ground, frequency):
         rec.calls.append(("waves", frequency))
@@ -200,7 +203,7 @@ def fake_solvers(monkeypatch):
 
     waves.media_waves = media_waves
     monkeypatch.setitem(sys.modules, "poro_model.response", resp)
-    monkeypatch.setitem(sys.modules, "poro_model.waves", waves)
+    monkeypatch.setitem(sys.modules, "poro_model.ground.waves", waves)
     return rec
 
 
@@ -223,8 +226,9 @@ def test_response_json_with_overrides(fake_solvers, capsys):
     assert data["line"]["x"] == [-1.0, 0.0, 1.0]
     assert len(data["line"]["u_z"]) == 3 and all(len(v) == 2 for v in data["line"]["u_z"])
     assert data["grid"] == {"nk": 64, "kmax": 40.0}
-    _, load, method, x, numerics = fake_solvers.calls[-1]
-    assert (load.speed, load.frequency, method, x, numerics) == (120.0, 0.0, "fft2", [-1.0, 0.0, 1.0], {})
+    _, load, method, x, numerics, track = fake_solvers.calls[-1]
+    assert (load.speed, load.frequency, method, x, numerics, track) == \
+        (120.0, 0.0, "fft2", [-1.0, 0.0, 1.0], {}, None)
 
 
 def test_response_defaults_from_case(fake_solvers, capsys, bad_case):
@@ -233,7 +237,7 @@ def test_response_defaults_from_case(fake_solvers, capsys, bad_case):
     assert code == 0
     data = json.loads(out)
     assert "line" not in data
-    _, load, method, x, numerics = fake_solvers.calls[-1]
+    _, load, method, x, numerics, _ = fake_solvers.calls[-1]
     assert (load.speed, load.frequency, method, x) == (0.0, 64.0, "line", None)
     assert numerics == {"method": "line", "nk": 256}
 
@@ -252,7 +256,7 @@ def test_sweep_normalises_by_zero_speed(fake_solvers, capsys):
     assert data["speed"] == [100.0, 200.0, 300.0]
     assert data["u_max"] == pytest.approx([4e-9, 6e-9, 8e-9])
     assert data["u_max_normalized"] == pytest.approx([2.0, 3.0, 4.0])
-    assert fake_solvers.calls[-1][3] == [0.0, 100.0, 200.0, 300.0]  # c = 0 added for the norm
+    assert fake_solvers.calls[-1][3] == [100.0, 200.0, 300.0]  # the sweep normalises by c = 0
     code, out, _ = _run(capsys, "sweep", SEED, "--speeds", "0:100:2", "--json", "--frequency", "1")
     data = json.loads(out)
     assert data["u_max_normalized"] == pytest.approx([1.0, 2.0]) and data["frequency"] == 1.0
@@ -271,20 +275,22 @@ def test_waves(fake_solvers, capsys):
     assert code == 0 and "P_slow" in out and "layers[0]" in out and "base" in out
 
 
-def test_track_case_refused_by_solver_without_track(fake_solvers, capsys):
-    code, out, err = _run(capsys, "response", TRACK, "--json")
-    assert code == 2 and out == ""
-    assert err.startswith("poro-model: error:") and "[track]" in err and err.count("\n") == 1
+def test_track_case_passes_the_track(fake_solvers, capsys):
+    code, out, err = _run(capsys, "response", TRACK, "--json", "--x", "0,1")
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    assert fake_solvers.calls[-1][-1] is not None
+    assert data["rail_max"] == pytest.approx(2 * data["u_max"])
+    assert set(data["line"]) == {"x", "u_z", "rail", "sleeper", "ballast"}
 
 
 def test_json_is_strict():
-    assert cli._dumps({"a": float("inf"), "b": np.float64(1.5), "c": 1 + 2j}) == \
+    assert common.dumps({"a": float("inf"), "b": np.float64(1.5), "c": 1 + 2j}) == \
         '{"a": null, "b": 1.5, "c": [1.0, 2.0]}'
 
 
-# --- the real solvers (skipped only while their modules do not exist) -------------------------
+# --- the real solvers --------------------------------------------------------------------------
 
-@pytest.mark.skipif(not HAVE_RESPONSE, reason="poro_model.response not written yet")
 def test_real_response_json(cli):
     proc = cli("response", SEED, "--json", "--x", "0,1")
     assert proc.returncode == 0, proc.stderr
@@ -298,7 +304,6 @@ def test_real_response_json(cli):
     assert abs(complex(*data["u_origin"])) <= data["u_max"] * (1 + 1e-3)
 
 
-@pytest.mark.skipif(not HAVE_RESPONSE, reason="poro_model.response not written yet")
 def test_real_sweep_json(cli):
     proc = cli("sweep", SEED, "--speeds", "0:100:2", "--json")
     assert proc.returncode == 0, proc.stderr
@@ -308,7 +313,6 @@ def test_real_sweep_json(cli):
     assert data["u_max_normalized"][0] == pytest.approx(1.0)
 
 
-@pytest.mark.skipif(not HAVE_WAVES, reason="poro_model.waves not written yet")
 def test_real_waves_json(cli):
     proc = cli("waves", SEED, "--json")
     assert proc.returncode == 0, proc.stderr

@@ -11,15 +11,16 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from poro_model.case import load_case  # noqa: E402
-from poro_model.cosim import DEFAULT_CASE, make_kernels, write_kernel_file  # noqa: E402
-from poro_model.fmu_build import build_fmu  # noqa: E402
-from poro_model.receptance import load_table, moving_receptance  # noqa: E402
+from poro_model.fmu.build import (
+    DEFAULT_CASE,
+    build_fmu,  # noqa: E402
+)
+from poro_model.fmu.kernel_file import make_kernels, write_kernel_file  # noqa: E402
+from poro_model.receptance import ReceptanceTable  # noqa: E402
 from poro_model.response import moving_load_response  # noqa: E402
 from poro_model.transforms import line_response  # noqa: E402
 
@@ -32,7 +33,7 @@ MEMORY = 1.5
 
 @pytest.fixture(scope="module")
 def fmu_path(small_table_path, tmp_path_factory):
-    table = load_table(small_table_path)
+    table = ReceptanceTable.load(small_table_path)
     arrays, _ = make_kernels(table, SPEED, DT, WHEELS, OBS, memory=MEMORY, xi_range=40.0)
     d = tmp_path_factory.mktemp("fmu")
     kp = write_kernel_file(d / "kernels.npz", arrays)
@@ -138,7 +139,7 @@ def test_observer_passed_by_constant_load(fmu_path, small_table_path):
     #     table's steady field) plus (1): measured 6.5 % -> 8 %.
     run = Run(fmu_path)
     ts, us = [], []
-    for k in range(2700):
+    for _k in range(2700):
         run.step([1.0, 0.0])
         ts.append(run.t)
         us.append(run.get(["soil_displacement_1"])[0])
@@ -147,8 +148,8 @@ def test_observer_passed_by_constant_load(fmu_path, small_table_path):
     sel = (ts > 1.6) & (ts < 2.6)   # after the 1.5 s memory; the load passes x = 45 m at 2.125 s
     x = OBS[0][0] - (WHEELS[0] + SPEED * ts[sel])   # observer in the load's moving frame
     load = replace(CASE.load, half_length=0.01, frequency=0.0, speed=SPEED)
-    table = load_table(small_table_path)
-    from poro_model.receptance import _transfer_matrix
+    table = ReceptanceTable.load(small_table_path)
+    from poro_model.receptance.kernels import _transfer_matrix
     via_table = _transfer_matrix(table, 0, SPEED, np.array([0.0]), x)[0].real
     assert np.max(np.abs(us[sel] - via_table)) < 4e-2 * np.max(np.abs(via_table))
     ref = line_response(CASE.ground, load, x=x, y=OBS[0][1], track=CASE.track).u.real

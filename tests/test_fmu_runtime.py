@@ -1,4 +1,4 @@
-"""Runtime of the track-ground FMU (fmu_src/, poro_model/fmu_build.py), run with fmpy.
+"""Runtime of the track-ground FMU (poro_model.fmu.runtime, poro_model.fmu.build), run with fmpy.
 
 The kernels here are synthetic (made in the test): rail[l] = C exp(-l/tau) with a positive
 definite coupling matrix C, ballast a scaled copy, soil a Gaussian in xi times a decay in l.
@@ -12,27 +12,30 @@ import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
+import fmpy
 import numpy as np
 import pytest
-
-pytest.importorskip("pythonfmu")
-fmpy = pytest.importorskip("fmpy")
-
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (  # noqa: E402
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
-from poro_model.fmu_build import build_fmu, load_kernel_module  # noqa: E402
+from poro_model.fmu.build import build_fmu  # noqa: E402
+from poro_model.fmu.kernel_file import KernelFileError, write_kernel_file  # noqa: E402
 
 NW, NO, N_MEM, DT, SPEED = 4, 2, 300, 1e-3, 25.0   # N_MEM > 128: head/tail split
 STATUS_DISCARD, STATUS_FATAL = 2, 4
 
 
 # --------------------------------------------------------------------------- synthetic kernels
-def make_kernels(path, *, nw=NW, no=NO, n_mem=N_MEM, dt=DT, speed=SPEED, scale=1.0, seed=0, **override):
+def make_kernels(path, *, nw=NW, no=NO, n_mem=N_MEM, dt=DT, speed=SPEED, scale=1.0, seed=0, raw=False,
+                 **override):
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(nw, nw))
     C = (A @ A.T + nw * np.eye(nw)) * 1e-9 * scale          # positive definite [m/N]
@@ -49,7 +52,10 @@ def make_kernels(path, *, nw=NW, no=NO, n_mem=N_MEM, dt=DT, speed=SPEED, scale=1
                 observer_x=np.linspace(-0.3, 0.4, no), observer_y=np.full(no, 3.5),
                 rail=rail, ballast=ballast, soil_xi=xi, soil=soil)
     data.update(override)
-    np.savez(path, **data)
+    if raw:   # a deliberately malformed file, to test the readers: written as it is
+        np.savez(path, **data)
+    else:
+        write_kernel_file(path, data)
     return {k: np.asarray(v) for k, v in data.items()}
 
 
@@ -410,7 +416,6 @@ def test_other_step_size_is_refused_and_the_instance_goes_on(sim, built):
 
 
 def test_bad_kernel_files_are_refused_by_the_build(tmp_path):
-    km = load_kernel_module()
     cases = {
         "format_version": dict(format_version=2),
         "rail": dict(rail=np.zeros((N_MEM, NW, NW + 1))),
@@ -420,11 +425,11 @@ def test_bad_kernel_files_are_refused_by_the_build(tmp_path):
         "observer_x and observer_y": dict(observer_y=np.zeros(NO + 1)),
     }
     for needle, override in cases.items():
-        make_kernels(tmp_path / "bad.npz", **override)
-        with pytest.raises(km.KernelFileError, match=needle):
+        make_kernels(tmp_path / "bad.npz", raw=True, **override)
+        with pytest.raises(KernelFileError, match=needle):
             build_fmu(tmp_path / "bad.npz", tmp_path / "bad.fmu")
     np.savez(tmp_path / "short.npz", dt=1e-3)
-    with pytest.raises(km.KernelFileError, match="missing key"):
+    with pytest.raises(KernelFileError, match="missing key"):
         build_fmu(tmp_path / "short.npz", tmp_path / "bad.fmu")
     assert not (tmp_path / "bad.fmu").exists()
 

@@ -13,12 +13,10 @@ import numpy as np
 import pytest
 
 from poro_model.case import load_case
-from poro_model.cosim import DEFAULT_CASE
-from poro_model.receptance import (TableFormatError, load_table, moving_receptance, zoh_kernels,
-                                   _Z)
+from poro_model.fmu.build import DEFAULT_CASE
+from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance, zoh_kernels
+from poro_model.receptance.kernels import _Z
 from poro_model.response import moving_load_response
-from poro_model.store import save_table
-from poro_model.tables import Envelope, compute_table
 
 CASE = load_case(DEFAULT_CASE)
 
@@ -30,7 +28,7 @@ def table_path(small_table_path):
 
 @pytest.fixture(scope="module")
 def table(table_path):
-    return load_table(table_path)
+    return ReceptanceTable.load(table_path)
 
 
 def test_file_carries_provenance_and_checks_version(table_path, table, tmp_path):
@@ -48,9 +46,9 @@ def test_file_carries_provenance_and_checks_version(table_path, table, tmp_path)
     bad = tmp_path / "v99.npz"
     np.savez(bad, **z)
     with pytest.raises(TableFormatError, match="format_version 99"):
-        load_table(bad)
+        ReceptanceTable.load(bad)
     with pytest.raises(TableFormatError):
-        load_table(tmp_path / "missing.npz")
+        ReceptanceTable.load(tmp_path / "missing.npz")
 
 
 def test_stationary_symmetry(table):
@@ -129,9 +127,8 @@ def test_precursor_is_measured_and_causal_law_removes_it(table):
     # (the share is a property of the track law, not of the soil's fine structure).
     _, info_v = zoh_kernels(table, 20.0, 1e-3, [0.0], 2000, "rail")
     track_h = replace(CASE.track, damping="hysteretic")
-    tab = compute_table(CASE.ground, track_h, Envelope(60.0, 30.0, 10.0, (5.0,)), dk=0.4, dw=2 * math.pi * 4)
-    from poro_model.receptance import ReceptanceTable
-    th = ReceptanceTable(tab["meta"], tab["kx"], tab["omega"], tab["delta"], tab["soil"], tab["offsets"])
+    th = ReceptanceTable.compute(CASE.ground, track_h, Envelope(60.0, 30.0, 10.0, (5.0,)), dk=0.4,
+                                 dw=2 * math.pi * 4)
     _, info_h = zoh_kernels(th, 20.0, 1e-3, [0.0], 2000, "rail")
     assert abs(info_h["precursor_static_share"][0]) > 0.1
     assert abs(info_v["precursor_static_share"][0]) < 0.02
@@ -142,11 +139,9 @@ def test_table_grid_convergence(table):
     # Halving both table spacings changes the moving-frame rail receptance by less than 1 % of
     # its maximum over the envelope (speeds 0, 15, 30 m/s; 0-60 Hz; d = 0 and 10 m). The
     # benchmark (band 250 Hz, 100 m/s, 20 m) measured 0.61 %.
-    from poro_model.receptance import ReceptanceTable
     g = table.meta["grid"]
-    tab = compute_table(CASE.ground, CASE.track, Envelope(60.0, 30.0, 10.0, ()),
-                        dk=g["dk"] / 2, dw=g["domega"] / 2)
-    fine = ReceptanceTable(tab["meta"], tab["kx"], tab["omega"], tab["delta"], tab["soil"], tab["offsets"])
+    fine = ReceptanceTable.compute(CASE.ground, CASE.track, Envelope(60.0, 30.0, 10.0, ()),
+                                   dk=g["dk"] / 2, dw=g["domega"] / 2)
     w = 2 * math.pi * np.linspace(0, 60, 13)
     for c in (0.0, 15.0, 30.0):
         ref = np.max(np.abs(moving_receptance(fine, c, w, 0.0, "rail")))

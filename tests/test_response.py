@@ -5,11 +5,10 @@ import warnings
 import numpy as np
 import pytest
 
-from poro_model.layers import Ground, Layer
+from poro_model.ground.layers import Ground
+from poro_model.ground.materials import BiotMedium, ElasticMedium
 from poro_model.loads import RectangularLoad
-from poro_model.materials import BiotMedium, ElasticMedium
-from poro_model.response import (MovingLoadResponse, ResolutionWarning, moving_load_response,
-                                 sweep)
+from poro_model.response import MovingLoadResponse, ResolutionWarning, moving_load_response, sweep
 
 
 def halfspace(loss=0.3):

@@ -5,7 +5,7 @@ from dataclasses import replace
 import pytest
 
 from poro_model.case import load_case
-from poro_model.layers import Ground
+from poro_model.ground.layers import Ground
 from poro_model.response import moving_load_response
 
 

@@ -8,9 +8,9 @@ reciprocity, real-signal symmetry, limits that must be finite, and assembly iden
 import numpy as np
 import pytest
 
-from poro_model import stiffness as S
-from poro_model.layers import Ground, Layer, Rigid
-from poro_model.materials import BiotMedium, ElasticMedium
+from poro_model.ground import stiffness as S
+from poro_model.ground.layers import Ground, Layer, Rigid
+from poro_model.ground.materials import BiotMedium, ElasticMedium
 
 SOIL = dict(lambda0=2.33e8, mu=1e8, rho_s=1816.0, rho_f=1000.0, porosity=0.4, beta=1.0,
             m=5.56e9, tortuosity=1.0)

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from poro_model.layers import Ground, Layer, Rigid
+from poro_model.ground.layers import Ground, Layer, Rigid
+from poro_model.ground.materials import BiotMedium, ElasticMedium
 from poro_model.loads import RectangularLoad
-from poro_model.materials import BiotMedium, ElasticMedium
 from poro_model.response import moving_load_response
 from poro_model.track import Track, track_response
 from poro_model.transforms import line_flexibility
@@ -102,8 +102,9 @@ def test_moving_constant_load_beam_on_winkler(ratio):
     a = 0.05
 
     def ref(x):
-        f = lambda kk: (math.cos(kk * x) * math.sin(kk * a) / (kk * a) if kk else 1.0) / (
-            EI * kk ** 4 - m * c ** 2 * kk ** 2 + k)
+        def f(kk):
+            return (math.cos(kk * x) * math.sin(kk * a) / (kk * a) if kk else 1.0) / (
+                    EI * kk ** 4 - m * c ** 2 * kk ** 2 + k)
         return integrate.quad(f, 0, np.inf, limit=400)[0] / math.pi
 
     r = moving_load_response(RIGID, RectangularLoad(1.0, a, 0.8, 0.0, c), x=[0.0, 1.5], track=t)

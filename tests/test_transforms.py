@@ -1,16 +1,14 @@
 """Tests of poro_model.transforms: quadrature rules, the 2-D FFT path and the line path."""
 
 import math
-import warnings
 
 import numpy as np
-import pytest
 
 from poro_model import transforms as T
-from poro_model.layers import Ground
+from poro_model.ground.layers import Ground
+from poro_model.ground.materials import ElasticMedium
+from poro_model.ground.stiffness import surface_flexibility
 from poro_model.loads import RectangularLoad
-from poro_model.materials import BiotMedium, ElasticMedium
-from poro_model.stiffness import surface_flexibility
 
 
 def damped_halfspace(loss=0.3):

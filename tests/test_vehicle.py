@@ -1,4 +1,4 @@
-"""Vehicle example (examples/vehicle/vehicle.py) coupled to track FMUs built from SYNTHETIC kernels.
+"""The vehicle (poro_model.vehicle) coupled to track FMUs built from SYNTHETIC kernels.
 
 The synthetic track (vehicle.synthetic_track_kernels): one rail mass per wheel on a spring-damper,
 the masses of a bogie joined by a spring; its rail kernels are the exact zero-order-hold step
@@ -7,35 +7,17 @@ responses of that 4-DOF system, so its continuous receptance is known in closed 
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytest.importorskip("pythonfmu")
-pytest.importorskip("fmpy")
-pytest.importorskip("scipy")
-
-from poro_model.fmu_build import build_fmu  # noqa: E402
+from poro_model import vehicle as V
+from poro_model.fmu.build import build_fmu
 
 REPO = Path(__file__).resolve().parent.parent
 SPEED = 25.0
-
-
-def _load_vehicle():
-    name = "poro_example_vehicle"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, REPO / "examples" / "vehicle" / "vehicle.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-V = _load_vehicle()
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +172,7 @@ def test_example_end_to_end_writes_plots(fmus, tmp_path):
 
 def test_script_runs_on_a_synthetic_track(tmp_path):
     import subprocess
-    r = subprocess.run([sys.executable, str(REPO / "examples" / "vehicle" / "vehicle.py"), "--synthetic",
+    r = subprocess.run([sys.executable, str(REPO / "examples" / "vehicle" / "run_vehicle.py"), "--synthetic",
                         "--out", str(tmp_path), "--duration", "0.4", "--couplings", "implicit"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -199,10 +181,10 @@ def test_script_runs_on_a_synthetic_track(tmp_path):
 
 # ------------------------------------------------------------------------------ poro-model demo
 def test_demo_builds_caches_and_rebuilds(tmp_path, monkeypatch, capsys):
-    """poro_model.demo with a stand-in poro_model.cosim (synthetic kernels): first run builds,
-    the second reuses, a changed case file or --rebuild rebuilds."""
-    import types
+    """poro_model.demo with the case build replaced by a synthetic-kernel build (a real FMU):
+    the first run builds, the second reuses, a changed case file or --rebuild rebuilds."""
     from poro_model import demo
+    from poro_model.fmu import build as fmu_build
 
     case = tmp_path / "case.toml"
     case.write_text("# stand-in case\n")
@@ -216,12 +198,10 @@ def test_demo_builds_caches_and_rebuilds(tmp_path, monkeypatch, capsys):
                                   observer_x=[o[0] for o in observers], observer_y=[o[1] for o in observers])
         return build_fmu(k, out_fmu, model_name="DemoTrack")
 
-    fake = types.ModuleType("poro_model.cosim")
-    fake.build_case_fmu = build_case_fmu
-    fake.DEFAULT_CASE = case
-    fake.DEFAULT_WHEELS = [0.0, 2.5, 17.5, 20.0]
-    fake.DEFAULT_OBSERVERS = [(30.0, 0.0), (40.0, 5.0)]
-    monkeypatch.setitem(sys.modules, "poro_model.cosim", fake)
+    monkeypatch.setattr(fmu_build, "build_case_fmu", build_case_fmu)
+    monkeypatch.setattr(fmu_build, "DEFAULT_CASE", case)
+    monkeypatch.setattr(fmu_build, "DEFAULT_WHEELS", [0.0, 2.5, 17.5, 20.0])
+    monkeypatch.setattr(fmu_build, "DEFAULT_OBSERVERS", [(30.0, 0.0), (40.0, 5.0)])
     out = tmp_path / "demo"
     argv = ["--out", str(out), "--duration", "0.5"]
     assert demo.main(argv) == 0

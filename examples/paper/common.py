@@ -20,8 +20,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
-import os
 import sys
 import time
 from dataclasses import dataclass, field, replace
@@ -35,8 +33,10 @@ if str(REPO) not in sys.path:  # run from a checkout without installing the pack
     sys.path.insert(0, str(REPO))
 
 from poro_model.case import load_case  # noqa: E402
+from poro_model.ground.waves import media_waves  # noqa: E402
+from poro_model.parallel import ordered  # noqa: E402
+from poro_model.parallel import parallel_map as pool_map  # noqa: E402
 from poro_model.response import moving_load_response  # noqa: E402
-from poro_model.waves import media_waves  # noqa: E402
 
 CASES = REPO / "examples" / "cases"
 DEFAULT_OUT = HERE / "output"
@@ -82,7 +82,7 @@ def shear_speed(ground) -> float:
 
 
 def rayleigh_speed(ground, frequency: float) -> float:
-    """Rayleigh speed of the top layer's medium at the frequency (poro_model.waves) [m/s]."""
+    """Rayleigh speed of the top layer's medium at the frequency (poro_model.ground.waves) [m/s]."""
     return float(media_waves(ground, frequency)[0]["rayleigh"]["speed"])
 
 
@@ -90,7 +90,6 @@ def rayleigh_speed(ground, frequency: float) -> float:
 # parallel evaluation with a memo
 # ----------------------------------------------------------------------------------------
 _MEMO: dict = {}
-_POOL = None
 
 
 def _key(ground, load, track, c):
@@ -111,25 +110,6 @@ def _line_job(args):
     return np.asarray(res.u_z)
 
 
-def _pool():
-    global _POOL
-    if _POOL is None and (os.cpu_count() or 1) > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        _POOL = cf.ProcessPoolExecutor(max_workers=os.cpu_count(), mp_context=ctx)
-    return _POOL
-
-
-def shutdown_pool():
-    """Stop the worker processes (their CPU time then counts in RUSAGE_CHILDREN)."""
-    global _POOL
-    if _POOL is not None:
-        _POOL.shutdown()
-        _POOL = None
-
-
 def cpu_seconds() -> float:
     """CPU time [s] of this process and of its finished (reaped) children."""
     import resource
@@ -140,10 +120,7 @@ def cpu_seconds() -> float:
 
 def parallel_map(func, jobs):
     """[func(job) for job in jobs] on all cores (in this process on a single core)."""
-    pool = _pool()
-    if pool is None or len(jobs) <= 1:
-        return [func(j) for j in jobs]
-    return list(pool.map(func, jobs))
+    return ordered(pool_map(func, jobs), len(jobs))
 
 
 def evaluate(jobs):
@@ -172,7 +149,7 @@ class Curve:
 
     label: legend text; panel: panel key (e.g. 'a'); ground, load, track: the model; v_s: the
     normalising shear speed [m/s]; c_r: the Rayleigh speed of the top medium at the load
-    frequency [m/s] (poro_model.waves); info: extra JSON-ready parameters.
+    frequency [m/s] (poro_model.ground.waves); info: extra JSON-ready parameters.
     """
 
     label: str

@@ -4,7 +4,7 @@
 ahead of the load), f = 64 Hz, the section 4.2 track on the K = 1e-9 m^3 s/kg soil, for the
 rail bending stiffness EI times 0.1, 1 and 10 (EI = 2.11e11 Pa x 3.055e-5 m^4 = 6.45e6 N m^2),
 at the load speeds c = M_R c_R with M_R = 0.5 (a) and 1.5 (b). c_R is the Rayleigh speed of
-the Biot soil at 64 Hz from poro_model.waves (247.0 m/s; the paper quotes 243 m/s, the
+the Biot soil at 64 Hz from poro_model.ground.waves (247.0 m/s; the paper quotes 243 m/s, the
 drained frame's value). Peaks of |u_z| along x are found with scipy.signal.find_peaks.
 
 Writes fig6.png/.csv/.json into --out.
@@ -15,9 +15,8 @@ from __future__ import annotations
 import csv
 import time
 
-import numpy as np
-
 import common as C
+import numpy as np
 
 CASE = "seed_4_2_track_K1e-9"
 EI_FACTORS = (0.1, 1.0, 10.0)

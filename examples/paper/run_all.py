@@ -33,7 +33,6 @@ def main(argv=None):
         t = time.perf_counter()
         mod.main(extra)
         times[mod.__name__] = round(time.perf_counter() - t, 1)
-    C.shutdown_pool()
     total = time.perf_counter() - t0
     cpu = C.cpu_seconds()
     C.write_json(args.out / "run_all.json", {"seconds": round(total, 1), "cpu_seconds": round(cpu, 1),

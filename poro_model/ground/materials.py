@@ -220,7 +220,8 @@ class BiotMedium:
         _check("lambda0", self.lambda0)
         if self.lambda0 + 2.0 * self.mu / 3.0 <= 0.0:
             raise ParameterError(
-                f"lambda0 = {self.lambda0!r} must exceed -2/3 mu = {-2 * self.mu / 3:g} (positive drained bulk modulus)")
+                f"lambda0 = {self.lambda0!r} must exceed -2/3 mu = {-2 * self.mu / 3:g} "
+                "(positive drained bulk modulus)")
         _check("rho_s", self.rho_s, 0.0, None, lo_open=True)
         _check("rho_f", self.rho_f, 0.0, None, lo_open=True)
         _check("porosity", self.porosity, 0.0, 1.0, lo_open=True, hi_open=True)
@@ -274,7 +275,7 @@ class BiotMedium:
         """Rayleigh speed of the drained frame [m/s] (the low-frequency, permeable limit).
 
         The frequency-dependent Rayleigh wave of the saturated half-space is computed by
-        :func:`poro_model.waves.rayleigh_wavenumber`.
+        :func:`poro_model.ground.waves.rayleigh_wavenumber`.
         """
         return self.drained().rayleigh_speed()
 

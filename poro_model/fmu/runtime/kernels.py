@@ -2,8 +2,8 @@
 
 This module imports numpy only. It is used twice:
 
-* at build time by ``poro_model.fmu_build`` (to refuse a bad kernel file before building), and
-* at run time inside the FMU: ``poro_model.fmu_build`` pastes this file's source into the
+* at build time by ``poro_model.fmu.kernel_file`` (to refuse a bad kernel file before building), and
+* at run time inside the FMU: ``poro_model.fmu.build`` pastes this file's source into the
   generated slave module, so that each FMU is one self-contained module with a unique name.
 
 Format v1 (all arrays float64 unless told; SI units)::

@@ -1,7 +1,9 @@
 """Four-axle vehicle on the track-ground FMU: vertical dynamics, Hertzian contact, rail roughness.
 
-Importable module and script (``python examples/vehicle/vehicle.py --help``). See README.md in
-this folder for the model, the parameters, the sign conventions and the coupling schemes.
+Importable module (``poro_model.vehicle``, used by ``poro-model demo``) and script
+(``python -m poro_model.vehicle --help``, ``examples/vehicle/run_vehicle.py``). The model, the
+parameters, the sign conventions and the coupling schemes are described in the example's
+README (``examples/vehicle/README.md``).
 
 Summary of the conventions (all SI units):
 
@@ -40,13 +42,14 @@ import argparse
 import ctypes
 import json
 import math
-import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .fmu.variables import fmu_variables
 
 __all__ = [
     "VehicleParams", "Vehicle", "SineRoughness", "RandomRoughness", "NoRoughness", "TrackFMU",
@@ -149,7 +152,7 @@ class Vehicle:
         self.B[6:, :] = -np.eye(4)
         # static wheel loads (statically determinate: independent of the wheel displacements)
         Kss, Ksw = K[:6, :6], K[:6, 6:]
-        Kws, Kww = K[6:, :6], K[6:, 6:]
+        Kws = K[6:, :6]
         self._Kss_inv = np.linalg.inv(Kss)
         self._Ksw = Ksw
         qs = self._Kss_inv @ self.f_gravity[:6]
@@ -358,23 +361,25 @@ class TrackFMU:
         start = {v.name: v.start for v in md.modelVariables}
         self.nw = sum(1 for n in self.vr if n.startswith("wheel_force_"))
         self.no = sum(1 for n in self.vr if n.startswith("soil_displacement_"))
+        table = fmu_variables(self.nw, self.no)
+
+        def names(*groups):
+            return [v.name for g in groups for v in table if v.group == g]
+
         self.dt = float(md.defaultExperiment.stepSize)
         self.speed = float(start["speed"])
-        self.wheel_positions = np.array([float(start[f"wheel_position_{i + 1}"]) for i in range(self.nw)])
-        self.observer_x = np.array([float(start[f"observer_x_{j + 1}"]) for j in range(self.no)])
-        self.observer_y = np.array([float(start[f"observer_y_{j + 1}"]) for j in range(self.no)])
+        self.wheel_positions = np.array([float(start[n]) for n in names("wheel_position")])
+        self.observer_x = np.array([float(start[n]) for n in names("observer_x")])
+        self.observer_y = np.array([float(start[n]) for n in names("observer_y")])
         self._own_unzipdir = unzipdir is None
         self.unzipdir = extract(self.fmu_path) if unzipdir is None else str(unzipdir)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
         self.fmu.instantiate()
         nw, no = self.nw, self.no
-        vr_in = [self.vr[f"wheel_force_{i + 1}"] for i in range(nw)]
-        vr_out = ([self.vr[f"rail_displacement_{i + 1}"] for i in range(nw)]
-                  + [self.vr[f"ballast_displacement_{i + 1}"] for i in range(nw)]
-                  + [self.vr[f"soil_displacement_{j + 1}"] for j in range(no)]
-                  + [self.vr[f"rail_free_displacement_{i + 1}"] for i in range(nw)]
-                  + [self.vr[f"rail_compliance_{i + 1}_{k + 1}"] for i in range(nw) for k in range(nw)])
+        vr_in = [self.vr[n] for n in names("wheel_force")]
+        vr_out = [self.vr[n] for n in names("rail_displacement", "ballast_displacement", "soil_displacement",
+                                            "rail_free_displacement", "rail_compliance")]
         self._vr_in = (ctypes.c_uint * nw)(*vr_in)
         self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
         self._n_out = len(vr_out)
@@ -472,8 +477,9 @@ def simulate(fmu, *, coupling="implicit", duration=2.0, roughness=None, contact=
     fmu: path of the track FMU, or a :class:`TrackFMU` (not initialized yet; closed by the caller).
     duration: simulated time [s] in total, from t = 0 (FMU time), the settling phase included.
     settle: the first ``settle`` seconds the wheels press the rail with their static loads (rising
-        smoothly over the first half, then held; the vehicle itself rests, uncoupled); then the vehicle starts from its static equilibrium
-        on the displaced rail (z_wheel = w_rail + delta_0) and the coupling begins.
+        smoothly over the first half, then held; the vehicle itself rests, uncoupled); then the
+        vehicle starts from its static equilibrium on the displaced rail (z_wheel = w_rail +
+        delta_0) and the coupling begins.
     ramp: the roughness is faded in (half cosine) over ``ramp`` seconds after the settling.
     diverge_factor: the run stops (summary "diverged") when a contact force exceeds this factor
         times the static load or is not finite (an unstable explicit coupling).
@@ -711,10 +717,11 @@ def synthetic_track_kernels(path, *, dt=1e-3, speed=25.0, wheel_positions=DEFAUL
     no = len(observer_x)
     soil = np.stack([soil_ratio / (1 + 0.5 * j) * np.exp(-(xi[:, None] / 3.0) ** 2) * w1[None, :]
                      for j in range(no)]) if no else np.zeros((0, xi.size, n_mem))
-    data = dict(format_version=1, dt=dt, speed=speed, n_mem=n_mem, wheel_position=x0,
+    from .fmu.kernel_file import KERNEL_FORMAT_VERSION, write_kernel_file
+    data = dict(format_version=KERNEL_FORMAT_VERSION, dt=dt, speed=speed, n_mem=n_mem, wheel_position=x0,
                 observer_x=np.asarray(observer_x, float), observer_y=np.asarray(observer_y, float),
                 rail=rail, ballast=0.5 * rail, soil_xi=xi, soil=soil)
-    np.savez(path, **data)
+    write_kernel_file(path, data)
     return data, (M, C, K)
 
 
@@ -906,10 +913,7 @@ def main(argv=None):
         raise SystemExit(f"unknown coupling(s) {bad}; choose from {COUPLINGS}")
     fmu = args.fmu
     if args.synthetic:
-        repo = Path(__file__).resolve().parents[2]
-        if str(repo) not in sys.path:
-            sys.path.insert(0, str(repo))
-        from poro_model.fmu_build import build_fmu
+        from .fmu.build import build_fmu
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         synthetic_track_kernels(out / "synthetic_kernels.npz")

@@ -1,17 +1,7 @@
-"""Receptance tables and the moving Green's functions built from them (numpy only).
+"""Moving-frame receptances and the discrete (zero-order-hold) kernels of the FMU, from a
+:class:`~poro_model.receptance.table.ReceptanceTable`.
 
-This module imports numpy and the standard library only: the FMU ships a copy of it and
-evaluates its kernels at run time without the solver (model spec section 6).
-
-A table holds the stationary (c = 0) track-ground transfer functions per unit rail point
-force, T(kx, Omega), on a uniform grid kx = j dk >= 0, Omega = m dW >= 0 (T is even in kx and
-T(kx, -Omega) = conj T(kx, Omega)). For the rail, sleeper and ballast it stores the
-difference dT = T - T_rigid from the same track on rigid ground, which has a closed form
-(the Sheng algebra with A6 = 0) and carries the high-frequency behaviour (rail on pads on
-sleeper masses): the table can end at its band while T_rigid goes on to any frequency. For
-the soil surface at offsets y it stores T_soil = (F/q) A6(kx, Omega; y).
-
-From a table, for a load speed c (model spec section 6):
+For a load speed c:
 
 * the moving-frame transfer between points d = x_j - x_i apart,
   H(d, w) = (1/2 pi) int T(kx, w - kx c) exp(i kx d) dkx            (moving_receptance)
@@ -19,205 +9,17 @@ From a table, for a load speed c (model spec section 6):
   unit force held during step n,
   r[l] = (1/2 pi) int H(d, w) Z(w) exp(i w (l + 1) dt) dw,  Z(w) = (1 - exp(-i w dt)) / (i w)
   (zoh_kernels), and the fixed observer's kernel along the wheel path (observer_kernels).
-
-Table axes: nodes uniform in the mapped coordinates u(kx) = kx/dk + a_k asinh(kx/k_s) and
-v(Omega) = Omega/dW + a_w asinh(Omega/W_s): uniform far out, logarithmically dense near 0,
-where T has structure on ever smaller scales (the soil's ridges Omega = c kx meet at the
-origin, and a Biot soil passes from drained to undrained across Omega ~ c_v kx^2).
-Interpolation: Catmull-Rom cubic in (u, v), with mirrored ghost nodes (the maps are odd; T
-even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the last 15 % of each
-axis (outside the validity envelope the table was sized for).
 """
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 
-FORMAT = "poro-model receptance table"
-FORMAT_VERSION = 1
-TRACK_QUANTITIES = ("rail", "sleeper", "ballast")
-TAPER = 0.15
+from .table import ReceptanceTable
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "TableFormatError", "sheng_transfer", "track_springs",
-           "ReceptanceTable", "load_table", "moving_receptance", "zoh_kernels", "observer_kernels"]
-
-
-class TableFormatError(ValueError):
-    """The file is not a receptance table of a supported format version."""
-
-
-# ----------------------------------------------------------------------------------------
-# track algebra (shared with poro_model.track)
-# ----------------------------------------------------------------------------------------
-def track_springs(track: dict, omega):
-    """Complex pad and ballast stiffness [N/m2] at Omega under the track's damping law.
-
-    'hysteretic': k (1 + i eta sgn Omega) (the seed's, not causal);
-    'viscous': k (1 + i eta Omega / Omega_ref), Omega_ref = 2 pi damping_frequency (causal,
-    the same loss at the reference frequency).
-    """
-    omega = np.asarray(omega, float)
-    if track.get("damping", "hysteretic") == "viscous":
-        f = omega / (2 * math.pi * track["damping_frequency"])
-    else:
-        f = np.sign(omega)
-    kp = track["pad_stiffness"] * (1 + 1j * track["pad_loss"] * f)
-    kb = track["ballast_stiffness"] * (1 + 1j * track["ballast_loss"] * f)
-    return kp, kb
-
-
-def sheng_transfer(track: dict, kx, omega, a6):
-    """Track per unit rail load at (kx, Omega) given the ground's line flexibility A6.
-
-    Our signs (down positive), seed eqs. (19)-(27) with the leading minus of eq. (27) removed:
-    F = -kP A4 / [A1 A4^2 A6 + (1 - A5 A6)(A1 A3 + kP^2)], w_B = A6 F,
-    w_S = (1 - A5 A6) F / A4, w_R = -(A3 w_S + A4 w_B) / kP. Returns a dict of arrays
-    'force', 'rail', 'sleeper', 'ballast'.
-    """
-    kx = np.asarray(kx, float)
-    omega = np.asarray(omega, float)
-    kp, kb = track_springs(track, omega)
-    w2 = omega ** 2
-    EI = track["E"] * track["I"]
-    A1 = EI * kx ** 4 - track["rail_mass"] * w2 + kp                      # seed A1
-    A3 = track["sleeper_mass"] * w2 + track["ballast_mass"] * w2 / 3.0 - kp - kb
-    A4 = track["ballast_mass"] * w2 / 6.0 + kb
-    A5 = track["ballast_mass"] * w2 / 3.0 - kb
-    a6 = np.asarray(a6, complex)
-    one = 1.0 - A5 * a6
-    F = -kp * A4 / (A1 * A4 ** 2 * a6 + one * (A1 * A3 + kp ** 2))       # corrected eq. (27)
-    w_b = a6 * F
-    w_s = one * F / A4
-    w_r = -(A3 * w_s + A4 * w_b) / kp
-    return {"force": F, "rail": w_r, "sleeper": w_s, "ballast": w_b}
-
-
-# ----------------------------------------------------------------------------------------
-# table
-# ----------------------------------------------------------------------------------------
-def _catmull_rom(s):
-    s2, s3 = s * s, s * s * s
-    return ((-s3 + 2 * s2 - s) / 2, (3 * s3 - 5 * s2 + 2) / 2, (-3 * s3 + 4 * s2 + s) / 2, (s3 - s2) / 2)
-
-
-def axis_map(x, d, a, s):
-    """Mapped coordinate u = x/d + a asinh(x/s) (odd, increasing)."""
-    return np.asarray(x, float) / d + a * np.arcsinh(np.asarray(x, float) / s)
-
-
-def axis_nodes(x_max, d, a, s):
-    """Nodes x_j with axis_map(x_j) = j, j = 0..N-1, N - 1 = ceil(axis_map(x_max))."""
-    n = int(math.ceil(float(axis_map(x_max, d, a, s)))) + 1
-    u = np.arange(n, dtype=float)
-    lo, hi = np.zeros(n), np.full(n, max(x_max, d) * 2 + 1.0)
-    for _ in range(200):  # bisection: robust for any (d, a, s)
-        mid = 0.5 * (lo + hi)
-        big = axis_map(mid, d, a, s) > u
-        hi = np.where(big, mid, hi)
-        lo = np.where(big, lo, mid)
-    return 0.5 * (lo + hi)
-
-
-def _taper(n):
-    """1 on the first 85 % of n nodes, raised cosine to 0 at the last node."""
-    x = np.arange(n) / max(n - 1, 1)
-    w = np.ones(n)
-    edge = x > 1 - TAPER
-    w[edge] = 0.5 * (1 + np.cos(np.pi * (x[edge] - (1 - TAPER)) / TAPER))
-    return w
-
-
-class ReceptanceTable:
-    """A loaded table: meta (dict), kx [rad/m], omega [rad/s] axes, dT and soil arrays."""
-
-    def __init__(self, meta: dict, kx, omega, delta: dict, soil, offsets):
-        self.meta = meta
-        self.kx = np.asarray(kx, float)
-        self.omega = np.asarray(omega, float)
-        self.offsets = np.asarray(offsets, float)
-        self.track = meta["track"]
-        g = meta["grid"]
-        self.map_k = (g["dk"], g.get("map_k", [0.0, 1.0])[0], g.get("map_k", [0.0, 1.0])[1])
-        self.map_w = (g["domega"], g.get("map_omega", [0.0, 1.0])[0], g.get("map_omega", [0.0, 1.0])[1])
-        self.dk = float(g["dk"])
-        self.dw = float(g["domega"])
-        taper = _taper(self.kx.size)[:, None] * _taper(self.omega.size)[None, :]
-        self._pad = {q: self._padded(np.asarray(delta[q]) * taper) for q in TRACK_QUANTITIES}
-        self._pad_soil = [self._padded(np.asarray(s) * taper) for s in soil]
-        self.delta = {q: np.asarray(delta[q]) for q in TRACK_QUANTITIES}
-        self.soil = np.asarray(soil)
-
-    @staticmethod
-    def _padded(a):
-        """Two ghost nodes on each side: mirrored (even in kx, conj in Omega) low, zeros high."""
-        nk, nw = a.shape
-        p = np.zeros((nk + 4, nw + 4), complex)
-        p[2:-2, 2:-2] = a
-        p[1, 2:-2], p[0, 2:-2] = a[1], a[2]
-        p[:, 1] = np.conj(p[:, 3])
-        p[:, 0] = np.conj(p[:, 4])
-        return p
-
-    def _interp(self, pad, kx, omega):
-        kx = np.abs(np.asarray(kx, float))
-        om = np.asarray(omega, float)
-        neg = om < 0
-        u = axis_map(kx, *self.map_k)
-        v = axis_map(np.abs(om), *self.map_w)
-        nk, nw = pad.shape[0] - 4, pad.shape[1] - 4
-        inside = (u <= nk - 1) & (v <= nw - 1)
-        u = np.where(inside, u, 0.0)
-        v = np.where(inside, v, 0.0)
-        i = np.minimum(np.floor(u).astype(int), nk - 2)
-        j = np.minimum(np.floor(v).astype(int), nw - 2)
-        wu = _catmull_rom(u - i)
-        wv = _catmull_rom(v - j)
-        out = 0
-        for p in range(4):
-            for q in range(4):
-                out = out + (wu[p] * wv[q]) * pad[i + 1 + p, j + 1 + q]
-        out = np.where(inside, out, 0.0)
-        return np.where(neg, np.conj(out), out)
-
-    def rigid(self, q, kx, omega):
-        """T_rigid: the track on rigid ground (closed form) for q in rail, sleeper, ballast."""
-        return sheng_transfer(self.track, kx, omega, 0.0)[q]
-
-    def __call__(self, q, kx, omega):
-        """T(kx, Omega) of quantity q: 'rail', 'sleeper', 'ballast' or an offset index (int)."""
-        if isinstance(q, (int, np.integer)):
-            return self._interp(self._pad_soil[int(q)], kx, omega)
-        return self.rigid(q, kx, omega) + self._interp(self._pad[q], kx, omega)
-
-    @property
-    def kx_max(self):
-        return float(self.kx[-1])
-
-    @property
-    def omega_max(self):
-        return float(self.omega[-1])
-
-
-def load_table(path) -> ReceptanceTable:
-    """Read a table written by poro_model.store.save_table; checks format and version."""
-    try:
-        z = np.load(path, allow_pickle=False)
-    except Exception as exc:  # noqa: BLE001
-        raise TableFormatError(f"{path}: not a readable table file ({exc})") from None
-    with z:
-        if "meta" not in z.files:
-            raise TableFormatError(f"{path}: no 'meta' entry: not a {FORMAT}")
-        meta = json.loads(str(z["meta"]))
-        if meta.get("format") != FORMAT:
-            raise TableFormatError(f"{path}: format {meta.get('format')!r} is not {FORMAT!r}")
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise TableFormatError(f"{path}: format_version {meta.get('format_version')!r} is not "
-                                   f"supported (this reader: {FORMAT_VERSION})")
-        delta = {q: z["d_" + q] for q in TRACK_QUANTITIES}
-        return ReceptanceTable(meta, z["kx"], z["omega"], delta, z["soil"], z["offsets"])
+__all__ = ["moving_receptance", "zoh_kernels", "observer_kernels"]
 
 
 # ----------------------------------------------------------------------------------------
@@ -226,9 +28,8 @@ def load_table(path) -> ReceptanceTable:
 def _rigid_kmax(table, wmax):
     """kx range for T_rigid: 4x the free-rail wavenumber at wmax, and >= the table's."""
     t = table.track
-    EI = t["E"] * t["I"]
-    k_beam = (max(t["rail_mass"], 1e-9) * wmax ** 2 / EI) ** 0.25
-    k_pad = (t["pad_stiffness"] / EI) ** 0.25
+    k_beam = (max(t.rail_mass, 1e-9) * wmax ** 2 / t.EI) ** 0.25
+    k_pad = (t.pad_stiffness / t.EI) ** 0.25
     return max(4 * k_beam, 8 * k_pad, table.kx_max)
 
 
@@ -239,9 +40,8 @@ def _kx_rules(table, speed, wmax, dmax):
     kd = h * np.arange(-n, n + 1)          # symmetric nodes: H(d, 0) real, H(d) = H(-d) at c = 0
     kr_max = _rigid_kmax(table, wmax + table.kx_max * speed)
     t = table.track
-    EI = t["E"] * t["I"]
     # resolve the damped free-track poles: width ~ eta k / 4 at the beam wavenumber
-    hr = min(h, 0.05 * (t["pad_stiffness"] / EI) ** 0.25 * max(t["pad_loss"], 0.05))
+    hr = min(h, 0.05 * (t.pad_stiffness / t.EI) ** 0.25 * max(t.pad_loss, 0.05))
     hr = max(hr, kr_max / 40000)
     nr = int(math.ceil(kr_max / hr))
     kr = hr * np.arange(-nr, nr + 1)
@@ -263,11 +63,7 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
         acc = 0
         if "delta" in parts:
             Om = w - kd[None, :] * speed
-            if isinstance(q, (int, np.integer)):
-                vals = table._interp(table._pad_soil[int(q)], kd[None, :], Om)
-            else:
-                vals = table._interp(table._pad[q], kd[None, :], Om)
-            acc = acc + vals @ Ed
+            acc = acc + table.interp(q, kd[None, :], Om) @ Ed
         if "rigid" in parts and not isinstance(q, (int, np.integer)):
             Om = w - kr[None, :] * speed
             acc = acc + table.rigid(q, kr[None, :], Om) @ Er
@@ -410,19 +206,19 @@ def observer_kernels(table: ReceptanceTable, speed: float, dt: float, offset_ind
     h = min(table.dk / 4, 0.1)
     k = np.arange(-table.kx_max, table.kx_max + h / 2, h)
     E = np.exp(1j * np.outer(k, xi + speed * dt / 2)) * h
-    pad = table._pad_soil[int(offset_index)]
+    q = int(offset_index)
     acc = np.zeros((n_fold, xi.size), complex)
     n = np.rint(om / dw).astype(int)
     for s in range(0, om.size, 64):
         w = om[s:s + 64, None]
-        vals = table._interp(pad, k[None, :], w) * _Z(w + k[None, :] * speed, dt)
+        vals = table.interp(q, k[None, :], w) * _Z(w + k[None, :] * speed, dt)
         A = vals @ E / (4 * math.pi ** 2)           # (nw, n_xi)
         np.add.at(acc, n[s:s + 64] % n_fold, A)
         # negative W: T(k, -W) = conj T(k, W) -> the k-integral at -W, evaluated directly
         wneg = -om[s:s + 64, None]
         pos = (om[s:s + 64] > 0)
         if np.any(pos):
-            valsn = np.conj(table._interp(pad, k[None, :], -wneg[pos])) * _Z(wneg[pos] + k[None, :] * speed, dt)
+            valsn = np.conj(table.interp(q, k[None, :], -wneg[pos])) * _Z(wneg[pos] + k[None, :] * speed, dt)
             An = valsn @ E / (4 * math.pi ** 2)
             np.add.at(acc, (-n[s:s + 64][pos]) % n_fold, An)
     g = np.fft.ifft(acc, axis=0) * n_fold * dw

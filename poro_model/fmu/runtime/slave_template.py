@@ -1,6 +1,6 @@
 """FMI 2.0 co-simulation slave of the track-ground system (pythonfmu), run time: numpy only.
 
-This file is a template. ``poro_model.fmu_build.build_fmu`` renders it into one self-contained
+This file is a template. ``poro_model.fmu.build.build_fmu`` renders it into one self-contained
 module per FMU: the ``from kernels import ...`` line below is replaced by the source of
 ``fmu_src/kernels.py`` and the class name ``PoroTrackSlave`` by a unique name, which pythonfmu
 uses as module name, model identifier and binary name, so that two FMUs load in one process.
@@ -27,17 +27,18 @@ an exception: do_step logs the reason and returns False (fmi2Discard, nothing is
 """
 
 import io
+import json
 import os
 import sys
 from functools import partial
 
 import numpy as np
+from kernels import KERNEL_FILE_NAME, KernelFileError, load_kernels  # @@KERNELS@@
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-from kernels import KERNEL_FILE_NAME, KernelFileError, load_kernels  # @@KERNELS@@
-
 _STATE_FORMAT = 1
+VARIABLES_FILE_NAME = "variables.json"
 _SPEED_RTOL = 1e-9
 _POSITION_RTOL = 1e-9   # relative to max(1 m, |build value|)
 _STEP_RTOL = 1e-9       # communication step size vs the kernels' dt
@@ -59,6 +60,15 @@ def _kernels_for(resources):
         k = load_kernels(path)
         _KERNEL_CACHE[key] = k
     return k
+
+
+def _variable_table(resources):
+    path = os.path.join(resources, VARIABLES_FILE_NAME)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)["variables"]
+    except (OSError, ValueError, KeyError) as e:
+        raise KernelFileError(f"variable table not readable in the FMU resources: {path} ({e})") from None
 
 
 def _guarded(method):
@@ -117,61 +127,42 @@ class PoroTrackSlave(Fmi2Slave):
         self._soil_contrib = np.empty((no, 1, n_mem))
         self._setup_geometry()
 
-        # --- variables (the names are a contract) ---
-        P, I, O = Fmi2Causality.parameter, Fmi2Causality.input, Fmi2Causality.output
-        fixed, exact = Fmi2Variability.fixed, Fmi2Initial.exact
-
-        def reg(name, causality, description, getter, setter=None, **kw):
-            self.register_variable(Real(name, causality=causality, description=description,
-                                        getter=getter, setter=setter, **kw))
-
-        reg("speed", P, "train speed [m/s]; the wheels move towards +x; must equal the build value "
-            f"{K.speed:.17g} m/s (relative tolerance {_SPEED_RTOL:g})",
-            partial(list.__getitem__, self._speed, 0),
-            self._parameter_setter(self._speed, 0, "speed"), variability=fixed)
-        for i in range(nw):
-            reg(f"wheel_position_{i + 1}", P, f"position of wheel {i + 1} along the track at t = 0 [m]",
-                partial(list.__getitem__, self._wheel_position, i),
-                self._parameter_setter(self._wheel_position, i, f"wheel_position_{i + 1}"),
-                variability=fixed)
-        for j in range(no):
-            reg(f"observer_x_{j + 1}", P, f"x of ground-surface observer {j + 1} (fixed point) [m]",
-                partial(list.__getitem__, self._observer_x, j),
-                self._parameter_setter(self._observer_x, j, f"observer_x_{j + 1}"), variability=fixed)
-            reg(f"observer_y_{j + 1}", P,
-                f"y (distance across the track) of ground-surface observer {j + 1} [m]",
-                partial(list.__getitem__, self._observer_y, j),
-                self._parameter_setter(self._observer_y, j, f"observer_y_{j + 1}"), variability=fixed)
-        for i in range(nw):
-            reg(f"wheel_force_{i + 1}", I,
-                f"force of wheel {i + 1} on the rail [N], downward positive, held over the step",
-                partial(list.__getitem__, self._forces, i), partial(list.__setitem__, self._forces, i))
-        y = self._y
-        for i in range(nw):
-            reg(f"rail_displacement_{i + 1}", O,
-                f"rail displacement at wheel {i + 1} at the end of the step [m], downward positive",
-                partial(list.__getitem__, y, i), initial=exact)
-        for i in range(nw):
-            reg(f"ballast_displacement_{i + 1}", O,
-                f"ballast displacement under wheel {i + 1} at the end of the step [m], downward positive",
-                partial(list.__getitem__, y, nw + i), initial=exact)
-        for j in range(no):
-            reg(f"soil_displacement_{j + 1}", O,
-                f"ground-surface displacement at observer {j + 1} at the end of the step [m], "
-                "downward positive", partial(list.__getitem__, y, 2 * nw + j), initial=exact)
-        for i in range(nw):
-            reg(f"rail_free_displacement_{i + 1}", O,
-                f"rail displacement at wheel {i + 1} at the end of the next step if all wheel forces "
-                "are zero over it [m], downward positive",
-                partial(list.__getitem__, y, 2 * nw + no + i), initial=exact)
-        c = self._compliance
-        for i in range(nw):
-            for k in range(nw):
-                reg(f"rail_compliance_{i + 1}_{k + 1}", O,
-                    f"end-of-step rail displacement at wheel {i + 1} per unit force at wheel {k + 1} "
-                    "held over one step [m/N]; rail_displacement = rail_free_displacement + "
-                    "sum_k rail_compliance_i_k * wheel_force_k",
-                    partial(list.__getitem__, c, i * nw + k), initial=exact)
+        # --- variables: the table the builder wrote (poro_model.fmu.variables), in its order ---
+        table = _variable_table(self.resources)
+        storage = {"speed": self._speed, "wheel_position": self._wheel_position,
+                   "observer_x": self._observer_x, "observer_y": self._observer_y,
+                   "wheel_force": self._forces, "rail_compliance": self._compliance}
+        y_offset = {"rail_displacement": 0, "ballast_displacement": nw, "soil_displacement": 2 * nw,
+                    "rail_free_displacement": 2 * nw + no}
+        counters = {}
+        causality = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input,
+                     "output": Fmi2Causality.output}
+        for var in table:
+            group = var["group"]
+            index = counters.get(group, 0)
+            counters[group] = index + 1
+            kw = {}
+            if var["causality"] == "parameter":
+                values = storage[group]
+                getter = partial(list.__getitem__, values, index)
+                setter = self._parameter_setter(values, index, var["name"])
+                kw["variability"] = Fmi2Variability.fixed
+            elif var["causality"] == "input":
+                getter = partial(list.__getitem__, storage[group], index)
+                setter = partial(list.__setitem__, storage[group], index)
+            else:
+                values = storage.get(group, self._y)
+                getter = partial(list.__getitem__, values, y_offset.get(group, 0) + index)
+                setter = None
+                kw["initial"] = Fmi2Initial.exact
+            description = var["description"]
+            if group == "speed":
+                description += f" {K.speed:.17g} m/s (relative tolerance {_SPEED_RTOL:g})"
+            self.register_variable(Real(var["name"], causality=causality[var["causality"]],
+                                        description=description, getter=getter, setter=setter, **kw))
+            if self.vars[len(self.vars) - 1].name != var["name"] or \
+                    len(self.vars) - 1 != var["value_reference"]:
+                raise KernelFileError(f"variable table: {var['name']} out of order")
         self._real_getters = [v.getter for v in self.vars.values()]
         self._real_setters = [v.setter or self._read_only_setter(v.name) for v in self.vars.values()]
 

@@ -52,9 +52,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._smallmat import invf, mmf, solvef
 from .layers import Ground, Rigid
 from .materials import BiotMedium, ElasticMedium
-from .smallmat import invf, mmf, solvef
 
 __all__ = [
     "surface_flexibility",

@@ -1,0 +1,179 @@
+"""``response``, ``sweep``, ``waves``: the moving-load solver and the waves of the media."""
+
+from __future__ import annotations
+
+import math
+
+from ..case import NUMERICS_METHODS
+from .common import (
+    add_case_options,
+    cplx,
+    dumps,
+    fmt,
+    jsonable,
+    key_values,
+    load_case_with_overrides,
+    method_of,
+    nonnegative,
+    number_list,
+    progress,
+    real,
+    speeds_option,
+    text_table,
+    workers_option,
+)
+
+_TRACK_MAXIMA = ("rail_max", "sleeper_max", "ballast_max")
+_TRACK_LINES = ("rail", "sleeper", "ballast")
+
+
+
+def cmd_response(args) -> str:
+    case = load_case_with_overrides(args)
+    from ..response import moving_load_response
+
+    res = moving_load_response(case.ground, case.load, method=method_of(args, case), x=args.x,
+                               numerics=case.numerics, track=case.track)
+    out = {
+        "case": case.source,
+        "speed": real(res.speed),
+        "frequency": real(res.frequency),
+        "method": res.method,
+        "u_max": real(res.u_max),
+        "x_at_max": real(res.x_at_max),
+        "u_origin": cplx(res.u_origin),
+    }
+    if case.track is not None:
+        for key in _TRACK_MAXIMA:
+            out[key] = real(getattr(res, key))
+    if args.x is not None:
+        line = {"x": [real(v) for v in res.x], "u_z": [cplx(v) for v in res.u_z]}
+        if case.track is not None:
+            for key in _TRACK_LINES:
+                line[key] = [cplx(v) for v in getattr(res, key)]
+        out["line"] = line
+    out["grid"] = jsonable(res.grid)
+    if args.json:
+        return dumps(out)
+
+    uo = complex(res.u_origin)
+    pairs = [("case", str(case.source)),
+             ("speed", f"{float(res.speed):g} m/s"),
+             ("frequency", f"{float(res.frequency):g} Hz"),
+             ("method", str(out["method"])),
+             ("u_max", f"{float(res.u_max):.6e} m"),
+             ("x_at_max", f"{float(res.x_at_max):.4g} m"),
+             ("u_origin", f"{uo.real:.6e} {uo.imag:+.6e}i m  (|u| = {abs(uo):.6e} m)")]
+    for key in _TRACK_MAXIMA:
+        if key in out:
+            pairs.append((key, f"{out[key]:.6e} m"))
+    text = key_values(pairs)
+    if args.x is not None:
+        header = ["x [m]", "Re u_z [m]", "Im u_z [m]", "|u_z| [m]"]
+        rows = [[f"{float(x):.4g}", fmt(complex(u).real), fmt(complex(u).imag), fmt(abs(complex(u)))]
+                for x, u in zip(res.x, res.u_z)]
+        text += "\n\n" + text_table(header, rows)
+    return text
+
+
+
+def cmd_sweep(args) -> str:
+    case = load_case_with_overrides(args)
+    from ..response import sweep
+
+    speeds = list(args.speeds)
+    res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
+                track=case.track, workers=args.workers, progress=progress("sweep: speeds"))
+    u0 = float(res.u_max_at_zero_speed)
+    u_max = [float(u) for u in res.u_max]
+    norm = [u / u0 if u0 and math.isfinite(u0) else None for u in u_max]
+    out = {
+        "case": case.source,
+        "frequency": real(case.load.frequency),
+        "method": res.method,
+        "speed": [real(c) for c in speeds],
+        "u_max": [real(u) for u in u_max],
+        "u_max_normalized": [real(v) for v in norm],
+        "u_max_at_zero_speed": real(u0),
+    }
+    if args.json:
+        return dumps(out)
+    head = key_values([("case", str(case.source)),
+                        ("frequency", f"{case.load.frequency:g} Hz"),
+                        ("method", str(out["method"])),
+                        ("u_max(c=0)", f"{u0:.6e} m")])
+    rows = [[f"{c:g}", fmt(u), fmt(v, "10.4f")] for c, u, v in zip(speeds, u_max, norm)]
+    return head + "\n\n" + text_table(["speed [m/s]", "u_max [m]", "u_max/u_max(c=0)"], rows)
+
+
+
+def _wave_cell(entry) -> tuple[str, str]:
+    if not isinstance(entry, dict):
+        return "-", "-"
+    sp, at = entry.get("speed"), entry.get("attenuation")
+    return (f"{float(sp):.5g}" if sp is not None else "-",
+            f"{float(at):.4g}" if at is not None else "-")
+
+
+
+def cmd_waves(args) -> str:
+    case = load_case_with_overrides(args)
+    from ..ground.waves import media_waves
+
+    media = media_waves(case.ground, case.load.frequency)
+    out = {"case": case.source, "frequency": real(case.load.frequency), "media": jsonable(media)}
+    if args.json:
+        return dumps(out)
+    n_layers = len(case.ground.layers)
+    header = ["medium", "model", "wave", "speed [m/s]", "atten. [Np/m]"]
+    rows = []
+    for i, med in enumerate(media):
+        name = f"layers[{i}]" if i < n_layers else "base"
+        model = str(med.get("model", "?"))
+        waves = [w for w in ("P", "P_fast", "P_slow", "S") if w in med]
+        if "rayleigh" in med:
+            waves.append("rayleigh")
+        if not waves:
+            rows.append([name, model, "-", "-", "-"])
+        for j, w in enumerate(waves):
+            sp, at = _wave_cell(med[w])
+            rows.append([name if j == 0 else "", model if j == 0 else "", w, sp, at])
+    return f"frequency  {case.load.frequency:g} Hz\n\n" + text_table(header, rows, left=3)
+
+
+def add_parsers(sub) -> None:
+    """Add this module's subcommands to the subparsers ``sub``."""
+    p = sub.add_parser("response", help="moving-frame response of the soil surface",
+                       description="Moving-frame response u_z(x, y=0) of the soil surface under the "
+                                   "load of the case: its maximum modulus u_max, where it occurs, and "
+                                   "u_z at x = y = 0.")
+    add_case_options(p)
+    p.add_argument("--speed", type=nonnegative, metavar="C",
+                   help="load speed c [m/s], >= 0; overrides [load] speed")
+    p.add_argument("--x", type=number_list, metavar="X1,X2,...",
+                   help="also report u_z(x, y=0) at these x [m] (moving frame, x > 0 ahead of the load); "
+                        "write --x=-5,0,5 when the first value is negative")
+    p.add_argument("--method", choices=NUMERICS_METHODS,
+                   help="inverse transform: line (lines y = const), fft2 (2D FFT), auto (default; "
+                        "overrides [numerics] method)")
+    p.set_defaults(func=cmd_response)
+
+    p = sub.add_parser("sweep", help="u_max against load speed",
+                       description="u_max at N evenly spaced speeds from START to STOP (both "
+                                   "included), and u_max normalised by its value at c = 0.")
+    add_case_options(p)
+    p.add_argument("--speeds", type=speeds_option, required=True, metavar="START:STOP:N",
+                   help="N >= 1 speeds [m/s] from START to STOP, 0 <= START <= STOP")
+    p.add_argument("--workers", type=workers_option, default=None, metavar="N",
+                   help="processes to use (default: all cores); progress goes to stderr on a terminal")
+    p.add_argument("--method", choices=NUMERICS_METHODS,
+                   help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("waves", help="body and surface waves of each medium",
+                       description="Speeds and attenuations of the body waves (P_fast, P_slow for "
+                                   "Biot media, S) and the Rayleigh wave speed of each layer (top "
+                                   "first) and of the base, at the load frequency.")
+    add_case_options(p)
+    p.set_defaults(func=cmd_waves)
+

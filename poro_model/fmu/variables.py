@@ -1,0 +1,122 @@
+"""The FMU's variable table: every variable's name, value reference, causality, unit and
+description, defined once for a layout of ``nw`` wheels and ``no`` ground observers.
+
+The builder writes it into each FMU (``resources/variables.json`` and the modelDescription);
+the Python runtime registers its variables from that file in its order; the C runtime follows
+the same order (value reference = position in the table, groups in the order of ``GROUPS``);
+the vehicle example and the tests address variables by these names.
+
+Conventions: SI units; forces and displacements downward positive; positions along the track
+x (the wheels move towards +x), y across it. Indices i, k of wheels and j of observers start
+at 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+__all__ = ["Variable", "UNITS", "GROUPS", "fmu_variables", "value_references", "rail_compliance_name"]
+
+Causality = Literal["parameter", "input", "output"]
+
+#: unit definitions: name -> SI base exponents (kg, m, s)
+UNITS = {"m": (0, 1, 0), "N": (1, 1, -2), "m/s": (0, 1, -1), "m/N": (-1, 0, 2)}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable (all are Real).
+
+    Parameters
+    ----------
+    name : str
+    value_reference : int
+        Position in the table (0-based).
+    causality : {'parameter', 'input', 'output'}
+    variability : {'fixed', 'continuous'}
+        Parameters are fixed (set before initialization), inputs and outputs continuous.
+    unit : str
+        One of :data:`UNITS`.
+    description : str
+    group : str
+        The variable's group in :data:`GROUPS`.
+    """
+
+    name: str
+    value_reference: int
+    causality: Causality
+    variability: Literal["fixed", "continuous"]
+    unit: str
+    description: str
+    group: str
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def rail_compliance_name(i: int, k: int) -> str:
+    """Name of the compliance of wheel i's rail displacement to wheel k's force (1-based)."""
+    return f"rail_compliance_{i}_{k}"
+
+
+#: (group, causality, unit) in layout order; a group has 1, nw, no or nw*nw variables
+GROUPS = (
+    ("speed", "parameter", "m/s"),
+    ("wheel_position", "parameter", "m"),
+    ("observer_x", "parameter", "m"),
+    ("observer_y", "parameter", "m"),
+    ("wheel_force", "input", "N"),
+    ("rail_displacement", "output", "m"),
+    ("ballast_displacement", "output", "m"),
+    ("soil_displacement", "output", "m"),
+    ("rail_free_displacement", "output", "m"),
+    ("rail_compliance", "output", "m/N"),
+)
+
+_DESCRIPTIONS = {
+    "speed": "train speed [m/s]; the wheels move towards +x; must equal the build value",
+    "wheel_position": "position of wheel {i} along the track at t = 0 [m]",
+    "observer_x": "x of ground-surface observer {j} (fixed point) [m]",
+    "observer_y": "y (distance across the track) of ground-surface observer {j} [m]",
+    "wheel_force": "force of wheel {i} on the rail [N], downward positive, held over the step",
+    "rail_displacement": "rail displacement at wheel {i} at the end of the step [m], downward positive",
+    "ballast_displacement": "ballast displacement under wheel {i} at the end of the step [m], "
+                            "downward positive",
+    "soil_displacement": "ground-surface displacement at observer {j} at the end of the step [m], "
+                         "downward positive",
+    "rail_free_displacement": "rail displacement at wheel {i} at the end of the next step if all "
+                              "wheel forces are zero over it [m], downward positive",
+    "rail_compliance": "end-of-step rail displacement at wheel {i} per unit force at wheel {k} held "
+                       "over one step [m/N]; rail_displacement = rail_free_displacement + sum_k "
+                       "rail_compliance_i_k * wheel_force_k",
+}
+
+
+def _names(group: str, nw: int, no: int):
+    if group == "speed":
+        return [("speed", {})]
+    if group == "rail_compliance":
+        return [(rail_compliance_name(i, k), {"i": i, "k": k})
+                for i in range(1, nw + 1) for k in range(1, nw + 1)]
+    if group.startswith(("observer", "soil")):
+        return [(f"{group}_{j}", {"j": j}) for j in range(1, no + 1)]
+    return [(f"{group}_{i}", {"i": i}) for i in range(1, nw + 1)]
+
+
+def fmu_variables(nw: int, no: int) -> list[Variable]:
+    """The variable table for ``nw`` >= 1 wheels and ``no`` >= 0 observers."""
+    if int(nw) < 1 or int(no) < 0:
+        raise ValueError(f"an FMU needs nw >= 1 wheels and no >= 0 observers, got {nw}, {no}")
+    out: list[Variable] = []
+    for group, causality, unit in GROUPS:
+        for name, idx in _names(group, int(nw), int(no)):
+            out.append(Variable(name, len(out), causality,
+                                "fixed" if causality == "parameter" else "continuous", unit,
+                                _DESCRIPTIONS[group].format(**idx), group))
+    return out
+
+
+def value_references(nw: int, no: int) -> dict[str, int]:
+    """name -> value reference."""
+    return {v.name: v.value_reference for v in fmu_variables(nw, no)}

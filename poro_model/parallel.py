@@ -1,0 +1,86 @@
+"""One process pool for the package's parallel work (tables, sweeps, figure scripts).
+
+``parallel_map(func, jobs, workers)`` yields ``(index, result)`` as the jobs finish. It
+
+* runs in this process when ``workers <= 1`` or there is one job (no pool, no pickling);
+* forks workers where the platform can (the solver's state is then shared, not pickled);
+* makes every worker exit with its parent (Linux: ``PR_SET_PDEATHSIG``), so a killed
+  ``poro-model`` never leaves workers behind, and has the workers ignore SIGINT, so Ctrl-C
+  reaches the parent alone and stops it at once;
+* on any exception in the parent or a worker (KeyboardInterrupt included) cancels what has not
+  started, terminates the workers and re-raises: nothing keeps running after the call.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+import signal
+import sys
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+__all__ = ["parallel_map", "default_workers"]
+
+
+def default_workers(n_jobs: int) -> int:
+    """The machine's cores, at most the number of jobs, at least 1."""
+    return max(1, min(os.cpu_count() or 1, n_jobs))
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            PR_SET_PDEATHSIG = 1
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - a libc without prctl
+            pass
+        if os.getppid() == 1:  # the parent died before prctl took effect
+            os._exit(1)
+
+
+def _terminate(pool: cf.ProcessPoolExecutor) -> None:
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=1.0)
+
+
+def parallel_map(func: Callable[[Any], Any], jobs: Sequence[Any], workers: int | None = None
+                 ) -> Iterator[tuple[int, Any]]:
+    """Yield ``(i, func(jobs[i]))`` in completion order, over ``workers`` processes.
+
+    ``func`` must be a module-level function (it is sent to the workers by reference).
+    """
+    jobs = list(jobs)
+    workers = default_workers(len(jobs)) if workers is None else int(workers)
+    if workers <= 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            yield i, func(job)
+        return
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
+                                  initializer=_worker_init)
+    try:
+        futures = {pool.submit(func, job): i for i, job in enumerate(jobs)}
+        for fut in cf.as_completed(futures):
+            yield futures[fut], fut.result()
+    except BaseException:
+        _terminate(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def ordered(results: Iterable[tuple[int, Any]], n: int) -> list:
+    """The results of :func:`parallel_map` in job order."""
+    out: list = [None] * n
+    for i, r in results:
+        out[i] = r
+    return out
