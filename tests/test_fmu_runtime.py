@@ -407,7 +407,7 @@ def test_other_step_size_is_refused_and_the_instance_goes_on(sim, built):
     F = random_forces(20, seed=8)
     sim.run(F[:10])
     with pytest.raises(FMICallException) as e:
-        sim.step(F[10], dt=2 * DT)
+        sim.step(F[10], dt=1.5 * DT)      # not a whole number of steps (2 DT is sub-stepped)
     assert e.value.status == STATUS_DISCARD
     assert any("step size" in m and repr(DT) in m for _, m in sim.messages)
     # nothing was advanced: the same step with the right size goes on

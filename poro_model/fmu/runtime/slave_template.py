@@ -18,12 +18,31 @@ rail_free_displacement the next entries before the next forces are added.
 The accumulators are "sliding" buffers of 2 W steps (W >= n_mem + B, a multiple of B): contiguous
 adds, and every W steps the upper half is moved down (amortised O(1)). Memory is flat.
 
-Error reporting: pythonfmu (0.7) turns every Python exception into fmi2Fatal, and its native
-side then drops its references to the Python instance while still holding the pointers (and
-drops them again in fmi2FreeInstance/fmi2Reset). So every entry point is guarded: on an
-exception it first parks one extra reference to the instance, its log queue and its class
-(_NATIVE_KEEPALIVE), which keeps the host alive. Refusing a communication step is done without
-an exception: do_step logs the reason and returns False (fmi2Discard, nothing is advanced).
+Error reporting. pythonfmu (0.7) produces only three statuses from Python: fmi2OK, fmi2Discard
+(do_step returned False) and fmi2Fatal (any Python exception; its native side then drops its
+references to the Python instance while still holding the pointers, and drops them again in
+fmi2FreeInstance/fmi2Reset). There is no way to return fmi2Error. The mapping used here:
+
+* a refused communication step (wrong FMI state: before exitInitializationMode, in
+  initialization mode, after terminate; a non-finite or out-of-range input; a NaN, infinite or
+  unexpected current time; a step size that is not a whole number of the kernels' dt) returns
+  fmi2Discard with the reason logged at status fmi2Error; nothing is advanced, so the host can
+  correct the call and repeat it. No exception is raised, so nothing is parked (no leak).
+* fmi2SetReal of a wheel force that is not finite or exceeds MAX_FORCE logs the variable and the
+  value at status fmi2Error and stores nothing (the previous value is kept); it returns fmi2OK,
+  because the only other status pythonfmu allows is fmi2Fatal, which would end an instance the
+  host can still use. The input is marked invalid and every doStep is refused (fmi2Discard)
+  until a valid value is set.
+* enterInitializationMode / exitInitializationMode / setupExperiment in the wrong state are
+  logged at status fmi2Error and ignored (fmi2OK, for the same reason); the doStep that follows
+  is then refused.
+* a parameter that does not match the build (at exitInitializationMode), a fixed parameter set
+  after initialization and an output set by the host raise: fmi2Fatal. Every entry point is
+  guarded: on an exception it first parks one extra reference to the instance, its log queue
+  and its class (_NATIVE_KEEPALIVE), which keeps the host alive.
+
+A communication step of m whole kernel steps (m = 1 .. MAX_SUBSTEPS) is done as m steps with
+the wheel forces held.
 """
 
 import io
@@ -36,6 +55,7 @@ import numpy as np
 from kernels import KERNEL_FILE_NAME, KernelFileError, load_kernels  # @@KERNELS@@
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
+from pythonfmu.logmsg import LogMsg
 
 _STATE_FORMAT = 1
 VARIABLES_FILE_NAME = "variables.json"
@@ -43,6 +63,14 @@ _SPEED_RTOL = 1e-9
 _POSITION_RTOL = 1e-9   # relative to max(1 m, |build value|)
 _STEP_RTOL = 1e-9       # communication step size vs the kernels' dt
 _TIME_RTOL = 1e-3       # current communication point vs the expected one, relative to dt
+MAX_FORCE = 1e9         # [N] largest |wheel force| accepted (a wheel load is ~1e5 N)
+MAX_SUBSTEPS = 100000   # largest communication step, in kernel steps
+MAX_TIME = 1e9          # [s] largest |communication point|
+
+_ERROR_CATEGORY = "logStatusError"
+_MAX_MESSAGES = 256      # distinct logged texts per instance, see PoroTrackSlave._report
+_SUMMARY = {"refused": "call refused (the same kind of refusal as logged before; the further "
+                       "distinct messages of this instance are not repeated in full)"}
 
 _KERNEL_CACHE = {}       # kernel file (path, mtime, size) -> Kernels, shared by the instances
 _NATIVE_KEEPALIVE = []   # see the module docstring
@@ -115,7 +143,11 @@ class PoroTrackSlave(Fmi2Slave):
         self._p = 0            # buffer row of the current step
         self._n = 0            # steps done
         self._t0 = None        # time of the first step
+        self._start = 0.0      # start time of the experiment (setupExperiment)
+        self._phase = "instantiated"   # -> "initialization" -> "stepping" -> "terminated"
         self._initialized = False
+        self._bad_inputs = {}  # wheel index -> refused value (doStep refused while not empty)
+        self._messages = {}    # logged texts, see _report
         self._params_ok = True
         # outputs: rail (nw), ballast (nw), soil (no), free rail (nw); one list updated in place
         self._y = [0.0] * (3 * nw + no)
@@ -149,7 +181,7 @@ class PoroTrackSlave(Fmi2Slave):
                 kw["variability"] = Fmi2Variability.fixed
             elif var["causality"] == "input":
                 getter = partial(list.__getitem__, storage[group], index)
-                setter = partial(list.__setitem__, storage[group], index)
+                setter = self._input_setter(storage[group], index, var["name"])
             else:
                 values = storage.get(group, self._y)
                 getter = partial(list.__getitem__, values, y_offset.get(group, 0) + index)
@@ -200,6 +232,21 @@ class PoroTrackSlave(Fmi2Slave):
             values[index] = float(value)
         return setter
 
+    def _input_setter(self, values, index, name):
+        bad = self._bad_inputs
+
+        def setter(value):
+            if -MAX_FORCE <= value <= MAX_FORCE:   # False for NaN
+                values[index] = value
+                bad.pop(index, None)
+            else:
+                bad[index] = value
+                self._report(f"fmi2SetReal refused: {name} = {value!r} N is not a finite force of at "
+                             f"most {MAX_FORCE:g} N in magnitude; the previous value "
+                             f"{values[index]!r} N is kept and doStep is refused until a valid "
+                             "value is set")
+        return setter
+
     def _read_only_setter(self, name):
         def setter(value):
             self._fail(f"{name} is an output: it cannot be set (got {value!r})")
@@ -209,11 +256,23 @@ class PoroTrackSlave(Fmi2Slave):
         self._report(message)
         raise PoroFMUError(message)
 
-    def _report(self, message):
-        self.log(message, Fmi2Status.error)
-        # pythonfmu passes messages on only when the host enabled logging: say it on stderr too
-        print(f"[{type(self).__name__} {self.instance_name}] error: {message}", file=sys.stderr,
-              flush=True)
+    def _report(self, message, kind="refused"):
+        # pythonfmu 0.7's native side keeps a reference to every logged message string (and to
+        # its category) that it never releases. Identical messages are therefore logged as one
+        # string object (kept in _messages), the category is a constant, and past
+        # _MAX_MESSAGES distinct texts a constant summary per kind is logged instead: the memory
+        # held stays bounded however many calls are refused.
+        cached = self._messages.get(message)
+        if cached is None:
+            if len(self._messages) < _MAX_MESSAGES:
+                cached = self._messages.setdefault(message, message)
+                # pythonfmu passes messages on only when the host enabled logging: say it on
+                # stderr too (once per distinct text)
+                print(f"[{type(self).__name__} {self.instance_name}] error: {message}",
+                      file=sys.stderr, flush=True)
+            else:
+                cached = _SUMMARY.get(kind, _SUMMARY["refused"])
+        self.log_queue.append(LogMsg(Fmi2Status.error, _ERROR_CATEGORY, cached))
 
     def _check_parameters(self):
         K = self._K
@@ -236,52 +295,93 @@ class PoroTrackSlave(Fmi2Slave):
         return problems
 
     # ------------------------------------------------------------------ FMI entry points
+    def _wrong_state(self, call, allowed):
+        if self._phase in allowed:
+            return False
+        self._report(f"{call} ignored: not allowed in state '{self._phase}' (FMI 2.0 state machine: "
+                     f"allowed in {', '.join(repr(a) for a in allowed)})")
+        return True
+
     @_guarded
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        pass
+        if self._wrong_state("fmi2SetupExperiment", ("instantiated",)):
+            return
+        if not -MAX_TIME <= start_time <= MAX_TIME:
+            self._report(f"fmi2SetupExperiment: startTime = {start_time!r} s is not a finite time of "
+                         f"at most {MAX_TIME:g} s in magnitude; the start time stays {self._start!r} s")
+            return
+        self._start = float(start_time)
 
     @_guarded
     def enter_initialization_mode(self):
-        pass
+        if self._wrong_state("fmi2EnterInitializationMode", ("instantiated",)):
+            return
+        self._phase = "initialization"
 
     @_guarded
     def exit_initialization_mode(self):
+        if self._wrong_state("fmi2ExitInitializationMode", ("initialization",)):
+            return
         problems = self._check_parameters()
         self._params_ok = not problems
         self._initialized = True
+        self._phase = "stepping"
         if problems:
             self._fail("invalid parameter(s): " + "; ".join(problems))
         self._setup_geometry()
 
     @_guarded
     def terminate(self):
-        pass
+        self._phase = "terminated"
+
+    def _refuse_step(self, current_time, step_size):
+        """The reason a doStep cannot be done (None if it can), and the number of kernel steps."""
+        K = self._K
+        dt = K.dt
+        if self._phase != "stepping":
+            why = {"instantiated": "before fmi2EnterInitializationMode/fmi2ExitInitializationMode",
+                   "initialization": "in initialization mode (call fmi2ExitInitializationMode first)",
+                   "terminated": "after fmi2Terminate (call fmi2Reset to start again)"}[self._phase]
+            return f"not allowed {why}", 0
+        if not self._params_ok:
+            return "the parameters are invalid (see the initialization error)", 0
+        if self._bad_inputs:
+            names = ", ".join(f"wheel_force_{i + 1} = {v!r} N" for i, v in sorted(self._bad_inputs.items()))
+            return f"invalid input(s) {names} (finite, |F| <= {MAX_FORCE:g} N)", 0
+        if not -MAX_TIME <= current_time <= MAX_TIME:
+            return (f"current communication point {current_time!r} s is not a finite time of at most "
+                    f"{MAX_TIME:g} s in magnitude"), 0
+        m = round(step_size / dt) if 0 < step_size <= MAX_SUBSTEPS * dt * (1 + _STEP_RTOL) else 0
+        if m < 1 or abs(step_size - m * dt) > _STEP_RTOL * m * dt:
+            return (f"communication step size {step_size!r} s is not a whole number (1 to "
+                    f"{MAX_SUBSTEPS}) of the FMU's fixed step {dt!r} s (the responses were computed "
+                    "for that step; canHandleVariableCommunicationStepSize is false)"), 0
+        t0 = self._start if self._t0 is None else self._t0
+        expected = t0 + self._n * dt
+        if abs(current_time - expected) > _TIME_RTOL * dt:
+            return (f"current communication point {current_time!r} s is not the end of the previous "
+                    f"step ({expected!r} s); to go back in time use fmi2SetFMUstate"), 0
+        return None, m
 
     @_guarded
     def do_step(self, current_time, step_size):
-        K = self._K
-        if not self._initialized:
-            self.exit_initialization_mode()
-        if not self._params_ok:
-            self._report("doStep refused: the parameters are invalid (see the initialization error)")
+        why, m = self._refuse_step(current_time, step_size)
+        if why is not None:
+            self._report(f"doStep(currentCommunicationPoint = {current_time!r}, communicationStepSize = "
+                         f"{step_size!r}) refused: {why}; nothing was advanced")
             return False
-        dt = K.dt
-        if abs(step_size - dt) > _STEP_RTOL * dt:
-            self._report(
-                f"doStep refused: communication step size {step_size!r} s differs from the FMU's "
-                f"fixed step {dt!r} s (the responses were computed for that step; "
-                "canHandleVariableCommunicationStepSize is false)")
-            return False
-        n = self._n
         if self._t0 is None:
             self._t0 = current_time
-        elif abs(current_time - (self._t0 + n * dt)) > _TIME_RTOL * dt:
-            self._report(
-                f"doStep refused: current communication point {current_time!r} s is not the end "
-                f"of the previous step ({self._t0 + n * dt!r} s); to go back in time use "
-                "fmi2SetFMUstate")
-            return False
+        dt = self._K.dt
+        for i in range(m):
+            self._advance(current_time + i * dt)
+        return True
 
+    def _advance(self, current_time):
+        """One kernel step with the current forces, starting at ``current_time``."""
+        K = self._K
+        dt = K.dt
+        n = self._n
         n_mem, nw, no, B = K.n_mem, K.nw, K.no, K.block
         p = self._p
         track = self._track
@@ -330,7 +430,6 @@ class PoroTrackSlave(Fmi2Slave):
             p = 0
         self._p = p
         self._n = n + 1
-        return True
 
     # The native side calls these on the instance (get/set) and on the class (serialization).
     @_guarded
@@ -345,6 +444,8 @@ class PoroTrackSlave(Fmi2Slave):
             "n": self._n,
             "t0": np.nan if self._t0 is None else self._t0,
             "initialized": self._initialized,
+            "phase": self._phase,
+            "start": self._start,
             "params_ok": self._params_ok,
             "speed": list(self._speed),
             "wheel_position": list(self._wheel_position),
@@ -372,6 +473,11 @@ class PoroTrackSlave(Fmi2Slave):
         t0 = float(state["t0"])
         self._t0 = None if np.isnan(t0) else t0
         self._initialized = bool(state["initialized"])
+        phase = str(state.get("phase", "stepping" if self._initialized else "instantiated"))
+        self._phase = phase if phase in ("instantiated", "initialization", "stepping",
+                                         "terminated") else "stepping"
+        self._start = float(state.get("start", 0.0))
+        self._bad_inputs.clear()
         self._params_ok = bool(state["params_ok"])
         for name in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y"):
             getattr(self, "_" + name)[:] = [float(v) for v in state[name]]
@@ -396,8 +502,9 @@ class PoroTrackSlave(Fmi2Slave):
                 for key in npz.files:
                     a = npz[key]
                     state[key] = a.item() if a.ndim == 0 else a
-            for key in ("class",):
-                state[key] = str(state[key])
+            for key in ("class", "phase"):
+                if key in state:
+                    state[key] = str(state[key])
             for key in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y"):
                 state[key] = np.asarray(state[key], dtype=np.float64).tolist()
             return state
