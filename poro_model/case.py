@@ -23,6 +23,12 @@ Tables:
     ``kmax`` [rad/m] (> 0), ``nk`` (integer >= 2), ``method`` (``"auto"``, ``"line"``,
     ``"fft2"``), ``ky_nodes`` (integer >= 1), ``tolerance`` (> 0). Defaults are the solver's.
 
+Limits (stated, checked before any work): ``numerics.tolerance`` in [1e-10, 0.5) (the quadrature
+and the sinc-tail rule kmax = sqrt(0.6/tol)/a grow without bound as tol -> 0), ``numerics.nk``
+<= 16384 (one nk x nk complex grid is 16 nk^2 bytes: 4 GiB at 16384), ``numerics.ky_nodes`` <=
+100000, numbers that fit a float. The size of the solve itself (kx nodes of the line path, grid
+of the 2-D FFT) is estimated by :func:`solve_size` and capped by :func:`check_solve_size`.
+
 Every problem raises :class:`CaseError` with one line naming the offending key: unknown keys
 (typos must not pass silently), missing required keys, wrong types, values out of range
 (from the dataclasses' :class:`~poro_model.ground.materials.ParameterError`, with the key's path
@@ -82,6 +88,16 @@ _TRACK_RANGES = {
 }
 
 _NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
+
+#: stated limits (README, 'Error contract')
+MIN_TOLERANCE, MAX_TOLERANCE = 1e-10, 0.5
+MAX_NK = 16384
+MAX_KY_NODES = 100000
+#: kx nodes of the line path / points of the 2-D FFT grid above which a solve is refused unless
+#: the limit is lifted (the default case needs ~4e4 and ~1e5; 1e6 nodes take ~20 s here)
+MAX_SOLVE_NODES = 5e6
+#: points of the 2-D FFT grid above which a solve is refused (8192^2: 1 GiB per complex array)
+MAX_FFT2_POINTS = 8192.0 ** 2
 
 
 @dataclass(frozen=True)
@@ -147,7 +163,11 @@ def _number(table: Mapping, key: str, where: str) -> float:
     value = table[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CaseError(f"{where}.{key} must be a number, got {_type_name(value)} {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise CaseError(f"{where}.{key} = {str(value)[:12]}... ({len(str(value))} digits) is too large "
+                        "for a float (at most ~1.8e308)") from None
     if not math.isfinite(value):
         raise CaseError(f"{where}.{key} must be a finite number, got {value!r}")
     return value
@@ -280,16 +300,24 @@ def _parse_numerics(raw: Any) -> dict:
             raise CaseError(f"numerics.kmax = {out['kmax']!r} must be > 0 [rad/m]")
     if "tolerance" in table:
         out["tolerance"] = _number(table, "tolerance", where)
-        if out["tolerance"] <= 0:
-            raise CaseError(f"numerics.tolerance = {out['tolerance']!r} must be > 0")
+        if not MIN_TOLERANCE <= out["tolerance"] < MAX_TOLERANCE:
+            raise CaseError(f"numerics.tolerance = {out['tolerance']!r} is outside the supported range "
+                            f"[{MIN_TOLERANCE:g}, {MAX_TOLERANCE:g}) (the work grows like tol^-1/2 "
+                            "and faster; 1e-4 is the default)")
     if "nk" in table:
         out["nk"] = _integer(table, "nk", where)
         if out["nk"] < 2:
             raise CaseError(f"numerics.nk = {out['nk']!r} must be an integer >= 2")
+        if out["nk"] > MAX_NK:
+            nk = out["nk"]
+            size = f"{16.0 * nk * nk / 2**30:.3g} GiB" if nk < 10**100 else f"about 10^{2 * len(str(nk)) - 1} bytes"
+            raise CaseError(f"numerics.nk = {_short_int(nk)} exceeds the limit {MAX_NK}: one nk x nk complex "
+                            f"grid would need {size}")
     if "ky_nodes" in table:
         out["ky_nodes"] = _integer(table, "ky_nodes", where)
-        if out["ky_nodes"] < 1:
-            raise CaseError(f"numerics.ky_nodes = {out['ky_nodes']!r} must be an integer >= 1")
+        if not 1 <= out["ky_nodes"] <= MAX_KY_NODES:
+            raise CaseError(f"numerics.ky_nodes = {_short_int(out['ky_nodes'])} must be an integer in "
+                            f"[1, {MAX_KY_NODES}]")
     if "method" in table:
         method = table["method"]
         if not isinstance(method, str):
@@ -298,6 +326,53 @@ def _parse_numerics(raw: Any) -> dict:
             raise CaseError(f"numerics.method = {method!r} is not one of: {', '.join(NUMERICS_METHODS)}")
         out["method"] = method
     return out
+
+
+def _short_int(n: int) -> str:
+    text = str(n)
+    return text if len(text) <= 15 else f"{text[:6]}...({len(text)} digits)"
+
+
+# --- size of a solve -----------------------------------------------------------------------
+
+def solve_size(case: "Case", method: str = "auto", x=None) -> tuple[str, float, str]:
+    """(method, estimated nodes, how) of the moving-load solve of ``case``, before any work.
+
+    line path: kx panels of width hx = min(6/X, pi/(2a)) up to kmax = N/a (N = sqrt(0.6/tol),
+    >= 20) with 15 nodes each, X the x window (default <= 60 m, or max|x| of the requested
+    points): an upper estimate (the solver samples the smooth range above the dynamic kx range
+    more coarsely); fft2: nk^2 grid points (nk given, or the automatic grid).
+    """
+    from . import transforms as T
+
+    num = case.numerics
+    if method == "auto":
+        method = num.get("method", "auto")
+    method = "line" if method == "auto" else method
+    tol = float(num.get("tolerance", T.DEFAULT_TOLERANCE))
+    load = case.load
+    N = T._truncation_number(tol)
+    if method == "fft2":
+        n = float(num["nk"]) if "nk" in num else float(T.auto_fft2_grid(case.ground, load, tol)[0])
+        return method, n * n, f"a {n:.6g} x {n:.6g} FFT grid, {16 * n * n / 2**30:.3g} GiB per complex array"
+    kmax = float(num.get("kmax", N / load.half_length))
+    X = T.default_window(case.ground, load)
+    if x is not None and len(x):
+        X = max(X, max(abs(float(v)) for v in x))
+    hx = min(6.0 / X, math.pi / (2 * load.half_length))
+    nodes = 15.0 * kmax / hx
+    return method, nodes, f"kx up to {kmax:.3g} rad/m in panels of {hx:.3g} rad/m (x window {X:.3g} m)"
+
+
+def check_solve_size(case: "Case", method: str = "auto", x=None) -> None:
+    """Raise CaseError when the solve of ``case`` is estimated above MAX_SOLVE_NODES kx nodes
+    (line path) or MAX_FFT2_POINTS grid points (fft2)."""
+    method, nodes, how = solve_size(case, method, x)
+    limit = MAX_FFT2_POINTS if method == "fft2" else MAX_SOLVE_NODES
+    if nodes > limit:
+        raise CaseError(f"the {method} solve needs an estimated {nodes:.2g} nodes ({how}), above the "
+                        f"limit of {limit:.2g}; check load.half_length/half_width, numerics and --x, or lift the limit "
+                        "with --allow-large")
 
 
 # --- entry point ---------------------------------------------------------------------------

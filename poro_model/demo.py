@@ -36,6 +36,39 @@ _NOT_IN_FMU = {"cli.py", "demo.py", "vehicle.py", "__main__.py"}
 DEFAULT_OUT = "demo-output"
 DEFAULT_DURATION = 2.0
 FMU_NAME = "track.fmu"
+#: the vehicle example holds the static loads for SETTLE s, then ramps the roughness in over RAMP s
+SETTLE, RAMP = 0.2, 0.1
+MIN_DURATION = SETTLE + RAMP
+#: the random roughness is defined for x in [-100, 900] m: the leading wheel (DEFAULT_WHEELS,
+#: 20 m at t = 0) must stay below ROUGHNESS_END
+ROUGHNESS_END = 900.0
+#: simulated time limit at speed 0 (and an upper bound at any speed)
+MAX_DURATION = 60.0
+
+
+def max_duration(speed: float) -> float:
+    """Longest --duration [s] at ``speed`` [m/s]: the leading wheel stays on the roughness profile."""
+    from .fmu.build import DEFAULT_WHEELS
+    if speed <= 0:
+        return MAX_DURATION
+    return min(MAX_DURATION, (ROUGHNESS_END - 1.0 - max(DEFAULT_WHEELS)) / speed)
+
+
+def check_options(duration: float, speed: float | None) -> None:
+    """ValueError unless MIN_DURATION < duration <= max_duration(speed) and speed is in the table's
+    envelope (checked before any work)."""
+    from .case import load_case
+    from .fmu.build import DEFAULT_CASE, DEFAULT_SPEED
+    if speed is None:
+        c = load_case(DEFAULT_CASE).load.speed
+        speed = c if c > 0 else DEFAULT_SPEED
+    if not speed <= 1000.0:
+        raise ValueError(f"--speed = {speed:g} m/s is above the demo's limit of 1000 m/s")
+    top = max_duration(speed)
+    if not MIN_DURATION < duration <= top:
+        raise ValueError(f"--duration = {duration:g} s is outside ({MIN_DURATION:g}, {top:.4g}] s at "
+                         f"{speed:g} m/s: the first {SETTLE:g} s hold the static loads and the roughness is "
+                         f"ramped in over {RAMP:g} s; the roughness profile ends at x = {ROUGHNESS_END:g} m")
 
 
 def _positive(text):
@@ -58,9 +91,12 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help="output folder: plots, summary.json and the cached FMU (default %(default)s)")
     p.add_argument("--duration", type=_positive, default=DEFAULT_DURATION, metavar="T",
-                   help="simulated time [s] (default %(default)s; the first 0.2 s hold the static loads)")
+                   help=f"simulated time [s], {MIN_DURATION:g} < T <= min({MAX_DURATION:g}, "
+                        f"{ROUGHNESS_END - 1.0 - 20.0:g} m / speed) (29.3 s at the default 30 m/s); "
+                        "default %(default)s; the first 0.2 s hold the static loads")
     p.add_argument("--speed", type=_nonnegative, default=None, metavar="C",
-                   help="train speed [m/s] the FMU is built for (default: the case's)")
+                   help="train speed [m/s] the FMU is built for, <= 1000 (default: the case's, 30)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--rebuild", action="store_true", help="rebuild the FMU even if the cached one fits")
     p.add_argument("--coupling", choices=("implicit", "explicit", "both"), default="implicit",
                    help="vehicle-track coupling (default %(default)s; 'explicit' shows on purpose that "
@@ -100,7 +136,23 @@ def fingerprint(case_path, build_kwargs: dict) -> str:
     return h.hexdigest()
 
 
-def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None):
+def _damage(fmu: Path) -> str | None:
+    """Why a cached FMU cannot be used (a zip that does not read back whole), or None."""
+    import zipfile
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            bad = z.testzip()
+            names = set(z.namelist())
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    if bad is not None:
+        return f"member {bad} fails its CRC check"
+    if "modelDescription.xml" not in names:
+        return "no modelDescription.xml"
+    return None
+
+
+def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None, progress=None):
     """The FMU of the default case in ``<out_dir>/fmu/``: (path, reused?, seconds spent)."""
     from .fmu.build import DEFAULT_CASE, DEFAULT_OBSERVERS, DEFAULT_WHEELS, build_case_fmu
     log = log or (lambda msg: None)
@@ -117,21 +169,44 @@ def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None):
             stored = json.loads(meta.read_text()).get("fingerprint")
         except (OSError, ValueError):
             stored = None
-        if stored == digest:
+        damage = _damage(fmu) if stored == digest else None
+        if stored == digest and damage is None:
             log(f"reusing the FMU {fmu} (fingerprint matches)")
             return fmu, True, time.perf_counter() - t0
-        log(f"the case or the build changed: rebuilding {fmu}")
+        if damage:
+            log(f"the cached FMU {fmu} is damaged ({damage}): rebuilding it")
+        else:
+            log(f"the case or the build changed: rebuilding {fmu}")
     else:
         log(f"building the FMU of the default case {DEFAULT_CASE} -> {fmu}"
             + (" (--rebuild)" if rebuild and fmu.is_file() else ""))
     fmu_dir.mkdir(parents=True, exist_ok=True)
     meta.unlink(missing_ok=True)
-    built = Path(build_case_fmu(DEFAULT_CASE, fmu, **kwargs))
-    if built.resolve() != fmu.resolve():   # the builder chose another name: keep ours
+    part = fmu_dir / f".{FMU_NAME}.part.fmu"   # built aside, then renamed: never half-written
+    try:
+        built = Path(build_case_fmu(DEFAULT_CASE, part, log=log, progress=progress, **kwargs))
         built.replace(fmu)
+    finally:
+        part.unlink(missing_ok=True)
     meta.write_text(json.dumps({"fingerprint": digest, "case": str(DEFAULT_CASE),
                                 "build_kwargs": kwargs}, indent=2, default=_jsonable))
     return fmu, False, time.perf_counter() - t0
+
+
+def _check_out_dir(out: Path) -> None:
+    """--out: an existing writable folder or a new one in an existing writable folder."""
+    import os
+    parent = out.parent if str(out.parent) else Path(".")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a directory")
+    where = out if out.exists() else parent
+    if not where.is_dir():
+        raise ValueError(f"--out {out}: directory {parent} does not exist (it is not created)")
+    if not os.access(where, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out}: directory {where} is not writable")
+    sub = out / "fmu"
+    if sub.exists() and not sub.is_dir():
+        raise ValueError(f"--out {out}: {sub} exists and is not a directory")
 
 
 def run(args) -> str:
@@ -140,20 +215,27 @@ def run(args) -> str:
     Progress goes to stderr; the plots and ``summary.json`` go to ``args.out``.
     """
     t_start = time.perf_counter()
-    if not (args.duration > 0):
-        raise ValueError(f"--duration must be > 0, got {args.duration}")
     if args.speed is not None and not (args.speed >= 0):
         raise ValueError(f"--speed must be >= 0, got {args.speed}")
+    check_options(args.duration, args.speed)
+    out = Path(args.out)
+    _check_out_dir(out)
+    quiet = getattr(args, "quiet", False)
 
     def log(msg):
-        print(f"[demo] {msg}", file=sys.stderr, flush=True)
+        if not quiet:
+            print(f"[demo] {msg}", file=sys.stderr, flush=True)
+
+    bar = None
+    if not quiet:
+        from .cli.common import progress as _progress
+        bar = _progress("demo: table chunks")
 
     from . import vehicle as veh
 
     couplings = {"implicit": ("implicit",), "explicit": ("explicit",),
                  "both": ("implicit", "explicit")}[getattr(args, "coupling", "implicit")]
-    out = Path(args.out)
-    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log)
+    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log, progress=bar)
     log(f"running the vehicle ({args.duration:g} s, {' and '.join(couplings)} coupling)")
     report = veh.run_example(fmu, out, duration=args.duration, couplings=couplings, verbose=False)
     lines = [f"poro-model demo: four-axle vehicle (half vehicle, one rail) on {fmu}",

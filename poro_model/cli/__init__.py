@@ -19,7 +19,7 @@ from typing import Sequence
 from ..case import CaseError
 from ..ground.materials import ParameterError
 from . import fmu, solve, tables
-from .common import EXIT_USAGE, PROG, Parser, UsageError
+from .common import EXIT_INTERRUPTED, EXIT_USAGE, PROG, Parser, UsageError
 
 __all__ = ["main", "build_parser"]
 
@@ -46,7 +46,7 @@ def _fail(message: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 ok, 2 bad input)."""
+    """Run the CLI; returns the exit code (0 ok, 2 bad input, 130 interrupted by Ctrl-C)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -58,6 +58,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = args.func(args)
     except (CaseError, ParameterError, UsageError) as exc:
         return _fail(exc)
+    except KeyboardInterrupt:
+        # the pool's workers are terminated by parallel_map; outputs are written atomically
+        clear = "\r\x1b[K" if sys.stderr.isatty() else ""   # over a progress bar
+        print(f"{clear}{PROG}: interrupted (nothing was written)", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
     sys.stdout.write(text + "\n")
     sys.stdout.flush()
     return 0

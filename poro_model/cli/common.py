@@ -3,16 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import shutil
 import sys
+import tempfile
+from pathlib import Path
 from typing import Sequence
 
 from ..case import Case, load_case
 
 PROG = "poro-model"
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+#: stated limits of the options (README, 'Error contract')
+MAX_SPEEDS = 10000          # sweep --speeds N: each speed is one full solve
+MAX_LIST = 10000            # items of a comma-separated list (--x, --frequency, --wheels, ...)
 
 
 class UsageError(Exception):
@@ -63,6 +71,8 @@ def positive(text: str) -> float:
 
 def number_list(text: str) -> list[float]:
     parts = text.split(",")
+    if len(parts) > MAX_LIST:
+        raise argparse.ArgumentTypeError(f"has {len(parts)} items, more than the limit of {MAX_LIST}")
     if not text.strip() or any(not p.strip() for p in parts):
         raise argparse.ArgumentTypeError(f"must be a comma-separated list of numbers, got {text!r}")
     out = []
@@ -95,8 +105,13 @@ def speeds_option(text: str) -> list[float]:
     except argparse.ArgumentTypeError as exc:
         raise argparse.ArgumentTypeError(f"START and STOP {exc} (in {text!r})") from None
     n_text = parts[2].strip()
-    if not n_text.isdigit() or int(n_text) < 1:
-        raise argparse.ArgumentTypeError(f"N must be an integer >= 1, got {parts[2]!r} (in {text!r})")
+    if not n_text.isdigit() or int(n_text[:20]) < 1:
+        raise argparse.ArgumentTypeError(f"N must be an integer >= 1, got {parts[2][:30]!r} (in {text[:60]!r})")
+    if len(n_text) > 6 or int(n_text) > MAX_SPEEDS:
+        shown = n_text if len(n_text) <= 25 else f"{n_text[:6]}...({len(n_text)} digits)"
+        raise argparse.ArgumentTypeError(
+            f"N = {shown} speeds exceeds the limit of {MAX_SPEEDS}: each speed is one full solve "
+            "(seconds to minutes each)")
     n = int(n_text)
     if start > stop:
         raise argparse.ArgumentTypeError(f"START must be <= STOP, got {text!r}")
@@ -111,6 +126,8 @@ def speeds_option(text: str) -> list[float]:
 
 def observers_option(text: str) -> list[tuple[float, float]]:
     out = []
+    if text.count(",") >= MAX_LIST:
+        raise argparse.ArgumentTypeError(f"more than the limit of {MAX_LIST} observers")
     for item in text.split(","):
         parts = item.split(":")
         if len(parts) != 2:
@@ -129,7 +146,7 @@ def real(value):
     """JSON-safe float (non-finite -> null)."""
     if value is None:
         return None
-    value = float(value)
+    value = float(value) + 0.0   # + 0.0: no negative zero
     return value if math.isfinite(value) else None
 
 
@@ -199,12 +216,105 @@ def method_of(args, case: Case) -> str:
     return args.method or case.numerics.get("method", "auto")
 
 
-def progress(label: str):
-    """progress(done, total) on stderr, when stderr is a terminal (or PORO_MODEL_PROGRESS is set)."""
-    def progress(done, total):
-        if sys.stderr.isatty() or os.environ.get("PORO_MODEL_PROGRESS"):
-            print(f"\r{label}: {done}/{total}", end="\n" if done == total else "",
-                  file=sys.stderr, flush=True)
-    return progress
+def add_run_options(p, large=True) -> None:
+    """--quiet (and --allow-large) of the commands that do long work."""
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (also quiet when --json output goes to a pipe)")
+    if large:
+        p.add_argument("--allow-large", action="store_true",
+                       help="lift the work-size limits (README 'Error contract'); the hard limits stay")
+
+
+def quiet(args) -> bool:
+    """No progress with --quiet, or when --json output goes to a pipe or file."""
+    return bool(getattr(args, "quiet", False)) or (bool(getattr(args, "json", False))
+                                                   and not sys.stdout.isatty())
+
+
+def progress(label: str, args=None):
+    """A progress(done, total) callback drawing a tqdm bar on stderr, or None when quiet."""
+    if args is not None and quiet(args):
+        return None
+    from tqdm import tqdm
+
+    bar = {}
+
+    def update(done, total):
+        if "bar" not in bar:
+            bar["bar"] = tqdm(total=total, desc=label, file=sys.stderr, leave=False, mininterval=1.0,
+                              dynamic_ncols=True)
+        b = bar["bar"]
+        b.update(done - b.n)
+        if done >= total:
+            b.close()
+    return update
+
+
+def stage(args, message: str) -> None:
+    """One line on stderr before a long step (none when quiet)."""
+    if not quiet(args):
+        print(f"{PROG}: {message}", file=sys.stderr, flush=True)
+
+
+# --- warnings --------------------------------------------------------------------------------
+
+def warn(out: dict, message: str) -> None:
+    """A suspect answer: one line on stderr and an entry in the JSON 'warnings' list."""
+    message = " ".join(str(message).split())
+    out.setdefault("warnings", []).append(message)
+    print(f"{PROG}: warning: {message}", file=sys.stderr, flush=True)
+
+
+# --- output paths: one rule for every command, checked before any work ---------------------
+
+def check_output_file(path: str, option: str, suffix: str | None = None) -> Path:
+    """The file an option names, checked before any work: not a directory, its folder exists
+    (it is never created) and is writable, an existing file is a writable regular file (it is
+    replaced at the end, atomically), and the name ends with ``suffix``."""
+    p = Path(path)
+    if suffix is not None and p.suffix != suffix:
+        raise UsageError(f"{option} {path}: the file name must end with {suffix}")
+    if p.is_dir():
+        raise UsageError(f"{option} {path}: is a directory (give a file name)")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: directory {parent} does not exist (it is not created)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: directory {parent} is not writable")
+    if p.exists() and (not p.is_file() or not os.access(p, os.W_OK)):
+        raise UsageError(f"{option} {path}: exists and is not a writable file")
+    return p
+
+
+def check_output_dir(path: str, option: str) -> Path:
+    """A folder an option names: an existing writable folder, or a new one in an existing
+    writable folder (created by the command, the one thing it creates)."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise UsageError(f"{option} {path}: exists and is not a directory")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise UsageError(f"{option} {path}: directory is not writable")
+        return p
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: directory {parent} does not exist (it is not created)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {path}: directory {parent} is not writable")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path):
+    """Yield a temporary path beside ``path``; on success it replaces ``path``, on any error
+    (Ctrl-C included) it is removed: nothing half-written is left."""
+    path = Path(path)
+    tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    try:
+        tmp = tmpdir / path.name
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
 
 

@@ -7,6 +7,7 @@ import math
 from ..case import NUMERICS_METHODS
 from .common import (
     add_case_options,
+    add_run_options,
     cplx,
     dumps,
     fmt,
@@ -20,6 +21,7 @@ from .common import (
     real,
     speeds_option,
     text_table,
+    warn,
     workers_option,
 )
 
@@ -28,8 +30,16 @@ _TRACK_LINES = ("rail", "sleeper", "ballast")
 
 
 
+def _check_size(args, case, x=None) -> None:
+    from ..case import check_solve_size
+
+    if not args.allow_large:
+        check_solve_size(case, method_of(args, case), x)
+
+
 def cmd_response(args) -> str:
     case = load_case_with_overrides(args)
+    _check_size(args, case, args.x)
     from ..response import moving_load_response
 
     res = moving_load_response(case.ground, case.load, method=method_of(args, case), x=args.x,
@@ -53,6 +63,11 @@ def cmd_response(args) -> str:
                 line[key] = [cplx(v) for v in getattr(res, key)]
         out["line"] = line
     out["grid"] = jsonable(res.grid)
+    xs = [float(v) for v in res.x]
+    if len(xs) > 2 and float(res.x_at_max) in (min(xs), max(xs)):
+        warn(out, f"the maximum |u_z| is at x_at_max = {float(res.x_at_max):g} m, the edge of the evaluation "
+                  f"window [{min(xs):g}, {max(xs):g}] m: the true maximum may lie outside it (u_max is a lower "
+                  "bound); widen the window with --x or check the speed")
     if args.json:
         return dumps(out)
 
@@ -70,8 +85,17 @@ def cmd_response(args) -> str:
     text = key_values(pairs)
     if args.x is not None:
         header = ["x [m]", "Re u_z [m]", "Im u_z [m]", "|u_z| [m]"]
-        rows = [[f"{float(x):.4g}", fmt(complex(u).real), fmt(complex(u).imag), fmt(abs(complex(u)))]
-                for x, u in zip(res.x, res.u_z)]
+        columns = [("u_z", res.u_z)]
+        if case.track is not None:
+            columns += [(key, getattr(res, key)) for key in _TRACK_LINES]
+            header = ["x [m]"] + [f"{h} {key} [m]" for key, _ in columns for h in ("Re", "Im", "|.|")]
+        rows = []
+        for i, x in enumerate(res.x):
+            row = [f"{float(x):.4g}"]
+            for _, values in columns:
+                u = complex(values[i])
+                row += [fmt(u.real), fmt(u.imag), fmt(abs(u))]
+            rows.append(row)
         text += "\n\n" + text_table(header, rows)
     return text
 
@@ -79,11 +103,13 @@ def cmd_response(args) -> str:
 
 def cmd_sweep(args) -> str:
     case = load_case_with_overrides(args)
+    for c in (min(args.speeds), max(args.speeds)):
+        _check_size(args, case.with_load(speed=c))
     from ..response import sweep
 
     speeds = list(args.speeds)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
-                track=case.track, workers=args.workers, progress=progress("sweep: speeds"))
+                track=case.track, workers=args.workers, progress=progress("sweep: speeds", args))
     u0 = float(res.u_max_at_zero_speed)
     u_max = [float(u) for u in res.u_max]
     norm = [u / u0 if u0 and math.isfinite(u0) else None for u in u_max]
@@ -111,8 +137,9 @@ def _wave_cell(entry) -> tuple[str, str]:
     if not isinstance(entry, dict):
         return "-", "-"
     sp, at = entry.get("speed"), entry.get("attenuation")
+    # + 0.0 turns a negative zero (an undamped medium) into 0
     return (f"{float(sp):.5g}" if sp is not None else "-",
-            f"{float(at):.4g}" if at is not None else "-")
+            f"{float(at) + 0.0:.4g}" if at is not None else "-")
 
 
 
@@ -137,7 +164,9 @@ def cmd_waves(args) -> str:
             rows.append([name, model, "-", "-", "-"])
         for j, w in enumerate(waves):
             sp, at = _wave_cell(med[w])
-            rows.append([name if j == 0 else "", model if j == 0 else "", w, sp, at])
+            # an elastic medium has one P wave (the JSON keeps the key P_fast of the interface)
+            label = "P" if w == "P_fast" and "P_slow" not in med else w
+            rows.append([name if j == 0 else "", model if j == 0 else "", label, sp, at])
     return f"frequency  {case.load.frequency:g} Hz\n\n" + text_table(header, rows, left=3)
 
 
@@ -156,6 +185,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line (lines y = const), fft2 (2D FFT), auto (default; "
                         "overrides [numerics] method)")
+    add_run_options(p)
     p.set_defaults(func=cmd_response)
 
     p = sub.add_parser("sweep", help="u_max against load speed",
@@ -168,6 +198,7 @@ def add_parsers(sub) -> None:
                    help="processes to use (default: all cores); progress goes to stderr on a terminal")
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
+    add_run_options(p)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("waves", help="body and surface waves of each medium",

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
 
 from .common import (
     UsageError,
+    add_run_options,
+    atomic_output,
+    check_output_file,
     cplx,
     dumps,
     finite,
@@ -16,9 +18,28 @@ from .common import (
     number_list,
     positive,
     progress,
+    stage,
     text_table,
     workers_option,
 )
+
+#: table nodes (n_kx x n_omega) above which `table` refuses unless --allow-large (the default
+#: FMU table has ~5e4 nodes, the command's default envelope ~9e4: about a minute each here)
+MAX_TABLE_NODES = 1e6
+
+
+def check_table_size(case, env, dk=None, dw=None, allow_large=False) -> tuple[int, int]:
+    """(n_kx, n_omega) of the table of ``case`` for ``env``; UsageError above MAX_TABLE_NODES."""
+    from ..receptance.table import table_grid_size
+
+    n_kx, n_w = table_grid_size(case.ground, case.track, env, dk, dw)
+    nodes = float(n_kx) * float(n_w)
+    if nodes > MAX_TABLE_NODES and not allow_large:
+        raise UsageError(f"the table would have {n_kx} x {n_w} = {nodes:.3g} (kx, Omega) nodes "
+                         f"(~{nodes * 16 * 8 / 2**30:.3g} GiB of results, ~{nodes / 9e4:.2g} times the "
+                         f"default table's work), above the limit of {MAX_TABLE_NODES:g}; use a "
+                         "smaller --band/--max-speed or larger --dk/--domega, or --allow-large")
+    return n_kx, n_w
 
 
 def cmd_table(args) -> str:
@@ -27,18 +48,22 @@ def cmd_table(args) -> str:
         raise UsageError(f"case '{case.source}' has no [track]: a receptance table is of a track")
     if any(y < 0 for y in args.offsets):
         raise UsageError(f"--offsets must be >= 0, got {args.offsets}")
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(out_dir):
-        raise UsageError(f"-o {args.output}: directory {out_dir} does not exist")
+    out_path = check_output_file(args.output, "-o")
     from ..receptance import Envelope, ReceptanceTable
 
-    env = Envelope(args.band, args.max_speed, args.max_spacing, tuple(args.offsets))
+    try:
+        env = Envelope(args.band, args.max_speed, args.max_spacing, tuple(args.offsets))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    check_table_size(case, env, args.dk, args.domega, args.allow_large)
     with open(case.source, encoding="utf-8") as fh:
         text = fh.read()
+    stage(args, f"table: computing {case.source} (Ctrl-C stops, nothing is written)")
     tab = ReceptanceTable.compute(case.ground, case.track, env, dk=args.dk, dw=args.domega,
                                   workers=args.workers, case_text=text,
-                                  progress=progress("table: chunks"))
-    tab.save(args.output)
+                                  progress=progress("table: chunks", args))
+    with atomic_output(out_path) as tmp:
+        tab.save(tmp)
     meta = tab.meta
     out = {"file": args.output, "envelope": meta["envelope"], "grid": meta["grid"],
            "seconds": meta["seconds"], "evaluations": meta["evaluations"]}
@@ -105,6 +130,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--domega", type=positive, metavar="DW", help="Omega spacing [rad/s] (default: the rule)")
     p.add_argument("--workers", type=workers_option, default=None, metavar="N", help="processes (default: all cores)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_run_options(p)
     p.set_defaults(func=cmd_table)
 
     p = sub.add_parser("receptance", help="moving-frame receptance from a table",

@@ -143,7 +143,7 @@ def build_fmu(kernels_npz_path, out_fmu_path, *, model_name=None, extra_resource
 
 def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAULT_OBSERVERS,
                    dt: float = 1e-3, memory: float = 2.0, speed: float | None = None, table=None,
-                   envelope: dict | None = None, workers=None, log=print) -> Path:
+                   envelope: dict | None = None, workers=None, log=print, progress=None) -> Path:
     """Build the FMU of a track case: table (computed, or read from ``table``), kernels, FMU.
 
     Parameters
@@ -156,6 +156,7 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
     speed : [m/s]; default: the case's load speed if > 0, else DEFAULT_SPEED
     table : path of a table to reuse (its envelope must cover speed, spacings and offsets)
     envelope : dict for a new table (band_hz, max_speed, max_spacing); offsets = observers' |y|
+    progress : called as progress(done, total) while the table is computed
     """
     from ..case import load_case
     from ..receptance import Envelope, ReceptanceTable
@@ -176,7 +177,8 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
             offs = sorted(set(float(abs(y)) for y in obs[:, 1]))
             t = ReceptanceTable.compute(case.ground, case.track,
                                         Envelope(env["band_hz"], env["max_speed"], env["max_spacing"], offs),
-                                        workers=workers, case_text=Path(case_path).read_text())
+                                        workers=workers, case_text=Path(case_path).read_text(),
+                                        progress=progress)
             log(f"table: {t.kx.size} x {t.omega.size} nodes in {t.meta['seconds']:.1f} s")
         else:
             t = ReceptanceTable.load(table)

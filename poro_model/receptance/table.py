@@ -165,9 +165,21 @@ def _min_shear_speed(ground: Ground) -> float:
     return min(speeds) if speeds else math.inf
 
 
+def table_grid_size(ground: Ground, track: Track, envelope: Envelope, dk=None, dw=None) -> tuple[int, int]:
+    """(n_kx, n_omega) of :func:`table_grid`, without making the axes (to cap a table's size)."""
+    K, W, dk, dw = _grid_extent(ground, track, envelope, dk, dw)
+    return (int(math.ceil(float(axis_map(K, dk, *MAP_K)))) + 1,
+            int(math.ceil(float(axis_map(W, dw, *MAP_W)))) + 1)
+
+
 def table_grid(ground: Ground, track: Track, envelope: Envelope, dk=None, dw=None):
     """The table's axes (kx [rad/m], omega [rad/s]) and spacings for an envelope (the rule in
     the module docstring)."""
+    K, W, dk, dw = _grid_extent(ground, track, envelope, dk, dw)
+    return axis_nodes(K, dk, *MAP_K), axis_nodes(W, dw, *MAP_W), (dk, dw)
+
+
+def _grid_extent(ground, track, envelope, dk, dw):
     wb = 2 * math.pi * envelope.band_hz
     cs = _min_shear_speed(ground)
     cmax = envelope.max_speed
@@ -180,7 +192,7 @@ def table_grid(ground: Ground, track: Track, envelope: Envelope, dk=None, dw=Non
     W /= (1 - TAPER)
     dk = float(dk) if dk else DEFAULT_DK
     dw = float(dw) if dw else DEFAULT_DW
-    return axis_nodes(K, dk, *MAP_K), axis_nodes(W, dw, *MAP_W), (dk, dw)
+    return K, W, dk, dw
 
 
 def _catmull_rom(s):
