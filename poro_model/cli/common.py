@@ -272,10 +272,10 @@ def check_output_file(path: str, option: str, suffix: str | None = None) -> Path
     (it is never created) and is writable, an existing file is a writable regular file (it is
     replaced at the end, atomically), and the name ends with ``suffix``."""
     p = Path(path)
-    if suffix is not None and p.suffix != suffix:
-        raise UsageError(f"{option} {path}: the file name must end with {suffix}")
     if p.is_dir():
         raise UsageError(f"{option} {path}: is a directory (give a file name)")
+    if suffix is not None and p.suffix != suffix:
+        raise UsageError(f"{option} {path}: the file name must end with {suffix}")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise UsageError(f"{option} {path}: directory {parent} does not exist (it is not created)")
