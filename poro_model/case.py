@@ -1,6 +1,6 @@
 """Case files: one TOML file describes one ground (+ optional track) and one load.
 
-The format is the contract of ``shared/spec/interfaces.md`` ("Case file (TOML)"); SI units.
+The format is a contract with users' files (README, "Case file"); SI units.
 Tables:
 
 ``[load]``
@@ -39,7 +39,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 from .ground.layers import Ground, Layer, Rigid
-from .ground.materials import BiotMedium, ElasticMedium, ParameterError, _check
+from .ground.materials import BiotMedium, ElasticMedium, ParameterError
 from .loads import RectangularLoad
 from .track import Track
 
@@ -72,14 +72,6 @@ _TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ball
                    "ballast_stiffness", "ballast_half_width")
 _TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0, "damping": "hysteretic",
                    "damping_frequency": 64.0}
-_TRACK_DAMPING = ("hysteretic", "viscous")
-# (lower bound, open?) of each track parameter
-_TRACK_RANGES = {
-    "E": (0.0, True), "I": (0.0, True), "rail_mass": (0.0, True),
-    "pad_stiffness": (0.0, True), "sleeper_mass": (0.0, False), "ballast_mass": (0.0, False),
-    "ballast_stiffness": (0.0, True), "ballast_half_width": (0.0, True),
-    "pad_loss": (0.0, False), "ballast_loss": (0.0, False), "damping_frequency": (0.0, True),
-}
 
 _NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
 
@@ -249,24 +241,15 @@ def _parse_track(raw: Any) -> Track:
     track = {k: _number(table, k, where) for k in table if k != "damping"}
     if "damping" in table:
         damping = table["damping"]
-        if damping not in _TRACK_DAMPING:
-            raise CaseError(f"track.damping = {damping!r} must be one of "
-                            f"{', '.join(repr(m) for m in _TRACK_DAMPING)}")
+        if not isinstance(damping, str):
+            raise CaseError(f"track.damping must be a string, got {_type_name(damping)} {damping!r}")
         track["damping"] = damping
     for k, v in _TRACK_OPTIONAL.items():
         track.setdefault(k, v)
-    try:
-        for key in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL):
-            if key == "damping":
-                continue
-            lo, lo_open = _TRACK_RANGES[key]
-            _check(key, track[key], lo, None, lo_open=lo_open)
-    except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_RANGES) from None
-    try:
+    try:   # the ranges are the Track's (stated once, in Track.__post_init__)
         return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)})
     except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_RANGES) from None
+        raise _wrap(exc, where, set(_TRACK_REQUIRED) | set(_TRACK_OPTIONAL)) from None
 
 
 def _parse_numerics(raw: Any) -> dict:

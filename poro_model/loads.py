@@ -1,6 +1,6 @@
 """Loads: a uniform rectangular pressure, harmonic in time, moving along the track.
 
-Conventions (shared/spec/model.md sections 1 and 3): x along the track, y across; the load is
+Conventions: x along the track, y across; the load is
 positive DOWNWARD; time factor exp(i omega t); Fourier pair
 g(x, y) = int int g^(kx, ky) exp(i kx x + i ky y) dkx dky,
 g^ = (1/4 pi^2) int int g exp(-i kx x - i ky y) dx dy.

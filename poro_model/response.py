@@ -1,7 +1,7 @@
 """Moving-load responses of the ground surface (no track): u_z along the line y = 0.
 
-Conventions: shared/spec/model.md section 1 (moving frame x = x1 - c t, exp(i omega t),
-displacement positive down). The methods are those of :mod:`poro_model.transforms`:
+Conventions: moving frame x = x1 - c t, time factor exp(i omega t), displacement positive
+down. The methods are those of :mod:`poro_model.transforms`:
 ``line`` (fast: ky quadrature + direct kx sum), ``fft2`` (the seed paper's 2-D FFT), and
 ``auto`` (= ``line``).
 

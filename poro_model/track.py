@@ -5,7 +5,7 @@ distributed mass m_S; ballast: Suiker's consistent-mass layer (m_B, k_B (1 + i e
 Omega)) resting on the ground over a width 2L with uniform stress across the width and
 displacement continuity on the track centre line (seed eqs. (2)-(9), (19)-(27)).
 
-Signs (model spec section 1): displacements w_R, w_S, w_B and forces positive DOWNWARD. In
+Signs: displacements w_R, w_S, w_B and forces positive DOWNWARD. In
 the moving frame, a field exp(i omega t + i kx x) has the fixed-frame frequency
 Omega = omega - kx c, which is what every mass and loss term sees. With q(kx) the rail load
 [N/m per rad/m], F(kx) the force per unit length the ballast exerts on the ground, and

@@ -1,6 +1,6 @@
 """Inverse wavenumber transforms of the surface displacement under a moving rectangular load.
 
-Conventions (shared/spec/model.md section 1): moving frame x = x1 - c t, time factor
+Conventions: moving frame x = x1 - c t, time factor
 exp(i omega t), Fourier pair g(x, y) = int int g^(kx, ky) exp(i kx x + i ky y) dkx dky. The
 surface displacement amplitude (down) is
 
@@ -36,7 +36,7 @@ Implementation notes (speed; none of them changes the criterion below):
   (fixed projector off the polynomials, then a 1-D problem for the pole), not by batched
   SVDs; an accepted fit is still judged by |K15 - G7| of its remainder.
 * Symmetry in kx: when Omega does not depend on kx (c = 0), I(-kx) = I(kx); when omega = 0,
-  I(-kx) = conj(I(kx)) (real input, model.md s.1). Then only kx >= 0 is integrated (half
+  I(-kx) = conj(I(kx)) (real input, real output). Then only kx >= 0 is integrated (half
   the G evaluations) and the nodes are mirrored for the sum. The check points are symmetric
   (-X..X), so the per-panel check bounds the error of a panel and of its mirror alike: the
   same criterion as the two-sided integral.

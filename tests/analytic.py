@@ -2,10 +2,10 @@
 
 Nothing here imports ``poro_model``: every formula below was derived (or checked) by hand and
 with sympy/mpmath in a scratch directory, from the model statement in
-``shared/spec/model.md`` and the classical literature cited in each docstring. The tests use
+model as the README states it and the classical literature cited in each docstring. The tests use
 these functions as expected values for the code under test.
 
-Conventions (model.md section 1): SI units; z DOWN; vertical displacement and vertical load
+Conventions (README, "Conventions"): SI units; z DOWN; vertical displacement and vertical load
 positive DOWN; time factor exp(i Omega t); spatial factor exp(+i kr x); Fourier pair
 g(x) = int g^(k) exp(i k x) dk, g^ = (1/2 pi) int g exp(-i k x) dx (per dimension).
 A downward surface pressure q means sigma_zz(z=0) = -q (tension positive). Flexibility
@@ -100,7 +100,7 @@ def love_rectangle_static(q, a, b, lam, mu, where="centre"):
 def static_halfspace_flexibility(lam, mu, kr):
     """Static G(kr) = (lam + 2 mu) / (2 mu (lam + mu) kr) = (1 - nu)/(mu kr).
 
-    Fourier transform of Boussinesq's 1/r: with the 2D pair of model.md,
+    Fourier transform of Boussinesq's 1/r: with the 2D Fourier pair of the README,
     (1/4 pi^2) int int 1/r exp(-i k.x) dx dy = 1/(2 pi kr), so u^ = q^ (1 - nu)/(mu kr).
     """
     return (lam + 2.0 * mu) / (2.0 * mu * (lam + mu) * np.asarray(kr, dtype=float))
@@ -292,7 +292,7 @@ def moving_line_load_coefficient(lam, mu, rho, c):
 def moving_line_load_displacement_difference(P, C, x1, x2):
     """u_z(x1) - u_z(x2) = -(P C / pi) ln|x1/x2| for a line load P [N/m] (down).
 
-    Load q(x) = P delta(x) has q^ = P/(2 pi) in the 1D pair of model.md; u_z(x) =
+    Load q(x) = P delta(x) has q^ = P/(2 pi) in the 1D Fourier pair of the README; u_z(x) =
     int (P/2pi)(C/|k|) e^{ikx} dk = (P C/pi) int_0^inf cos(kx)/k dk, divergent, but the
     difference is a Frullani integral: int_0^inf (cos k x1 - cos k x2)/k dk = ln|x2/x1|.
     At c = 0: u_z = -(P (1 - nu)/(pi mu)) ln r + const, Flamant (1892).
@@ -390,7 +390,7 @@ def layer_on_rigid_transfer_matrix_flexibility(lam, mu, rho, h, kr, omega, loss_
 
 
 # ------------------------------------------------------------------------------------------
-# Biot medium (model.md section 2)
+# Biot medium (u-w form; the README's model section)
 # ------------------------------------------------------------------------------------------
 def _p(medium):
     """Parameters of a BiotMedium-like object (duck-typed attributes, no poro_model import)."""
@@ -402,7 +402,7 @@ def _p(medium):
 
 
 def biot_matrices(medium, omega):
-    """(K_P, M, C) of model.md section 2 at Omega (frame loss (1 + i eta sgn Omega) on lam0, mu).
+    """(K_P, M, C) of the Biot u-w equations at Omega (frame loss (1 + i eta sgn Omega) on lam0, mu).
 
     K_P = [[lam0 + 2mu + m beta^2, m beta], [m beta, m]], M = [[rho, rho_f],
     [rho_f, a rho_f/phi]], C = [[0, 0], [0, 1/K]]  (seed eqs. (14)-(16) corrected).
@@ -418,7 +418,7 @@ def biot_matrices(medium, omega):
 
 
 def biot_dispersion_determinant(medium, omega, k):
-    """det[k^2 K_P - Omega^2 M + i Omega C] written out (model.md section 2); k may be an array.
+    """det[k^2 K_P - Omega^2 M + i Omega C] written out (Biot u-w equations); k may be an array.
 
     = (k^2 H - W^2 rho)(k^2 m - W^2 a rho_f/phi + i W/K) - (k^2 m beta - W^2 rho_f)^2,
     H = lam0 + 2 mu + m beta^2, W = Omega.

@@ -141,7 +141,7 @@ def test_undrained_limit_K_to_zero():
 
 
 # Phase speeds W / Re k for the section 4.1 soil at 64 Hz, K = 1e-9, computed OFFLINE with
-# mpmath (40 digits) from the written-out determinant quadratic and k_S^2 of model.md
+# mpmath (40 digits) from the written-out determinant quadratic and k_S^2 of the Biot u-w equations
 # section 2 (scratch script, see tests/README.md): 259.098693551, 2005.79855095, 17.9674270884.
 SEED_SPEEDS = {"S": 259.098693551, "P_fast": 2005.79855095, "P_slow": 17.9674270884}
 
@@ -233,7 +233,7 @@ def test_negative_frequency_symmetry(K, eta):
 
 
 def test_undrained_limit_with_frame_loss():
-    """K -> 0 with frame loss eta: the loss sits on lam0 and mu only (model.md section 2), so the
+    """K -> 0 with frame loss eta: the loss sits on lam0 and mu only (the frame loss), so the
     fast P wave -> k^2 = rho W^2 / (lam0 (1 + i eta) + m beta^2 + 2 mu (1 + i eta)), NOT the
     elastic medium with the loss on all of lam_u. Tolerance 3x the first-order W K size."""
     eta = 0.05

@@ -57,7 +57,7 @@ def test_love_centre_via_wavenumber_integral_checks_fourier_pair(a, b):
 
     In polar coordinates the k-integral is exact (int_0^inf sin(A k) sin(B k)/k^2 dk =
     pi min(A, B)/2), leaving u(0) = (2 q a b (1-nu)/(pi mu)) int_0^{pi/2} dth / max(a cos, b sin).
-    This checks the 1/(4 pi^2) of model.md's pair together with the static kernel.
+    This checks the 1/(4 pi^2) of the README's Fourier pair together with the static kernel.
     """
     q = 1.0e4
     nu = LAM / (2 * (LAM + MU))

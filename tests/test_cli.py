@@ -1,5 +1,5 @@
 """The command line: bad input gives one line on stderr and exit code 2; --help works; the
-output (JSON and tables) follows shared/spec/interfaces.md.
+output (JSON and tables) follows the README's usage contract.
 
 Three groups:
 - subprocess runs (``python -m poro_model``) for --help and bad input, which never reach a solver;

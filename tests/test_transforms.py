@@ -111,7 +111,7 @@ def test_line_path_equals_fft2_moving_damped():
 
 
 def test_ky_integral_real_signal_symmetry():
-    # J(-kx; -omega) = conj(J(kx; omega)): real loads give real responses (model.md s.1);
+    # J(-kx; -omega) = conj(J(kx; omega)): real loads give real responses;
     # both sides run the same adaptive path: round-off and tolerance only, 1e-8
     g = damped_halfspace(0.1)
 

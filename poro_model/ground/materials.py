@@ -7,7 +7,7 @@ frequency seen by the material in the fixed frame (Omega = omega - kx c for a mo
 Conventions
 -----------
 Hysteretic damping carries the sign of Omega: a modulus X becomes X (1 + i eta sgn Omega),
-so that real signals give real responses (model spec section 1). Wavenumbers k returned
+so that real signals give real responses, H(kx, -omega) = conj H(-kx, omega). Wavenumbers k returned
 here satisfy Re k >= 0 and describe a plane wave exp(i Omega t - i k x); for Omega > 0 a
 damped wave has Im k < 0 and its attenuation is -Im k [Np/m].
 
@@ -15,7 +15,7 @@ References
 ----------
 Biot, M. A. (1956). Theory of propagation of elastic waves in a fluid-saturated porous
 solid. J. Acoust. Soc. Am. 28, 168-191.
-Seed paper eqs. (1), (14)-(17); corrected matrices in shared/spec/model.md section 2.
+Seed paper eqs. (1), (14)-(17), with the corrections noted in :class:`BiotMedium`.
 """
 
 from __future__ import annotations
@@ -199,7 +199,9 @@ class BiotMedium:
     Notes
     -----
     The seed paper prints K_P[0, 1] = "M beta" and C[1, 1] = "n/kappa"; the correct entries
-    are m beta and eta/kappa = 1/K (shared/spec/model.md section 2).
+    are m beta and eta/kappa = 1/K (the fluid viscosity over the intrinsic permeability; the
+    derivation of Biot's relative-flow equation gives them, and the Gassmann and diffusive
+    limits confirm them).
     """
 
     lambda0: float

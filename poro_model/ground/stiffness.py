@@ -236,7 +236,8 @@ def _layer_modal(medium, k, omega, h):
 def first_order_matrix(medium, k, omega):
     """A(kr, Omega) of y' = A y, y = (u_r, u_z[, w_z], tau, sigma[, p]); shape (N, 2n, 2n).
 
-    Biot (u-w form, model spec section 2), with B = Omega^2 m_w - i Omega / K::
+    Biot (u-w form: solid displacement u, relative fluid displacement w), with
+    B = Omega^2 m_w - i Omega / K::
 
         u_r'  = tau/mu - i k u_z
         u_z'  = (sigma + beta p - i k lambda0 u_r) / (lambda0 + 2 mu)
