@@ -51,10 +51,6 @@ class MovingLoadResponse:
     ballast: np.ndarray | None = None
 
     @property
-    def has_track(self) -> bool:
-        return self.rail is not None
-
-    @property
     def rail_max(self) -> float | None:
         """max over x of |w_R| [m] (track cases; None without a track)."""
         return None if self.rail is None else float(np.max(np.abs(self.rail)))
