@@ -323,3 +323,14 @@ def test_real_waves_json(cli):
     for key in ("P_fast", "P_slow", "S"):
         assert layer[key]["speed"] > 0 and "attenuation" in layer[key]
     assert 0 < layer["rayleigh"]["speed"] < layer["S"]["speed"]
+
+
+def test_response_text_with_x_has_the_track_lines(fake_solvers, capsys):
+    code, out, err = _run(capsys, "response", TRACK, "--x=-1,0,1")
+    assert code == 0, err
+    table = out.split("\n\n")[1].splitlines()
+    for q in ("u_z", "rail", "sleeper", "ballast"):
+        assert f"Re {q} [m]" in table[0] and f"|.| {q} [m]" in table[0]
+    assert len(table) == 4 and len(table[1].split()) == 1 + 3 * 4
+    # the rail column is the stand-in's 2 u
+    assert float(table[2].split()[4]) == pytest.approx(2e-9)

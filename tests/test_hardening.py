@@ -228,8 +228,11 @@ def test_far_observer_is_warned_before_the_build(tmp_path, monkeypatch, capsys):
 def test_waves_text_labels_and_no_negative_zero(tmp_path):
     proc = run_cli("waves", CASES / "seed_4_1_viscoelastic1.toml", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert "P_fast" not in proc.stdout and " P " in proc.stdout
-    assert "-0" not in proc.stdout.replace("-", " -").split("rayleigh")[0].replace(" -0.", "x")
+    assert "P_fast" not in proc.stdout and "P_slow" not in proc.stdout
+    rows = [line.split() for line in proc.stdout.splitlines() if line.split()[-2:-1] and
+            line.split()[-3:-2] in (["P"], ["S"])]
+    assert len(rows) == 4, proc.stdout                     # P and S of the layer and the base
+    assert all(r[-1] == "0" for r in rows), proc.stdout    # undamped: 0, not -0
 
 
 # --------------------------------------------------------------------------- signals
@@ -402,3 +405,15 @@ def test_fuzz_long(tmp_path_factory, key, value, junk, cmd, data):
     case.unlink()
     (tmp_path / "t.npz").write_bytes(b"PK\x03\x04" + data)
     _contract(tmp_path, ["receptance", "t.npz", "--speed", "1", "--frequency", "1"])
+
+
+def test_build_fmu_with_a_table_writes_only_the_fmu_and_warns_of_a_coarse_step(tmp_path, table_file):
+    proc = run_cli("build-fmu", DEFAULT_CASE, "--table", table_file, "-o", "x.fmu", "--wheels", "0,2.5",
+                   "--observers", "30:5", "--dt", "10", "--memory", "20", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert os.listdir(tmp_path) == ["x.fmu"]                 # no part file, no build folder
+    assert zipfile.ZipFile(tmp_path / "x.fmu").testzip() is None
+    assert data["precursor"] > 0.05
+    assert any("precursor energy fraction" in w and "--dt" in w for w in data["warnings"]), data
+    assert "poro-model: warning: the kernels' largest precursor" in proc.stderr
