@@ -415,5 +415,6 @@ def test_build_fmu_with_a_table_writes_only_the_fmu_and_warns_of_a_coarse_step(t
     assert os.listdir(tmp_path) == ["x.fmu"]                 # no part file, no build folder
     assert zipfile.ZipFile(tmp_path / "x.fmu").testzip() is None
     assert data["precursor"] > 0.05
+    assert not any(".part" in m for m in data["messages"]), data["messages"]   # the final path only
     assert any("precursor energy fraction" in w and "--dt" in w for w in data["warnings"]), data
     assert "poro-model: warning: the kernels' largest precursor" in proc.stderr

@@ -120,7 +120,8 @@ def cmd_build_fmu(args) -> str:
         except ValueError as exc:
             raise UsageError(str(exc)) from None
         check_table_size(case, env, allow_large=args.allow_large)
-    out = {"file": str(out_path), "messages": []}
+    out = {"file": str(out_path), "messages": [], "warnings": []}
+    shown = {}   # the temporary build path -> the output path, in the messages
     for j, (x, _) in enumerate(observers):
         reach = [(x - w) / speed for w in wheels] if speed > 0 else []
         first = min((t for t in reach if t >= 0), default=math.inf)
@@ -131,6 +132,8 @@ def cmd_build_fmu(args) -> str:
                       "(--observers)")
 
     def log(msg):
+        for tmp, final in shown.items():
+            msg = msg.replace(tmp, final)
         out["messages"].append(msg)
         stage(args, msg)
 
@@ -138,6 +141,7 @@ def cmd_build_fmu(args) -> str:
                                                               " (computing the receptance table first)"))
     try:
         with atomic_output(out_path) as tmp:
+            shown[str(tmp)] = str(out_path)
             built = build_case_fmu(case.source, tmp, wheels=wheels, observers=observers, dt=args.dt,
                                    memory=args.memory, speed=args.speed, table=args.table,
                                    workers=args.workers, log=log,

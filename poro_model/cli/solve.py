@@ -63,6 +63,7 @@ def cmd_response(args) -> str:
                 line[key] = [cplx(v) for v in getattr(res, key)]
         out["line"] = line
     out["grid"] = jsonable(res.grid)
+    out["warnings"] = []
     xs = [float(v) for v in res.x]
     if len(xs) > 2 and float(res.x_at_max) in (min(xs), max(xs)):
         warn(out, f"the maximum |u_z| is at x_at_max = {float(res.x_at_max):g} m, the edge of the evaluation "
