@@ -11,14 +11,18 @@ Tables:
     Zero or more layers, top first. ``model = "biot"``: ``thickness``, ``lambda0``, ``mu``,
     ``rho_s``, ``rho_f``, ``porosity``, ``beta``, ``m``, ``tortuosity``, ``permeability``,
     optional ``loss_factor``. ``model = "elastic"``: ``thickness``, ``lambda``, ``mu``,
-    ``rho``, optional ``loss_factor``.
+    ``rho``, optional ``loss_factor``. Both: optional ``damping`` (``"hysteretic"``, default,
+    or ``"constant-loss"``), ``damping_band`` ([f_min, f_max] [Hz], default [1, 100]) and
+    ``damping_frequency`` [Hz] (default 64), the loss law of the frame moduli.
 ``[base]``
     ``model = "elastic"`` or ``"biot"`` (the keys of a layer of that model, without
     ``thickness``), or ``"rigid"`` (no other keys).
 ``[track]`` (optional)
     ``E``, ``I``, ``rail_mass``, ``pad_stiffness``, ``sleeper_mass``, ``ballast_mass``,
     ``ballast_stiffness``, ``ballast_half_width``; optional ``pad_loss``, ``ballast_loss``
-    (default 0).
+    (default 0), ``damping`` (``"hysteretic"``, default, ``"viscous"`` or
+    ``"constant-loss"``), ``damping_frequency`` [Hz] (default 64), ``damping_band``
+    ([f_min, f_max] [Hz], default [1, 100]).
 ``[numerics]`` (optional)
     ``kmax`` [rad/m] (> 0), ``nk`` (integer >= 2), ``method`` (``"auto"``, ``"line"``,
     ``"fft2"``), ``ky_nodes`` (integer >= 1), ``tolerance`` (> 0). Defaults are the solver's.
@@ -38,6 +42,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
+from .ground.damping import DEFAULT_BAND, DEFAULT_REFERENCE
 from .ground.layers import Ground, Layer, Rigid
 from .ground.materials import BiotMedium, ElasticMedium, ParameterError, _check
 from .loads import RectangularLoad
@@ -64,15 +69,17 @@ _BIOT_KEYS = {
     "permeability": "permeability",
 }
 _ELASTIC_KEYS = {"lambda": "lam", "mu": "mu", "rho": "rho"}
-_MEDIUM_OPTIONAL = {"loss_factor": 0.0}
+_MEDIUM_OPTIONAL = {"loss_factor": 0.0, "damping": "hysteretic", "damping_band": DEFAULT_BAND,
+                    "damping_frequency": DEFAULT_REFERENCE}
+_MEDIUM_DAMPING = ("hysteretic", "constant-loss")
 _LAYER_MODELS = ("biot", "elastic")
 _BASE_MODELS = ("elastic", "biot", "rigid")
 
 _TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ballast_mass",
                    "ballast_stiffness", "ballast_half_width")
 _TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0, "damping": "hysteretic",
-                   "damping_frequency": 64.0}
-_TRACK_DAMPING = ("hysteretic", "viscous")
+                   "damping_frequency": DEFAULT_REFERENCE, "damping_band": DEFAULT_BAND}
+_TRACK_DAMPING = ("hysteretic", "viscous", "constant-loss")
 # (lower bound, open?) of each track parameter
 _TRACK_RANGES = {
     "E": (0.0, True), "I": (0.0, True), "rail_mass": (0.0, True),
@@ -80,6 +87,8 @@ _TRACK_RANGES = {
     "ballast_stiffness": (0.0, True), "ballast_half_width": (0.0, True),
     "pad_loss": (0.0, False), "ballast_loss": (0.0, False), "damping_frequency": (0.0, True),
 }
+
+_TRACK_KEYS = set(_TRACK_RANGES) | {"damping", "damping_band"}
 
 _NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
 
@@ -160,6 +169,28 @@ def _integer(table: Mapping, key: str, where: str) -> int:
     return value
 
 
+def _damping(table: Mapping, where: str, laws) -> dict:
+    """The given damping keys of a table: ``damping`` (a string in ``laws``), ``damping_band``
+    (an array of two numbers [Hz]) and ``damping_frequency`` (a number [Hz]); ranges are
+    checked by the dataclasses."""
+    out: dict = {}
+    if "damping" in table:
+        law = table["damping"]
+        if law not in laws:
+            raise CaseError(f"{where}.damping = {law!r} must be one of {', '.join(repr(m) for m in laws)}")
+        out["damping"] = law
+    if "damping_band" in table:
+        band = table["damping_band"]
+        if (not isinstance(band, list) or len(band) != 2
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in band)):
+            raise CaseError(f"{where}.damping_band must be an array of two numbers [f_min, f_max] [Hz], "
+                            f"got {_type_name(band)} {band!r}")
+        out["damping_band"] = tuple(float(v) for v in band)
+    if "damping_frequency" in table:
+        out["damping_frequency"] = _number(table, "damping_frequency", where)
+    return out
+
+
 def _table(value: Any, where: str) -> Mapping:
     if not isinstance(value, Mapping):
         raise CaseError(f"{where} must be a table, got {_type_name(value)} {value!r}")
@@ -206,9 +237,11 @@ def _parse_medium(table: Mapping, where: str, model: str, with_thickness: bool):
     required = ["model"] + (["thickness"] if with_thickness else []) + list(keys)
     label = where if with_thickness else "[base]"
     _check_keys(table, label, required, _MEDIUM_OPTIONAL, note=f" (model '{model}')")
-    values = {k: _number(table, k, where) for k in table if k != "model"}
+    law = _damping(table, where, _MEDIUM_DAMPING)
+    values = {k: _number(table, k, where) for k in table if k != "model" and k not in law}
     kwargs = {keys[k]: values[k] for k in keys}
     kwargs["loss_factor"] = values.get("loss_factor", _MEDIUM_OPTIONAL["loss_factor"])
+    kwargs.update(law)
     allowed = set(required) | set(_MEDIUM_OPTIONAL)
     try:
         medium = (BiotMedium if model == "biot" else ElasticMedium)(**kwargs)
@@ -246,27 +279,23 @@ def _parse_track(raw: Any) -> Track:
     where = "track"
     table = _table(raw, "[track]")
     _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
-    track = {k: _number(table, k, where) for k in table if k != "damping"}
-    if "damping" in table:
-        damping = table["damping"]
-        if damping not in _TRACK_DAMPING:
-            raise CaseError(f"track.damping = {damping!r} must be one of "
-                            f"{', '.join(repr(m) for m in _TRACK_DAMPING)}")
-        track["damping"] = damping
+    law = _damping(table, where, _TRACK_DAMPING)
+    track = {k: _number(table, k, where) for k in table if k not in law}
+    track.update(law)
     for k, v in _TRACK_OPTIONAL.items():
         track.setdefault(k, v)
     try:
         for key in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL):
-            if key == "damping":
+            if key in ("damping", "damping_band"):
                 continue
             lo, lo_open = _TRACK_RANGES[key]
             _check(key, track[key], lo, None, lo_open=lo_open)
     except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_RANGES) from None
+        raise _wrap(exc, where, _TRACK_KEYS) from None
     try:
         return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)})
     except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_RANGES) from None
+        raise _wrap(exc, where, _TRACK_KEYS) from None
 
 
 def _parse_numerics(raw: Any) -> dict:

@@ -2,7 +2,9 @@
 
 Rail: Euler beam (EI, m_R); pads: distributed springs k_P (1 + i eta_P sgn Omega); sleepers:
 distributed mass m_S; ballast: Suiker's consistent-mass layer (m_B, k_B (1 + i eta_B sgn
-Omega)) resting on the ground over a width 2L with uniform stress across the width and
+Omega)) resting on the ground (the seed's hysteretic losses; the causal 'viscous' and
+'constant-loss' laws of :mod:`poro_model.ground.damping` replace the factors (1 + i eta sgn
+Omega)) over a width 2L with uniform stress across the width and
 displacement continuity on the track centre line (seed eqs. (2)-(9), (19)-(27)).
 
 Signs (model spec section 1): displacements w_R, w_S, w_B and forces positive DOWNWARD. In
@@ -37,13 +39,13 @@ half plane system under a moving load. Arch. Appl. Mech. 68, 158-168.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Literal
 
 import numpy as np
 
-from .ground.materials import ParameterError, _check
+from .ground.damping import DEFAULT_BAND, check_law, modulus_factor
+from .ground.materials import _check
 
 __all__ = ["Track", "track_springs", "track_coefficients", "track_response"]
 
@@ -74,12 +76,18 @@ class Track:
         Ballast loss factor eta_B [-], in [0, 10].
     ballast_half_width : float
         Half-width L of the ballast-ground contact [m], > 0.
-    damping : {'hysteretic', 'viscous'}
+    damping : {'hysteretic', 'viscous', 'constant-loss'}
         Loss law of pads and ballast: 'hysteretic' k (1 + i eta sgn Omega) (the seed's; not
-        causal), or 'viscous' k (1 + i eta Omega / Omega_ref) (causal), equal at
-        Omega_ref = 2 pi damping_frequency.
+        causal), 'viscous' k (1 + i eta Omega / Omega_ref) (causal), equal at
+        Omega_ref = 2 pi damping_frequency, or 'constant-loss' k s(Omega), a causal Maxwell
+        body whose loss factor stays within 2 % of eta over ``damping_band`` and which equals
+        k (1 + i eta) at Omega_ref (:class:`~poro_model.ground.damping.ConstantLoss`; its
+        static stiffness is lower, k s(0)). With 'constant-loss' the losses are <= 2.
     damping_frequency : float
-        Reference frequency of the viscous law [Hz], > 0; default 64.
+        Reference frequency of the viscous and constant-loss laws [Hz], > 0 (inside the
+        band for 'constant-loss'); default 64.
+    damping_band : (float, float)
+        Band [f_min, f_max] [Hz] of the constant-loss law, 0 < f_min < f_max; default (1, 100).
     """
 
     E: float
@@ -92,13 +100,11 @@ class Track:
     ballast_stiffness: float
     ballast_loss: float
     ballast_half_width: float
-    damping: Literal["hysteretic", "viscous"] = "hysteretic"
+    damping: Literal["hysteretic", "viscous", "constant-loss"] = "hysteretic"
     damping_frequency: float = 64.0
+    damping_band: tuple[float, float] = DEFAULT_BAND
 
     def __post_init__(self) -> None:
-        if self.damping not in ("hysteretic", "viscous"):
-            raise ParameterError(f"damping = {self.damping!r} must be 'hysteretic' or 'viscous'")
-        _check("damping_frequency", self.damping_frequency, 0.0, None, lo_open=True)
         _check("E", self.E, 0.0, None, lo_open=True)
         _check("I", self.I, 0.0, None, lo_open=True)
         _check("rail_mass", self.rail_mass, 0.0, None)
@@ -109,6 +115,9 @@ class Track:
         _check("ballast_stiffness", self.ballast_stiffness, 0.0, None, lo_open=True)
         _check("ballast_loss", self.ballast_loss, 0.0, 10.0)
         _check("ballast_half_width", self.ballast_half_width, 0.0, None, lo_open=True)
+        band = check_law(self.damping, ("hysteretic", "viscous", "constant-loss"), self.damping_band,
+                         self.damping_frequency, {"pad_loss": self.pad_loss, "ballast_loss": self.ballast_loss})
+        object.__setattr__(self, "damping_band", band)     # a list (JSON, TOML) becomes a tuple
 
     def as_dict(self) -> dict:
         """Plain dict of the parameters (JSON-able; what tables and the FMU carry)."""
@@ -133,15 +142,14 @@ def track_springs(track: Track, omega):
 
     'hysteretic': k (1 + i eta sgn Omega) (the seed's, not causal);
     'viscous': k (1 + i eta Omega / Omega_ref), Omega_ref = 2 pi damping_frequency (causal,
-    the same loss at the reference frequency).
+    the same loss at the reference frequency);
+    'constant-loss': k s(Omega), the Maxwell body fitted to eta over damping_band (causal,
+    Re s = 1 at Omega_ref); see :mod:`poro_model.ground.damping`.
     """
     omega = np.asarray(omega, float)
-    if track.damping == "viscous":
-        f = omega / (2 * math.pi * track.damping_frequency)
-    else:
-        f = np.sign(omega)
-    kp = track.pad_stiffness * (1 + 1j * track.pad_loss * f)
-    kb = track.ballast_stiffness * (1 + 1j * track.ballast_loss * f)
+    law = (track.damping, track.damping_band, track.damping_frequency)
+    kp = track.pad_stiffness * modulus_factor(law[0], track.pad_loss, omega, law[1], law[2])
+    kb = track.ballast_stiffness * modulus_factor(law[0], track.ballast_loss, omega, law[1], law[2])
     return kp, kb
 
 

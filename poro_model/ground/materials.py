@@ -6,8 +6,10 @@ frequency seen by the material in the fixed frame (Omega = omega - kx c for a mo
 
 Conventions
 -----------
-Hysteretic damping carries the sign of Omega: a modulus X becomes X (1 + i eta sgn Omega),
-so that real signals give real responses (model spec section 1). Wavenumbers k returned
+The frame loss follows the medium's ``damping`` law (:mod:`poro_model.ground.damping`):
+'hysteretic' (default, the seed's) X (1 + i eta sgn Omega), or the causal 'constant-loss'
+Maxwell body X s(Omega), whose loss factor is eta over ``damping_band``; both give
+X(-Omega) = conj X(Omega), so that real signals give real responses (model spec section 1). Wavenumbers k returned
 here satisfy Re k >= 0 and describe a plane wave exp(i Omega t - i k x); for Omega > 0 a
 damped wave has Im k < 0 and its attenuation is -Im k [Np/m].
 
@@ -22,9 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Union
+from typing import Literal, Union
 
 import numpy as np
+
+from .damping import DEFAULT_BAND, DEFAULT_REFERENCE, check_law, modulus_factor
+from .validation import ParameterError, _check
 
 __all__ = [
     "ElasticMedium",
@@ -35,30 +40,25 @@ __all__ = [
 ]
 
 
-class ParameterError(ValueError):
-    """A parameter is outside its allowed range. The message names it and the range."""
-
-
-def _check(name: str, value: float, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False, hi_open: bool = False) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ParameterError(f"{name} must be a finite number, got {value!r}")
-    bad = False
-    if lo is not None:
-        bad |= value <= lo if lo_open else value < lo
-    if hi is not None:
-        bad |= value >= hi if hi_open else value > hi
-    if bad:
-        lo_s = "-inf" if lo is None else f"{lo:g}"
-        hi_s = "inf" if hi is None else f"{hi:g}"
-        lb = "(" if (lo_open or lo is None) else "["
-        rb = ")" if (hi_open or hi is None) else "]"
-        raise ParameterError(f"{name} = {value!r} is outside the allowed range {lb}{lo_s}, {hi_s}{rb}")
-
-
 def loss_sign(omega):
     """sgn(Omega) for hysteretic damping, with sgn(0) = 0 (a static load sees no loss)."""
     return np.sign(np.real(omega))
+
+
+_MEDIUM_LAWS = ("hysteretic", "constant-loss")
+
+
+def _check_law(medium) -> None:
+    """Validate the damping keys of a medium and store its band as a tuple."""
+    band = check_law(medium.damping, _MEDIUM_LAWS, medium.damping_band, medium.damping_frequency,
+                     {"loss_factor": medium.loss_factor})
+    object.__setattr__(medium, "damping_band", band)
+
+
+def _loss(medium, omega):
+    """X(Omega)/X of the frame moduli under the medium's damping law."""
+    return modulus_factor(medium.damping, medium.loss_factor, np.real(omega), medium.damping_band,
+                          medium.damping_frequency)
 
 
 def _sqrt_pos(z):
@@ -80,13 +80,25 @@ class ElasticMedium:
     rho : float
         Density [kg/m3], > 0.
     loss_factor : float
-        Hysteretic loss factor eta on lam and mu [-], in [0, 1); default 0.
+        Loss factor eta on lam and mu [-], in [0, 1); default 0.
+    damping : {'hysteretic', 'constant-loss'}
+        Loss law of the frame moduli: 'hysteretic' X (1 + i eta sgn Omega) (default, not
+        causal) or 'constant-loss' X s(Omega), causal, loss factor within 2 % of eta over
+        ``damping_band`` (:class:`~poro_model.ground.damping.ConstantLoss`).
+    damping_band : (float, float)
+        Band [f_min, f_max] [Hz] of the constant-loss law, 0 < f_min < f_max; default (1, 100).
+    damping_frequency : float
+        Reference frequency [Hz] of the constant-loss law, in the band: there X s = X (1 + i eta);
+        default 64.
     """
 
     lam: float
     mu: float
     rho: float
     loss_factor: float = 0.0
+    damping: Literal["hysteretic", "constant-loss"] = "hysteretic"
+    damping_band: tuple[float, float] = DEFAULT_BAND
+    damping_frequency: float = DEFAULT_REFERENCE
 
     model = "elastic"
 
@@ -98,11 +110,12 @@ class ElasticMedium:
                 f"lambda = {self.lam!r} must exceed -2/3 mu = {-2 * self.mu / 3:g} (positive bulk modulus)")
         _check("rho", self.rho, 0.0, None, lo_open=True)
         _check("loss_factor", self.loss_factor, 0.0, 1.0, hi_open=True)
+        _check_law(self)
 
     # --- moduli -------------------------------------------------------------------------
     def moduli(self, omega):
-        """Complex (lambda, mu) [Pa] at frequency Omega: X (1 + i eta sgn Omega)."""
-        f = 1.0 + 1j * self.loss_factor * loss_sign(omega)
+        """Complex (lambda, mu) [Pa] at frequency Omega under the damping law."""
+        f = _loss(self, omega)
         return self.lam * f, self.mu * f
 
     @property
@@ -193,8 +206,17 @@ class BiotMedium:
     permeability : float
         Hydraulic permeability K = kappa/eta [m3 s/kg], > 0 (the paper's K).
     loss_factor : float
-        Hysteretic loss factor on lambda0 and mu [-], in [0, 1); default 0 (the paper gives
-        no skeleton loss).
+        Loss factor on lambda0 and mu [-], in [0, 1); default 0 (the paper gives no skeleton
+        loss).
+    damping : {'hysteretic', 'constant-loss'}
+        Loss law of the frame moduli: 'hysteretic' X (1 + i eta sgn Omega) (default, not
+        causal) or 'constant-loss' X s(Omega), causal, loss factor within 2 % of eta over
+        ``damping_band`` (:class:`~poro_model.ground.damping.ConstantLoss`).
+    damping_band : (float, float)
+        Band [f_min, f_max] [Hz] of the constant-loss law, 0 < f_min < f_max; default (1, 100).
+    damping_frequency : float
+        Reference frequency [Hz] of the constant-loss law, in the band: there X s = X (1 + i eta);
+        default 64.
 
     Notes
     -----
@@ -212,6 +234,9 @@ class BiotMedium:
     tortuosity: float
     permeability: float
     loss_factor: float = 0.0
+    damping: Literal["hysteretic", "constant-loss"] = "hysteretic"
+    damping_band: tuple[float, float] = DEFAULT_BAND
+    damping_frequency: float = DEFAULT_REFERENCE
 
     model = "biot"
 
@@ -230,6 +255,7 @@ class BiotMedium:
         _check("tortuosity", self.tortuosity, 1.0, None)
         _check("permeability", self.permeability, 0.0, None, lo_open=True)
         _check("loss_factor", self.loss_factor, 0.0, 1.0, hi_open=True)
+        _check_law(self)
 
     # --- derived constants ----------------------------------------------------------------
     @property
@@ -259,7 +285,11 @@ class BiotMedium:
 
     def drained(self) -> ElasticMedium:
         """The drained frame as an elastic medium (lambda0, mu, rho)."""
-        return ElasticMedium(self.lambda0, self.mu, self.rho, self.loss_factor)
+        return ElasticMedium(self.lambda0, self.mu, self.rho, self.loss_factor, **self._law())
+
+    def _law(self) -> dict:
+        return {"damping": self.damping, "damping_band": self.damping_band,
+                "damping_frequency": self.damping_frequency}
 
     def undrained(self) -> ElasticMedium:
         """The undrained limit K -> 0 as an elastic medium (lambda_u, mu, rho).
@@ -269,7 +299,7 @@ class BiotMedium:
         loss factor cannot express; this returns eta on the whole lambda_u (an approximation:
         e.g. 2.3 % in the kr = 0 surface flexibility at eta = 0.05, 64 Hz).
         """
-        return ElasticMedium(self.lambda_u, self.mu, self.rho, self.loss_factor)
+        return ElasticMedium(self.lambda_u, self.mu, self.rho, self.loss_factor, **self._law())
 
     def rayleigh_speed(self) -> float:
         """Rayleigh speed of the drained frame [m/s] (the low-frequency, permeable limit).
@@ -281,8 +311,8 @@ class BiotMedium:
 
     # --- moduli and wave numbers ------------------------------------------------------------
     def moduli(self, omega):
-        """Complex frame moduli (lambda0, mu) [Pa] at Omega."""
-        f = 1.0 + 1j * self.loss_factor * loss_sign(omega)
+        """Complex frame moduli (lambda0, mu) [Pa] at Omega under the damping law."""
+        f = _loss(self, omega)
         return self.lambda0 * f, self.mu * f
 
     def fluid_impedance(self, omega):
