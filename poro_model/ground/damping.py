@@ -28,25 +28,28 @@ A loss factor that is the same at every frequency, kept causal, forces the modul
 with frequency: the Kramers-Kronig consistent constant-Q law (Kjartansson 1979) is
 s_K(Omega) = (i Omega / Omega_c)^(2 g) with tan(pi g) = eta, so Re s grows as
 Omega^(2 g) = Omega^((2/pi) atan eta) (a factor 1.09 per two decades at eta = 0.03, 1.79 at
-0.2, 10 at 1). The Maxwell body is fitted to s_K over the band (Emmerich and Korn 1987 fit
-the same form to a constant Q): relaxation frequencies 1/(2 pi tau_l) log-spaced,
-``MECHANISMS_PER_DECADE`` a decade, from f_min / 10 to 10 f_max (``EXTENSION_DECADES`` = 1
-beyond each edge, so the edges see flanking mechanisms); weights from a bounded linear least
-squares (m >= 0, scipy's BVLS) on the relative error of Re s and of Im s at
+0.2, 10 at 1). The Maxwell body is fitted to s_K over the band (Emmerich and Korn 1987 fit the same form
+to a constant Q): relaxation frequencies 1/(2 pi tau_l) log-spaced, ``MECHANISMS_PER_DECADE``
+(2) a decade, from f_min / 10^0.5 to 10 f_max (``EXTENSION_DECADES``, so the band's edges
+see flanking mechanisms; 8 arms for 1-100 Hz); weights from a bounded linear least squares
+(m >= 0, scipy's BVLS) on the relative errors of Re s and of Im s at
 ``FIT_POINTS_PER_DECADE`` log-spaced frequencies across the band. The achieved loss factor
 is checked on a four-times denser grid, edges included; a fit off by more than
-``FIT_TOLERANCE`` is refused (it is not reached for eta <= ``MAX_CONSTANT_LOSS``; measured:
-<= 0.1 % for eta <= 1 on 1-100 Hz, 0.9 % at eta = 3, 1.4 % at eta = 5).
+``FIT_TOLERANCE`` (2 %) or with a static ratio m_0 < ``MIN_RELAXED_RATIO`` is refused.
+Measured on 1-100 Hz: max |eta_fit/eta - 1| = 0.09 % (eta = 0.03), 0.23 % (0.2), 0.17 % (1),
+0.40 % (2).
 
 Normalisation: s is scaled so that Re s(Omega_ref) = 1, Omega_ref = 2 pi f_ref, f_ref in
 the band: at f_ref the law equals the hysteretic X (1 + i eta) (to the fit's error in eta).
-Elsewhere in the band the stiffness follows the causal rise, so it is softer below f_ref and
-stiffer above; the static stiffness is X m_0 (``relaxed_ratio``, < 1: e.g. 0.47 for
-eta = 0.2 and 0.11 for eta = 1 on 1-100 Hz with f_ref = 64 Hz), the stiffness at infinite
-frequency X (m_0 + sum m_l) (``unrelaxed_ratio``). Outside the band the loss factor falls off
-(about eta f / (f_min / 10) far below the band, eta (10 f_max) / f far above) and the law
-tends to the real relaxed (static) and unrelaxed moduli: no loss at Omega = 0, as in the
-hysteretic law.
+Elsewhere in the band the stiffness follows the causal rise, softer below f_ref and stiffer
+above; the static stiffness is X m_0 (``relaxed_ratio``), the stiffness at infinite
+frequency X (m_0 + sum m_l) (``unrelaxed_ratio``). On 1-100 Hz with f_ref = 64 Hz: m_0 =
+0.88, 0.44, 0.037 and m_0 + sum m_l = 1.08, 1.70, 8.4 for eta = 0.03, 0.2, 1; Re s at 1 Hz
+is 0.92, 0.59, 0.125. So a large loss factor held over a wide band makes the static stiffness
+small (the price of causality, not of the fit): choose the band where the loss matters.
+Outside the band the loss factor falls off (at f_min/100 and 100 f_max it is 5-15 % of eta
+for eta <= 1) and the law tends to the real relaxed (static) and unrelaxed moduli: no loss
+at Omega = 0, as in the hysteretic law.
 
 References
 ----------
@@ -84,7 +87,7 @@ MAX_CONSTANT_LOSS = 2.0
 MIN_RELAXED_RATIO = 1.0e-3
 #: widest band f_max / f_min (six decades: 25 mechanisms)
 MAX_BAND_RATIO = 1.0e6
-MECHANISMS_PER_DECADE = 3
+MECHANISMS_PER_DECADE = 2
 #: decades the relaxation frequencies extend below f_min and above f_max
 EXTENSION_DECADES = (0.5, 1.0)
 FIT_POINTS_PER_DECADE = 24
@@ -222,13 +225,32 @@ class ConstantLoss:
         return s.imag / s.real
 
 
+_BLOCK = 1 << 14
+
+
 def _maxwell(omega, tau, m0, m):
-    """m0 + sum_l m_l i Omega tau_l / (1 + i Omega tau_l), looping over the few arms."""
-    out = np.full(omega.shape, complex(m0))
-    for t, ml in zip(tau, m):
-        x = 1j * omega * t
-        out += ml * x / (1.0 + x)
-    return out
+    """m0 + sum_l m_l i Omega tau_l / (1 + i Omega tau_l) in real arithmetic: with
+    d_l = m_l / (1 + Omega^2 tau_l^2), Re = m0 + sum (m_l - d_l), Im = Omega sum tau_l d_l.
+    This runs on the large (kx, Omega) arrays of the kernels: in place, in cache-sized blocks."""
+    omega = np.asarray(omega, float)
+    flat = omega.ravel()
+    out = np.empty(flat.size, complex)
+    m_u = m0 + float(np.sum(m))
+    t2 = tau * tau
+    for s in range(0, flat.size, _BLOCK):
+        w = flat[s:s + _BLOCK]
+        w2 = w * w
+        sum_d, sum_td, d = np.zeros(w.size), np.zeros(w.size), np.empty(w.size)
+        for t, tt, ml in zip(tau, t2, m):
+            np.multiply(w2, tt, out=d)
+            d += 1.0
+            np.divide(ml, d, out=d)
+            sum_d += d
+            d *= t
+            sum_td += d
+        out.real[s:s + _BLOCK] = m_u - sum_d
+        out.imag[s:s + _BLOCK] = w * sum_td
+    return out.reshape(omega.shape)
 
 
 @functools.lru_cache(maxsize=256)
