@@ -372,3 +372,44 @@ def test_invalid_toml(tmp_path):
 
 def test_directory(tmp_path):
     assert "directory" in _error(tmp_path)
+
+
+# --- damping laws -----------------------------------------------------------------------------
+
+def test_damping_keys_of_track_and_layers():
+    doc = _doc()
+    doc["track"].update(damping="constant-loss", damping_band=[2, 200.0], damping_frequency=30.0)
+    doc["layers"][0].update(loss_factor=0.03, damping="constant-loss", damping_band=[1.0, 150.0],
+                            damping_frequency=20)
+    case = load_case(doc)
+    assert (case.track.damping, case.track.damping_band, case.track.damping_frequency) == \
+        ("constant-loss", (2.0, 200.0), 30.0)
+    med = case.ground.layers[0].medium
+    assert (med.damping, med.damping_band, med.damping_frequency) == ("constant-loss", (1.0, 150.0), 20.0)
+    # defaults: the seed's hysteretic law everywhere, band [1, 100] Hz, reference 64 Hz
+    plain = load_case(_doc())
+    assert plain.track.damping == "hysteretic" and plain.ground.base.damping == "hysteretic"
+    assert plain.track.damping_band == (1.0, 100.0) and plain.ground.layers[0].medium.damping_frequency == 64.0
+
+
+@pytest.mark.parametrize("table, changes, start, text", [
+    ("track", {"damping": "coulomb"}, "track.damping", "'constant-loss'"),
+    ("track", {"damping_band": [100.0, 1.0]}, "track.damping_band", "0 < f_min < f_max"),
+    ("track", {"damping_band": [1.0]}, "track.damping_band", "two numbers"),
+    ("track", {"damping_band": "1-100"}, "track.damping_band", "string"),
+    ("track", {"damping": "constant-loss", "damping_frequency": 500.0}, "track.damping_frequency",
+     "must lie in damping_band [1, 100]"),
+    ("track", {"damping": "constant-loss", "ballast_loss": 2.5}, "track.ballast_loss", "[0, 2]"),
+    ("track", {"damping": "constant-loss", "ballast_loss": 2.0, "damping_band": [0.001, 1000.0],
+               "damping_frequency": 10.0}, "track.ballast_loss", "static stiffness"),
+    ("layers", {"damping": "viscous"}, "layers[0].damping", "'hysteretic', 'constant-loss'"),
+    ("layers", {"damping": "constant-loss", "damping_frequency": 0.5}, "layers[0].damping_frequency",
+     "must lie in damping_band"),
+    ("base", {"damping_band": [0.0, 50.0]}, "base.damping_band", "0 < f_min"),
+    ("base", {"damping_frequency": "high"}, "base.damping_frequency", "must be a number"),
+])
+def test_bad_damping_keys_are_named(table, changes, start, text):
+    doc = _doc()
+    (doc["layers"][0] if table == "layers" else doc[table]).update(changes)
+    msg = _error(doc)
+    assert msg.startswith(start) and text in msg, msg

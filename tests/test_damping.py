@@ -64,10 +64,11 @@ def test_relaxation_limits_outside_the_band(eta):
     assert s[-1].real == pytest.approx(law.unrelaxed_ratio, rel=1e-6)
     far = np.abs(law.loss_factor(2 * math.pi * np.array([1e-3, 1e5])))
     assert np.all(far < 0.05 * eta)
-    # the causal constant-Q rise between the band edges, Kjartansson's (f_max/f_min)^(2/pi atan eta)
+    # Kramers-Kronig on the real part: the stiffness rise across the band is the causal
+    # constant-Q law's, Kjartansson's (f_max/f_min)^(2/pi atan eta); measured <= 0.15 % -> 1 %
     ratio = (law.factor(2 * math.pi * 100.0) / law.factor(2 * math.pi * 1.0)).real
     kjartansson = 100.0 ** (2 / math.pi * math.atan(eta))
-    assert ratio == pytest.approx(kjartansson, rel=0.03)
+    assert ratio == pytest.approx(kjartansson, rel=0.01)
 
 
 def test_zero_loss_is_elastic_and_bad_parameters_are_refused():
