@@ -413,3 +413,18 @@ def test_bad_damping_keys_are_named(table, changes, start, text):
     (doc["layers"][0] if table == "layers" else doc[table]).update(changes)
     msg = _error(doc)
     assert msg.startswith(start) and text in msg, msg
+
+
+def test_constant_loss_example_keeps_the_seed_losses():
+    # examples/cases/constant_loss_track.toml: at its 30 Hz reference the springs and the
+    # soil's moduli are the hysteretic X (1 + i eta) to the fit's error in eta (< 0.5 %)
+    from poro_model.track import track_springs
+
+    case = load_case(CASES_DIR / "constant_loss_track.toml")
+    w = 2 * math.pi * 30.0
+    kp, kb = track_springs(case.track, w)
+    assert kp / case.track.pad_stiffness == pytest.approx(1 + 0.2j, rel=5e-3)
+    assert kb / case.track.ballast_stiffness == pytest.approx(1 + 1.0j, rel=5e-3)
+    mu = case.ground.layers[0].medium.moduli(w)[1]
+    assert mu / 1.0e8 == pytest.approx(1 + 0.03j, rel=5e-3)
+    assert case.ground.base.damping == "hysteretic" and case.ground.base.loss_factor == 0.0
