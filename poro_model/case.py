@@ -1,6 +1,6 @@
 """Case files: one TOML file describes one ground (+ optional track) and one load.
 
-The format is the contract of ``shared/spec/interfaces.md`` ("Case file (TOML)"); SI units.
+The format is a contract with users' files (README, "Case file"); SI units.
 Tables:
 
 ``[load]``
@@ -44,7 +44,7 @@ from typing import Any, Mapping
 
 from .ground.damping import DEFAULT_BAND, DEFAULT_REFERENCE
 from .ground.layers import Ground, Layer, Rigid
-from .ground.materials import BiotMedium, ElasticMedium, ParameterError, _check
+from .ground.materials import BiotMedium, ElasticMedium, ParameterError
 from .loads import RectangularLoad
 from .track import Track
 
@@ -71,7 +71,6 @@ _BIOT_KEYS = {
 _ELASTIC_KEYS = {"lambda": "lam", "mu": "mu", "rho": "rho"}
 _MEDIUM_OPTIONAL = {"loss_factor": 0.0, "damping": "hysteretic", "damping_band": DEFAULT_BAND,
                     "damping_frequency": DEFAULT_REFERENCE}
-_MEDIUM_DAMPING = ("hysteretic", "constant-loss")
 _LAYER_MODELS = ("biot", "elastic")
 _BASE_MODELS = ("elastic", "biot", "rigid")
 
@@ -79,16 +78,6 @@ _TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ball
                    "ballast_stiffness", "ballast_half_width")
 _TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0, "damping": "hysteretic",
                    "damping_frequency": DEFAULT_REFERENCE, "damping_band": DEFAULT_BAND}
-_TRACK_DAMPING = ("hysteretic", "viscous", "constant-loss")
-# (lower bound, open?) of each track parameter
-_TRACK_RANGES = {
-    "E": (0.0, True), "I": (0.0, True), "rail_mass": (0.0, True),
-    "pad_stiffness": (0.0, True), "sleeper_mass": (0.0, False), "ballast_mass": (0.0, False),
-    "ballast_stiffness": (0.0, True), "ballast_half_width": (0.0, True),
-    "pad_loss": (0.0, False), "ballast_loss": (0.0, False), "damping_frequency": (0.0, True),
-}
-
-_TRACK_KEYS = set(_TRACK_RANGES) | {"damping", "damping_band"}
 
 _NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
 
@@ -169,15 +158,15 @@ def _integer(table: Mapping, key: str, where: str) -> int:
     return value
 
 
-def _damping(table: Mapping, where: str, laws) -> dict:
-    """The given damping keys of a table: ``damping`` (a string in ``laws``), ``damping_band``
-    (an array of two numbers [Hz]) and ``damping_frequency`` (a number [Hz]); ranges are
-    checked by the dataclasses."""
+def _damping(table: Mapping, where: str) -> dict:
+    """The given damping keys of a table, type-checked: ``damping`` (a string),
+    ``damping_band`` (an array of two numbers [Hz]) and ``damping_frequency`` (a number [Hz]);
+    the allowed laws and ranges are the dataclasses' (stated once, in their __post_init__)."""
     out: dict = {}
     if "damping" in table:
         law = table["damping"]
-        if law not in laws:
-            raise CaseError(f"{where}.damping = {law!r} must be one of {', '.join(repr(m) for m in laws)}")
+        if not isinstance(law, str):
+            raise CaseError(f"{where}.damping must be a string, got {_type_name(law)} {law!r}")
         out["damping"] = law
     if "damping_band" in table:
         band = table["damping_band"]
@@ -237,7 +226,7 @@ def _parse_medium(table: Mapping, where: str, model: str, with_thickness: bool):
     required = ["model"] + (["thickness"] if with_thickness else []) + list(keys)
     label = where if with_thickness else "[base]"
     _check_keys(table, label, required, _MEDIUM_OPTIONAL, note=f" (model '{model}')")
-    law = _damping(table, where, _MEDIUM_DAMPING)
+    law = _damping(table, where)
     values = {k: _number(table, k, where) for k in table if k != "model" and k not in law}
     kwargs = {keys[k]: values[k] for k in keys}
     kwargs["loss_factor"] = values.get("loss_factor", _MEDIUM_OPTIONAL["loss_factor"])
@@ -279,23 +268,15 @@ def _parse_track(raw: Any) -> Track:
     where = "track"
     table = _table(raw, "[track]")
     _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
-    law = _damping(table, where, _TRACK_DAMPING)
+    law = _damping(table, where)
     track = {k: _number(table, k, where) for k in table if k not in law}
     track.update(law)
     for k, v in _TRACK_OPTIONAL.items():
         track.setdefault(k, v)
-    try:
-        for key in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL):
-            if key in ("damping", "damping_band"):
-                continue
-            lo, lo_open = _TRACK_RANGES[key]
-            _check(key, track[key], lo, None, lo_open=lo_open)
-    except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_KEYS) from None
-    try:
+    try:   # the ranges are the Track's (stated once, in Track.__post_init__)
         return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)})
     except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_KEYS) from None
+        raise _wrap(exc, where, set(_TRACK_REQUIRED) | set(_TRACK_OPTIONAL)) from None
 
 
 def _parse_numerics(raw: Any) -> dict:

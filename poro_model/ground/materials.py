@@ -9,7 +9,8 @@ Conventions
 The frame loss follows the medium's ``damping`` law (:mod:`poro_model.ground.damping`):
 'hysteretic' (default, the seed's) X (1 + i eta sgn Omega), or the causal 'constant-loss'
 Maxwell body X s(Omega), whose loss factor is eta over ``damping_band``; both give
-X(-Omega) = conj X(Omega), so that real signals give real responses (model spec section 1). Wavenumbers k returned
+X(-Omega) = conj X(Omega), so that real signals give real responses,
+H(kx, -omega) = conj H(-kx, omega). Wavenumbers k returned
 here satisfy Re k >= 0 and describe a plane wave exp(i Omega t - i k x); for Omega > 0 a
 damped wave has Im k < 0 and its attenuation is -Im k [Np/m].
 
@@ -17,7 +18,7 @@ References
 ----------
 Biot, M. A. (1956). Theory of propagation of elastic waves in a fluid-saturated porous
 solid. J. Acoust. Soc. Am. 28, 168-191.
-Seed paper eqs. (1), (14)-(17); corrected matrices in shared/spec/model.md section 2.
+Seed paper eqs. (1), (14)-(17), with the corrections noted in :class:`BiotMedium`.
 """
 
 from __future__ import annotations
@@ -221,7 +222,9 @@ class BiotMedium:
     Notes
     -----
     The seed paper prints K_P[0, 1] = "M beta" and C[1, 1] = "n/kappa"; the correct entries
-    are m beta and eta/kappa = 1/K (shared/spec/model.md section 2).
+    are m beta and eta/kappa = 1/K (the fluid viscosity over the intrinsic permeability; the
+    derivation of Biot's relative-flow equation gives them, and the Gassmann and diffusive
+    limits confirm them).
     """
 
     lambda0: float
