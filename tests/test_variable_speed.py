@@ -1,0 +1,203 @@
+"""The variable-speed method: the fixed-frame Green's function g(xi, tau) and the moving
+convolution (poro_model.receptance.greens, .moving) against the fixed-speed kernels and an
+independent time-domain solution (tests/timedomain_track.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from poro_model.fmu.kernel_file import make_kernels
+from poro_model.ground.layers import Ground, Rigid
+from poro_model.receptance import Envelope, ReceptanceTable, moving_receptance
+from poro_model.receptance.greens import greens_function, greens_grid, rigid_rail_line
+from poro_model.receptance.moving import VariableSpeedTrack, simulate
+from poro_model.track import Track
+
+from timedomain_track import moving_force_response
+
+#: a soft track on rigid ground, viscous losses 0.1 at 30 Hz: the steady rail deflection under
+#: a moving load peaks at 170 m/s (1.67 x static; Winkler estimate 116 m/s) and falls to 0.85 x
+#: at 200 m/s, so the histories below cross a strongly changing response
+SOFT = dict(E=2.11e11, I=3.055e-5, rail_mass=60.34, pad_stiffness=60e6, pad_loss=0.1, sleeper_mass=191.0,
+            ballast_mass=1200.0, ballast_stiffness=20e6, ballast_loss=0.1, ballast_half_width=0.8,
+            damping="viscous", damping_frequency=30.0)
+DT = 1e-3
+T_HOLD, T_RAMP = 0.2, 0.5          # [s] constant speed, then a linear ramp
+FORCE = 100e3                      # [N]
+
+
+@pytest.fixture(scope="module")
+def soft():
+    """(table, greens) of the soft track on rigid ground; memory covers the whole run."""
+    track = Track(**SOFT)
+    table = ReceptanceTable.compute(Ground((), Rigid()), track, Envelope(100.0, 250.0, 10.0, ()), workers=1)
+    grid = greens_grid(table, DT, T_HOLD + T_RAMP + DT, (100.0, 220.0), 1.0)
+    return table, greens_function(table, grid)
+
+
+def _history(c0, c1):
+    n = int(round((T_HOLD + T_RAMP) / DT))
+    t = (np.arange(n) + 0.5) * DT
+    return np.where(t < T_HOLD, c0, c0 + (c1 - c0) * np.clip((t - T_HOLD) / T_RAMP, 0, 1))
+
+
+def test_rigid_rail_closed_form_matches_quadrature(soft):
+    """The residue form of (1/2 pi) int (-ik)^p e^{ik xi} T_rigid dk against a fine trapezoid
+    of the table's T_rigid on |k| < K = 200 rad/m: within 1e-6 relative plus the trapezoid's
+    truncation (1/pi) int_K^inf k^(p-4) / EI dk = K^(p-3) / ((3 - p) pi EI)."""
+    table, _ = soft
+    xi = np.array([0.0, 0.3, 2.0, 6.0])
+    k = np.linspace(-200.0, 200.0, 400001)
+    for w in (0.0, 120.0, 900.0, 4000.0):
+        T = table.rigid("rail", k, w)
+        for p in (0, 1, 2):
+            q = np.trapezoid((T * (-1j * k) ** p)[None, :] * np.exp(1j * np.outer(xi, k)), k, axis=1) / (2 * math.pi)
+            A = rigid_rail_line(table.track, xi, [w], p)[0]
+            tail = 200.0 ** (p - 3) / ((3 - p) * math.pi * table.track.EI)
+            assert np.max(np.abs(A - q)) < 1e-6 * np.max(np.abs(q)) + tail, (w, p)
+
+
+def test_critical_speed_inside_the_range(soft):
+    """The exact steady moving-load peak of the soft track lies inside the histories' range
+    (110-210 m/s) and the response changes by > 50 % across it."""
+    table, _ = soft
+    cs = np.arange(100.0, 221.0, 10.0)
+    u = np.array([moving_receptance(table, c, [0.0], 0.0)[0].real for c in cs])
+    assert 110 < cs[np.argmax(u)] < 210
+    assert u.max() / u.min() > 1.5
+
+
+def _fixed_speed_run(arrays, speed, forces, observers=()):
+    """Direct fixed-speed convolution with kernel-file v1 arrays (what the v1 runtime does)."""
+    rail, ballast = arrays["rail"], arrays["ballast"]
+    n_mem = rail.shape[0]
+    n = forces.shape[0]
+    out_r = np.zeros((n, rail.shape[1]))
+    out_b = np.zeros_like(out_r)
+    out_s = np.zeros((n, len(observers)))
+    wheels = arrays["wheel_position"]
+    for m in range(n):
+        L = min(m + 1, n_mem)
+        Fh = forces[m - np.arange(L)]                          # (L, nw)
+        out_r[m] = np.einsum("lji,li->j", rail[:L], Fh)
+        out_b[m] = np.einsum("lji,li->j", ballast[:L], Fh)
+        for o, (xo, _) in enumerate(observers):
+            X = wheels[None, :] + speed * ((m - np.arange(L))[:, None] + 0.5) * arrays["dt"]
+            xi = xo - X
+            vals = np.array([np.interp(xi[l], arrays["soil_xi"], arrays["soil"][o, :, l], left=0, right=0)
+                             for l in range(L)])
+            out_s[m, o] = np.sum(vals * Fh)
+    return out_r, out_b, out_s
+
+
+def test_constant_speed_equals_fixed_speed_kernels_rail(soft):
+    """At a constant speed the variable-speed convolution equals the fixed-speed kernels
+    (make_kernels) within 0.5 % of the largest response (the issue's bound), at the critical
+    speed of the soft track, for two wheels under a static plus random load."""
+    table, greens = soft
+    c = 170.0
+    wheels = [1.0, 0.0]
+    n_mem = greens.grid.n_mem
+    arrays, _ = make_kernels(table, c, DT, wheels, [], n_mem * DT)
+    rng = np.random.default_rng(1)
+    n = 300
+    forces = FORCE * (1 + 0.3 * rng.standard_normal((n, 2)))
+    ref_r, _, _ = _fixed_speed_run(arrays, c, forces)
+    model = VariableSpeedTrack(greens, wheels, speed_range=(100.0, 220.0), table=table)
+    got = simulate(model, np.full(n, c), forces)
+    err = np.max(np.abs(got["rail"] - ref_r)) / np.max(np.abs(ref_r))
+    assert err < 5e-3, err
+    # the compliance a master uses for implicit contact is the fixed-speed first tap
+    C = model.predict(c)["rail_compliance"]
+    assert np.max(np.abs(C - arrays["rail"][0])) < 5e-3 * np.max(np.abs(arrays["rail"][0]))
+
+
+@pytest.mark.parametrize("c0, c1", [(110.0, 210.0), (210.0, 110.0)], ids=["accelerating", "braking"])
+def test_against_time_domain(soft, c0, c1):
+    """Against the independent finite-difference/Newmark solution, the rail deflection under
+    the force agrees within 1 % of the static deflection (the issue's bound) for an
+    accelerating and a braking history through the critical speed; freezing the speed (the
+    steady response at the instantaneous speed) is worse by > 3x that bound (after the first
+    0.15 s, when the start-up transient of the sudden load has decayed)."""
+    table, greens = soft
+    c = _history(c0, c1)
+    static = moving_receptance(table, 0.0, [0.0], 0.0)[0].real * FORCE
+    model = VariableSpeedTrack(greens, [0.0], speed_range=(100.0, 220.0))
+    got = simulate(model, c, [[FORCE]])
+    pos = np.concatenate([[0.0], np.cumsum(c * DT)])
+    # train_position is the integrated speed, to round-off
+    assert np.max(np.abs(got["train_position"] - pos[1:])) <= 1e-12 * pos[-1]
+    # time domain: dx = 2.5 cm, 4 sub-steps; halving both changes it by < 0.2 % of static (slow test)
+    ref = moving_force_response(_td_params(), FORCE, pos + 50.0, DT, 0.0, 100.0 + pos[-1], 0.025, n_sub=4)
+    err = np.max(np.abs(got["rail"][:, 0] - ref)) / static
+    assert err < 0.01, err
+    t = (np.arange(c.size) + 1) * DT
+    late = t > 0.15
+    frozen = np.array([moving_receptance(table, ci, [0.0], 0.0)[0].real for ci in c[late][::5]]) * FORCE
+    err_frozen = np.max(np.abs(frozen - ref[late][::5])) / static
+    assert err_frozen > 0.03, err_frozen
+
+
+def _td_params():
+    t = SOFT
+    return dict(EI=t["E"] * t["I"], m_R=t["rail_mass"], m_S=t["sleeper_mass"], m_B=t["ballast_mass"],
+                k_P=t["pad_stiffness"], k_B=t["ballast_stiffness"], eta_P=t["pad_loss"], eta_B=t["ballast_loss"],
+                f_ref=t["damping_frequency"])
+
+
+@pytest.mark.slow
+def test_time_domain_reference_converged():
+    """The time-domain reference changes by < 0.2 % of its peak when dx and the sub-step are
+    halved (so its own error is far below the 1 % comparison bound)."""
+    c = _history(110.0, 210.0)
+    pos = np.concatenate([[0.0], np.cumsum(c * DT)])
+    a = moving_force_response(_td_params(), FORCE, pos + 50.0, DT, 0.0, 100.0 + pos[-1], 0.025, n_sub=4)
+    b = moving_force_response(_td_params(), FORCE, pos + 50.0, DT, 0.0, 100.0 + pos[-1], 0.0125, n_sub=8)
+    assert np.max(np.abs(a - b)) < 2e-3 * np.max(np.abs(b))
+
+
+def test_speed_outside_range_refused(soft):
+    _, greens = soft
+    model = VariableSpeedTrack(greens, [0.0], speed_range=(100.0, 220.0))
+    for bad in (99.0, 221.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="outside the model's range"):
+            model.step(bad, [FORCE])
+
+
+def test_constant_speed_equals_fixed_speed_kernels_biot_ground(small_table_path):
+    """Default case (Biot layer, hysteretic soil loss 0.03): rail, ballast and soil of the
+    variable-speed convolution at a constant 25 m/s equal the fixed-speed kernels within 0.5 %
+    of the largest response. Soil: make_kernels' observer kernels. Rail and ballast:
+    zoh_kernels with the frequency period 32x the memory on both sides. The soil's hysteretic
+    loss gives a precursor with slow 1/t tails, folded into the first tap; the fixed-frame and
+    the moving-frame computations alias it differently over a finite period, and with
+    make_kernels' period of 2x the memory they differ by 0.9 % (rail) and 7 % (ballast) of the
+    largest response at this short 0.3 s memory; the difference shrinks as the period grows
+    (first ballast tap: 2.4 % apart at 8x, 0.2 % at 32x; the taps >= 1 agree to 1e-4)."""
+    import dataclasses
+
+    from poro_model.receptance import zoh_kernels
+
+    table = ReceptanceTable.load(small_table_path)
+    dt, c = 2e-3, 25.0
+    wheels, observers = [2.5, 0.0], [(8.0, 5.0)]
+    grid = dataclasses.replace(greens_grid(table, dt, 0.3, (0.0, 30.0), 2.5), period_factor=32.0)
+    greens = greens_function(table, grid)
+    arrays, _ = make_kernels(table, c, dt, wheels, observers, grid.n_mem * dt)
+    d = np.asarray(wheels)[:, None] - np.asarray(wheels)[None, :]
+    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
+    for q in ("rail", "ballast"):
+        r, _ = zoh_kernels(table, c, dt, uniq, grid.n_mem, quantity=q, period_factor=32.0)
+        arrays[q] = r[:, inv.reshape(d.shape)]
+    rng = np.random.default_rng(2)
+    n = 200
+    forces = 1e5 * (1 + 0.3 * rng.standard_normal((n, 2)))
+    ref = dict(zip(("rail", "ballast", "soil"), _fixed_speed_run(arrays, c, forces, observers)))
+    model = VariableSpeedTrack(greens, wheels, observers, speed_range=(0.0, 30.0), table=table)
+    got = simulate(model, np.full(n, c), forces)
+    for q in ("rail", "ballast", "soil"):
+        err = np.max(np.abs(got[q] - ref[q])) / np.max(np.abs(ref[q]))
+        assert err < 5e-3, (q, err)
