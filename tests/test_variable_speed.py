@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from timedomain_track import moving_force_response
 
 from poro_model.fmu.kernel_file import make_kernels
 from poro_model.ground.layers import Ground, Rigid
@@ -15,8 +16,6 @@ from poro_model.receptance import Envelope, ReceptanceTable, moving_receptance
 from poro_model.receptance.greens import greens_function, greens_grid, rigid_rail_line
 from poro_model.receptance.moving import VariableSpeedTrack, simulate
 from poro_model.track import Track
-
-from timedomain_track import moving_force_response
 
 #: a soft track on rigid ground, viscous losses 0.1 at 30 Hz: the steady rail deflection under
 #: a moving load peaks at 170 m/s (1.67 x static; Winkler estimate 116 m/s) and falls to 0.85 x
@@ -167,6 +166,7 @@ def test_speed_outside_range_refused(soft):
             model.step(bad, [FORCE])
 
 
+@pytest.mark.slow
 def test_constant_speed_equals_fixed_speed_kernels_biot_ground(small_table_path):
     """Default case (Biot layer, hysteretic soil loss 0.03): rail, ballast and soil of the
     variable-speed convolution at a constant 25 m/s equal the fixed-speed kernels within 0.5 %

@@ -60,8 +60,11 @@ For a speed range [c_min, c_max], the largest wheel spacing d_max and a memory o
 * xi step h = min(0.35 l_0, pi / (4 kx_max)) for the track, with l_0 = (EI / m_R)^(1/4) dt^(1/2)
   the rail's bending length after one step (the narrowest feature: the rail's reply to its own
   step), and pi / (4 kx_max) for the soil (kx_max the table's range). The interpolation is
-  cubic (Catmull-Rom) in xi; its error is O((k h)^3) and was measured at <= 2e-4 of the
-  largest tap for the rail with this rule (tests/test_variable_speed.py).
+  cubic (Catmull-Rom) in xi, error O((k h)^3). Measured against a grid of half the step (soft
+  track of tests/test_variable_speed.py on rigid ground, dt = 1 ms, h = 0.095 m): g_0 within
+  0.09 % of its largest value at lag 0 and 0.3 % at any lag (1.3 % of that lag's own largest
+  value, on the short bending waves near the frequency cut 8 pi / dt, far ahead of the wheel);
+  g_1, g_2 (which carry < 1 % of the response) within 1 % and 4 %.
 * The memory is the caller's (the FMU's --memory). The tail beyond it is corrected at every
   speed by :mod:`poro_model.receptance.moving` (speed-dependent static residual).
 

@@ -39,7 +39,8 @@ these outputs depend on the speed input (direct feedthrough): the runtime evalua
 read after the speed is set.
 
 Interpolation in xi: Catmull-Rom cubic on the uniform grid of the Green's function (ghost nodes
-by parity); error O((k h)^3), measured <= 2e-4 of the largest rail tap at the grid rule's step.
+by parity); error O((k h)^3), measured in :mod:`poro_model.receptance.greens` (0.09 % of g_0 at
+lag 0, 0.3 % of its largest value at any lag, at the grid rule's step).
 
 Cost per step (what a C runtime pays)
 -------------------------------------
