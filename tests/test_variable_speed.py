@@ -119,8 +119,9 @@ def test_against_time_domain(soft, c0, c1):
     """Against the independent finite-difference/Newmark solution, the rail deflection under
     the force agrees within 1 % of the static deflection (the issue's bound) for an
     accelerating and a braking history through the critical speed; freezing the speed (the
-    steady response at the instantaneous speed) is worse by > 3x that bound (after the first
-    0.15 s, when the start-up transient of the sudden load has decayed)."""
+    steady response at the instantaneous speed) is worse by > 5x that bound and > 10x the
+    convolution's own error (after the first 0.15 s, when the start-up transient of the sudden
+    load has decayed; measured: convolution 0.25 % / 0.28 %, frozen 18 % / 25 % of static)."""
     table, greens = soft
     c = _history(c0, c1)
     static = moving_receptance(table, 0.0, [0.0], 0.0)[0].real * FORCE
@@ -136,8 +137,8 @@ def test_against_time_domain(soft, c0, c1):
     t = (np.arange(c.size) + 1) * DT
     late = t > 0.15
     frozen = np.array([moving_receptance(table, ci, [0.0], 0.0)[0].real for ci in c[late][::5]]) * FORCE
-    err_frozen = np.max(np.abs(frozen - ref[late][::5])) / static
-    assert err_frozen > 0.03, err_frozen
+    err_frozen = np.max(np.abs(frozen - ref[late][::5])) / static    # every 5th step: 1 ms of 5
+    assert err_frozen > 0.05 and err_frozen > 10 * err, (err_frozen, err)
 
 
 def _td_params():
