@@ -157,9 +157,13 @@ def cmd_build_fmu(args) -> str:
             pre = float(m.group(1))
     out["precursor"] = pre
     if pre is not None and pre > PRECURSOR_WARN:
+        damping = getattr(case.track, "damping", None)
+        cause = (f"the case's track damping '{damping}' is not causal (use damping = \"viscous\" or "
+                 "\"constant-loss\"), and " if damping == "hysteretic" else "")
         warn(out, f"the kernels' largest precursor energy fraction is {pre:.3g} (> {PRECURSOR_WARN:g}): that "
-                  f"much of the response arrives before its force at --dt {args.dt:g} s, so the FMU's "
-                  "step response is not causal to that extent; use a smaller --dt (default 1e-3 s)")
+                  "share of the response's energy comes before its force and is folded into the first "
+                  f"step; causes: {cause}a step too coarse for the response (--dt {args.dt:g} s; "
+                  "default 1e-3 s)")
     if args.json:
         return dumps(out)
     return "\n".join(out["messages"] + [f"wrote {out_path}"])
