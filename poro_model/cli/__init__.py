@@ -1,7 +1,8 @@
 """Command line: ``poro-model SUBCOMMAND CASE [options]``.
 
 One module per group of subcommands (``solve``: response, sweep, waves; ``tables``: table,
-receptance; ``fmu``: build-fmu, demo), each adding its parsers and command functions; ``common``
+receptance; ``fmu``: build-fmu, demo; ``practice``: dispersion,
+critical-speed, study), each adding its parsers and command functions; ``common``
 holds what they share. Options override the case file. With ``--json`` one JSON object is printed
 on stdout (complex numbers as ``[re, im]``; lengths m, displacements m, speeds m/s, frequencies
 Hz); without it a short aligned table. Bad input (case file, options) gives exactly one line
@@ -18,7 +19,7 @@ from typing import Sequence
 
 from ..case import CaseError
 from ..ground.materials import ParameterError
-from . import fmu, solve, tables
+from . import fmu, practice, solve, tables
 from .common import EXIT_USAGE, PROG, Parser, UsageError
 
 __all__ = ["main", "build_parser"]
@@ -34,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", required=True)
-    for module in (solve, tables, fmu):
+    for module in (solve, tables, fmu, practice):
         module.add_parsers(sub)
     return parser
 

@@ -22,6 +22,7 @@ from .common import (
     text_table,
     workers_option,
 )
+from .practice import check_plot_paths, response_plots
 
 _TRACK_MAXIMA = ("rail_max", "sleeper_max", "ballast_max")
 _TRACK_LINES = ("rail", "sleeper", "ballast")
@@ -30,6 +31,7 @@ _TRACK_LINES = ("rail", "sleeper", "ballast")
 
 def cmd_response(args) -> str:
     case = load_case_with_overrides(args)
+    check_plot_paths(args)
     from ..response import moving_load_response
 
     res = moving_load_response(case.ground, case.load, method=method_of(args, case), x=args.x,
@@ -53,6 +55,7 @@ def cmd_response(args) -> str:
                 line[key] = [cplx(v) for v in getattr(res, key)]
         out["line"] = line
     out["grid"] = jsonable(res.grid)
+    response_plots(args, case, res)
     if args.json:
         return dumps(out)
 
@@ -82,6 +85,7 @@ def cmd_sweep(args) -> str:
     from ..response import sweep
 
     speeds = list(args.speeds)
+    check_plot_paths(args)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
                 track=case.track, workers=args.workers, progress=progress("sweep: speeds"))
     u0 = float(res.u_max_at_zero_speed)
@@ -96,6 +100,9 @@ def cmd_sweep(args) -> str:
         "u_max_normalized": [real(v) for v in norm],
         "u_max_at_zero_speed": real(u0),
     }
+    if args.plot:
+        from ..plots import plot_sweep
+        plot_sweep(args.plot, speeds, u_max, title=f"sweep: {case.source}, f = {case.load.frequency:g} Hz")
     if args.json:
         return dumps(out)
     head = key_values([("case", str(case.source)),
@@ -156,6 +163,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line (lines y = const), fft2 (2D FFT), auto (default; "
                         "overrides [numerics] method)")
+    p.add_argument("--plot", metavar="PNG", help="with --x: write the profile along the track to this PNG")
+    p.add_argument("--map", metavar="PNG", help="write a map of the soil surface u_z(x, y) (2-D FFT) to this PNG")
     p.set_defaults(func=cmd_response)
 
     p = sub.add_parser("sweep", help="u_max against load speed",
@@ -168,6 +177,7 @@ def add_parsers(sub) -> None:
                    help="processes to use (default: all cores); progress goes to stderr on a terminal")
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
+    p.add_argument("--plot", metavar="PNG", help="write u_max against speed to this PNG")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("waves", help="body and surface waves of each medium",

@@ -19,6 +19,7 @@ from .common import (
     text_table,
     workers_option,
 )
+from .practice import frequencies_option
 
 
 def cmd_table(args) -> str:
@@ -67,6 +68,9 @@ def cmd_receptance(args) -> str:
     except ValueError as exc:
         raise UsageError(f"--speed/--offset: {exc}") from None
     freqs = list(args.frequency)
+    if args.plot:
+        from .practice import check_output
+        check_output(args.plot, "--plot")
     for f in freqs:
         if abs(f) > env.band_hz * (1 + 1e-9):
             raise UsageError(f"--frequency {f:g} Hz is outside the table's band [-{env.band_hz:g}, "
@@ -77,6 +81,12 @@ def cmd_receptance(args) -> str:
     out = {"table": args.table, "speed": args.speed, "offset": args.offset, "frequency": freqs}
     for q in ("rail", "sleeper", "ballast"):
         out[q] = [cplx(v) for v in moving_receptance(table, args.speed, w, args.offset, q)]
+    if args.plot:
+        from ..plots import plot_receptance
+        plot_receptance(args.plot, freqs, {q: [complex(*v) for v in out[q]] for q in ("rail", "sleeper", "ballast")}
+                        | {f"soil y = {y:g} m": moving_receptance(table, args.speed, w, args.offset, j)
+                           for j, y in enumerate(env.offsets)},
+                        title=f"receptance, c = {args.speed:g} m/s, d = {args.offset:g} m")
     if args.json:
         return dumps(out)
     rows = [[f"{f:g}"] + [f"{out[q][i][0]:.4e} {out[q][i][1]:+.4e}i" for q in ("rail", "sleeper", "ballast")]
@@ -112,10 +122,11 @@ def add_parsers(sub) -> None:
                                    "harmonic rail force moving at speed C, from a table.")
     p.add_argument("table", metavar="TABLE", help="table file written by 'poro-model table'")
     p.add_argument("--speed", type=nonnegative, required=True, metavar="C", help="load speed [m/s], >= 0")
-    p.add_argument("--frequency", type=number_list, required=True, metavar="F1,F2,...",
+    p.add_argument("--frequency", type=frequencies_option, required=True, metavar="F1,...|START:STOP:N",
                    help="frequencies [Hz] (moving frame)")
     p.add_argument("--offset", type=finite, default=0.0, metavar="D",
                    help="distance along the track from the force [m] (default 0)")
+    p.add_argument("--plot", metavar="PNG", help="write magnitude and phase against frequency to this PNG")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=cmd_receptance)
 

@@ -58,6 +58,7 @@ from .materials import BiotMedium, ElasticMedium
 
 __all__ = [
     "surface_flexibility",
+    "secular_determinant",
     "depth_response",
     "layer_stiffness",
     "halfspace_stiffness",
@@ -534,7 +535,7 @@ def _masked(Mat, mask):
     return out
 
 
-def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
+def _assemble(ground: Ground, kr, omega, method="auto", keep=False, pivots=None):
     """Condense the layered ground from the base upward (cost linear in the number of layers).
 
     Z_top = K11 - K12 (K22 + Z_below)^-1 K21 for each layer, starting from the half-space
@@ -543,7 +544,8 @@ def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
     with p = 0 at a drained surface over a Biot layer).
 
     Returns the surface impedance Z0 (3, 3, N), the active-dof masks (3, N) per interface,
-    and (with keep) the layer matrices and X_n with d_bottom = -X_n d_top.
+    and (with keep) the layer matrices and X_n with d_bottom = -X_n d_top. With ``pivots`` a
+    list, the masked condensation pivots K22 + Z_below (3, 3, N) are appended to it.
     """
     N = kr.shape[0]
     zero = omega == 0
@@ -580,7 +582,10 @@ def _assemble(ground: Ground, kr, omega, method="auto", keep=False):
             Zt = K11
         else:
             mb = masks[i + 1]
-            X = solvef(_masked(K22 + Z, mb), K21 * mb[:, None, :]) * mb[:, None, :]
+            pivot = _masked(K22 + Z, mb)
+            if pivots is not None:
+                pivots.append(pivot)
+            X = solvef(pivot, K21 * mb[:, None, :]) * mb[:, None, :]
             Zt = K11 - mmf(K12, X)
         if keep:
             layers_K.append(K)
@@ -631,6 +636,48 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto"):
             out[sl] = _surface_solve(Z, masks[0])[1]
     out[singular] = np.inf
     return out.reshape(shape)
+
+
+def _det3(a):
+    """Determinant of matrix-first (3, 3, N) arrays."""
+    return (a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+            - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+            + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
+
+
+def secular_determinant(ground: Ground, kr, omega, method="auto"):
+    """det of the assembled global stiffness of the surface-loaded ground, as (log|D|, D/|D|).
+
+    The condensation of ``surface_flexibility`` from the base upward is a block elimination,
+    so det K_global = det Z_0 * prod_i det(K22_i + Z_{i+1}) (inactive dofs removed; a rigid
+    base's fixed dofs are not in K_global). Its zeros in kr are the free surface waves (the
+    poles of G), but unlike 1/G it has no zeros where G vanishes: a mode that barely moves the
+    surface (trapped in a buried soft layer) is a clean zero of D, while in G its pole nearly
+    cancels against a zero. D has poles where a single layer with clamped faces resonates.
+    Returned as the logarithm of its modulus and its phase factor (the product spans many
+    decades). Real inputs as for :func:`surface_flexibility`; kr > 0.
+    """
+    kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
+    shape = kr_b.shape
+    k, om = kr_b.ravel().copy(), om_b.ravel().copy()
+    if np.any(k <= 0):
+        raise ValueError("kr must be > 0")
+    if not ground.layers and isinstance(ground.base, Rigid):
+        raise ValueError("a rigid base without layers has no secular determinant")
+    logabs = np.empty(k.shape)
+    phase = np.empty(k.shape, complex)
+    with np.errstate(all="ignore"):
+        for sl in _chunks(k.shape[0]):
+            pivots = []
+            Z, masks, _, _ = _assemble(ground, k[sl], om[sl], method, pivots=pivots)
+            la, ph = np.zeros(Z.shape[-1]), np.ones(Z.shape[-1], complex)
+            for M in pivots + [_masked(Z, masks[0])]:
+                d = _det3(M)
+                a = np.abs(d)
+                la += np.log(np.where(a > 0, a, 1e-300))
+                ph *= np.where(a > 0, d / np.where(a > 0, a, 1.0), 0.0)
+            logabs[sl], phase[sl] = la, ph
+    return logabs.reshape(shape), phase.reshape(shape)
 
 
 def _chunks(n, size=4096):

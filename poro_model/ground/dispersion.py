@@ -1,0 +1,324 @@
+"""Dispersion curves: phase velocities of the ground's surface-wave modes and of the track's free wave.
+
+Ground modes
+------------
+A surface-wave mode of the layered ground at frequency Omega is a pole of the surface
+flexibility G(kr, Omega) (:func:`poro_model.ground.stiffness.surface_flexibility`) in kr: a
+zero of the secular function h(kr) = 1 / G(kr, Omega). Its phase velocity is c = Omega / kr.
+
+* Undamped elastic grounds: along real kr with c below the base's shear speed no wave
+  radiates, h is real and the modes are its real zeros, the Rayleigh modes of
+  Haskell-Thomson theory (what ``disba`` computes).
+* Damped grounds (loss factors > 0, and every Biot medium: its viscous fluid flow dissipates)
+  have complex poles kr_p = a + i b. What is reported there is **the wavenumber of the
+  local maximum of |G(kr, Omega)| over real kr** (= the local minimum of |h|). Near a simple
+  pole G ~ R / (kr - kr_p), whose modulus peaks at kr = a: the reported c is Omega / Re kr_p
+  to first order in b / a (the peak a surface-wave survey (SASW/MASW) picks in the f-k
+  spectrum). It reduces to the exact real zeros of h as the damping vanishes. A pole so
+  damped that |G| shows no peak on the real axis (a dip of |h| shallower than ``prominence``)
+  is not reported.
+
+The scan is uniform in kr from Omega / c_max to Omega / c_min for every frequency at once
+(one vectorised call), the local minima of |h| are selected with a prominence test, and each
+is refined by a golden-section search on |h| between its scan neighbours (vectorised over all
+candidates; 60 steps shrink the bracket by 3e-13). Modes are numbered by increasing phase
+velocity at each frequency: mode 0 is the fundamental (the slowest), as in Haskell-Thomson
+codes. Defaults: c_min = 0.7 x the smallest Rayleigh speed of the media (drained or
+undrained for Biot media); c_max = the base's shear speed at Omega (faster modes leak into
+the half-space: they are not poles on the real axis) or, on a rigid base, the largest P speed
+of the layers (undrained for Biot layers); modes faster than c_max (near their cut-off) are
+not reported.
+
+Track dispersion
+----------------
+The free waves of the Sheng track on rigid ground (A6 = 0) are the poles of the rail
+response w_R = A3 / (A1 A3 + k_P^2) (seed eqs. (19)-(21)) in kx: with
+A1 = EI kx^4 + (k_P - m_R Omega^2),
+
+    EI kx^4 = -k_P^2 / A3 - (k_P - m_R Omega^2),
+
+reported in the elastic limit (pad and ballast losses set to zero, so the pole is real):
+a propagating wave exists where the right side is positive, c = Omega / kx. Between its
+cut-on frequency and the sleeper-ballast resonance A3 = 0 the first branch falls from
+c = infinity to 0; that branch is the one the dispersion-intersection estimate of the
+critical speed uses.
+
+References
+----------
+Haskell (1953) Bull. Seism. Soc. Am. 43, 17-34. Mezher, Connolly, Woodward, Laghrouche,
+Pombo, Costa (2016) Transp. Geotech. 6, 84-96 (railway critical speed from the track and
+ground dispersion curves). Sheng, Jones, Petyt (1999) J. Sound Vib. 225, 3-28.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .layers import Ground, Rigid
+from .materials import BiotMedium, ParameterError
+
+__all__ = ["DispersionCurves", "ground_dispersion", "track_dispersion", "speed_range",
+           "track_branch"]
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+MAX_SCAN = 20000          # scan points per frequency, cap
+MAX_POINTS = 4_000_000    # scan points in all, cap (about 12 s of G evaluations)
+
+
+@dataclass(frozen=True)
+class DispersionCurves:
+    """Phase velocities of modes against frequency.
+
+    frequency [Hz] (n_f,); omega [rad/s] (n_f,); phase_velocity [m/s] (n_f, n_modes), NaN
+    where a mode does not exist (or lies outside the scanned speed range); wavenumber
+    [rad/m] = omega / phase_velocity; kind 'ground' or 'track'; c_range [m/s] (n_f, 2) the
+    scanned speeds (ground); attenuation [Np/m] (n_f, n_modes) |Im kr| of the complex pole
+    (ground; 0 up to round-off for undamped media).
+    """
+
+    frequency: np.ndarray
+    phase_velocity: np.ndarray
+    kind: str
+    c_range: np.ndarray | None = None
+    attenuation: np.ndarray | None = None
+
+    @property
+    def omega(self) -> np.ndarray:
+        return 2 * math.pi * self.frequency
+
+    @property
+    def wavenumber(self) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.omega[:, None] / self.phase_velocity
+
+    @property
+    def n_modes(self) -> int:
+        return self.phase_velocity.shape[1]
+
+
+def _rayleigh_speeds(medium) -> list[float]:
+    if isinstance(medium, BiotMedium):
+        return [medium.drained().rayleigh_speed(), medium.undrained().rayleigh_speed()]
+    return [medium.rayleigh_speed()]
+
+
+def _p_speed(medium) -> float:
+    return medium.undrained().p_speed if isinstance(medium, BiotMedium) else medium.p_speed
+
+
+def speed_range(ground: Ground, omega) -> tuple[np.ndarray, np.ndarray]:
+    """Default scanned phase speeds (c_min, c_max) [m/s] at each Omega > 0 [rad/s] (module doc)."""
+    omega = np.atleast_1d(np.asarray(omega, float))
+    media = [m for m in ground.media if not isinstance(m, Rigid)]
+    c_min = 0.7 * min(c for m in media for c in _rayleigh_speeds(m))
+    if isinstance(ground.base, Rigid):
+        c_max = np.full(omega.shape, max(_p_speed(l.medium) for l in ground.layers))
+    else:
+        ks = np.asarray(ground.base.body_wavenumbers(omega)["S"])
+        c_max = omega / ks.real * (1.0 - 1e-9)   # just below the branch point
+    return np.full(omega.shape, c_min), c_max
+
+
+def _scan_size(ground: Ground, k_lo, k_hi) -> int:
+    """Points per frequency: 32 per pi / H of the widest kr range (modes are ~ pi / H apart)."""
+    depth = max(ground.depth, 1e-12)
+    n = int(math.ceil(32.0 / math.pi * depth * float(np.max(k_hi - k_lo))))
+    return int(min(max(n, 800), MAX_SCAN))
+
+
+def _secular(ground, kr, omega, lossless):
+    """The secular function as (log|h|, h/|h|): h = det K_global (lossless), else 1/G."""
+    from .stiffness import secular_determinant, surface_flexibility
+
+    if lossless:
+        return secular_determinant(ground, kr, omega)
+    with np.errstate(all="ignore"):
+        h = 1.0 / surface_flexibility(ground, kr, omega)
+    a = np.abs(h)
+    return np.log(np.maximum(a, 1e-300)), np.where(a > 0, h / np.where(a > 0, a, 1.0), 1.0)
+
+
+def _lossless_ground(ground: Ground) -> bool:
+    """True when every medium is elastic without loss (then D is real along real kr)."""
+    return all(isinstance(m, Rigid) or (not isinstance(m, BiotMedium) and m.loss_factor == 0)
+               for m in ground.media)
+
+
+def _golden_min(f, a, b, steps=60):
+    """Vectorised golden-section minimisation of f on the brackets [a, b] (arrays)."""
+    a, b = a.copy(), b.copy()
+    c = b - _GOLDEN * (b - a)
+    d = a + _GOLDEN * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(steps):
+        left = fc < fd                     # minimum in [a, d]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        new = np.where(left, b - _GOLDEN * (b - a), a + _GOLDEN * (b - a))
+        fn = f(new)
+        d, fd, c, fc = (np.where(left, c, new), np.where(left, fc, fn),
+                        np.where(left, new, d), np.where(left, fn, fd))
+    return 0.5 * (a + b)
+
+
+def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None, c_max=None,
+                      n_scan: int | None = None, prominence: float = 0.02,
+                      max_damping: float = 0.1) -> DispersionCurves:
+    """Phase velocities of the first ``modes`` surface-wave modes of ``ground``.
+
+    Parameters
+    ----------
+    ground : Ground
+        Layers over a half-space or a rigid base; elastic or Biot media.
+    frequencies : array_like
+        Frequencies [Hz], > 0.
+    modes : int
+        Number of modes to report (>= 1), mode 0 the fundamental (slowest).
+    c_min, c_max : float or None
+        Scanned phase speeds [m/s] (default: :func:`speed_range`).
+    n_scan : int or None
+        Scan points per frequency (default: 32 per pi / H of the kr range, 800 to 20000).
+    prominence : float
+        Smallest dip of ln|1/G| (relative to its surroundings) accepted as a mode (default
+        0.02); undamped modes are zeros and pass any value.
+    max_damping : float
+        Largest |Im kr| / Re kr of a reported pole of a damped ground (default 0.1: the
+        amplitude falls by at most a factor e^(2 pi 0.1) = 1.9 per wavelength); more damped
+        poles are not surface waves one would read a speed from.
+
+    Returns
+    -------
+    DispersionCurves with phase_velocity (n_f, modes) [m/s], NaN where a mode is absent.
+    """
+    from scipy.signal import find_peaks
+
+    f = np.atleast_1d(np.asarray(frequencies, float))
+    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ParameterError(f"frequencies must be finite and > 0 [Hz], got {f.tolist()}")
+    if int(modes) < 1:
+        raise ParameterError(f"modes = {modes} must be an integer >= 1")
+    if not ground.layers and isinstance(ground.base, Rigid):
+        raise ParameterError("a rigid base without layers has no surface waves")
+    omega = 2 * math.pi * f
+    lo, hi = speed_range(ground, omega)
+    if c_min is not None:
+        lo = np.full(f.shape, float(c_min))
+    if c_max is not None:
+        hi = np.minimum(hi, float(c_max)) if not isinstance(ground.base, Rigid) else np.full(f.shape, float(c_max))
+    if np.any(lo <= 0) or np.any(lo >= hi):
+        raise ParameterError(f"speed range [{float(np.min(lo)):g}, {float(np.max(hi)):g}] m/s is empty "
+                             "(need 0 < c_min < c_max)")
+    k_lo, k_hi = omega / hi, omega / lo
+    n = int(n_scan) if n_scan is not None else _scan_size(ground, k_lo, k_hi)
+    if n * f.size > MAX_POINTS:
+        raise ParameterError(f"{f.size} frequencies x {n} scan points = {n * f.size} exceeds the cap "
+                             f"{MAX_POINTS}: use fewer frequencies")
+    t = np.linspace(0.0, 1.0, n)
+    kr = k_lo[:, None] + (k_hi - k_lo)[:, None] * t[None, :]        # (n_f, n)
+    lossless = _lossless_ground(ground)
+    logd, phase = _secular(ground, kr, omega[:, None], lossless)
+    rows, a, b = [], [], []
+    for i in range(f.size):
+        peaks, _ = find_peaks(-logd[i], prominence=prominence)
+        if lossless:   # D is real: a mode is a sign change (a bare minimum is a complex pair)
+            peaks = peaks[phase[i, peaks - 1].real * phase[i, peaks + 1].real < 0]
+        rows += [i] * len(peaks)
+        a += list(kr[i, peaks - 1])
+        b += list(kr[i, peaks + 1])
+    c = np.full((f.size, int(modes)), np.nan)
+    att = np.full((f.size, int(modes)), np.nan)
+    if rows:
+        rows = np.asarray(rows)
+        om_r = omega[rows]
+        k_min = _golden_min(lambda k: _secular(ground, k, om_r, lossless)[0], np.asarray(a), np.asarray(b))
+        k_pole = k_min + 0j if lossless else _complex_zero(ground, k_min, om_r)
+        keep = np.abs(k_pole.imag) <= max_damping * k_pole.real
+        for i in range(f.size):
+            kp = k_pole[(rows == i) & keep]
+            kp = kp[np.argsort(-kp.real)][:int(modes)]           # slowest first
+            c[i, :kp.size] = omega[i] / kp.real
+            att[i, :kp.size] = np.abs(kp.imag)
+    return DispersionCurves(frequency=f, phase_velocity=c, kind="ground",
+                            c_range=np.stack([lo, hi], axis=1), attenuation=att)
+
+
+def _complex_zero(ground, k0, omega):
+    """The complex zero of h = 1/G near the real minima k0, from a quadratic through 3 real samples.
+
+    h is analytic in kr near a simple pole of G, so h(k0 + t) = alpha + beta t + gamma t^2 + O(t^3) on the real axis
+    and off it; the root t of the quadratic nearest 0 is the zero to O(max(delta, |Im t|)^3).
+    Two passes: delta = 1e-4 k0, then delta = max(|Im t|, 1e-4 k0).
+    """
+    delta = 1e-4 * k0
+    centre = k0
+    for _ in range(2):
+        pts = centre[:, None] + delta[:, None] * np.array([-1.0, 0.0, 1.0])[None, :]
+        la, ph = _secular(ground, pts, omega[:, None], False)
+        d = ph * np.exp(la - np.max(la, axis=1, keepdims=True))
+        alpha = d[:, 1]
+        beta = (d[:, 2] - d[:, 0]) / (2 * delta)
+        gamma = (d[:, 2] - 2 * d[:, 1] + d[:, 0]) / (2 * delta ** 2)
+        sq = np.sqrt(beta * beta - 4 * alpha * gamma + 0j)
+        den = np.where(np.abs(beta + sq) >= np.abs(beta - sq), beta + sq, beta - sq)
+        with np.errstate(all="ignore"):
+            tt = -2 * alpha / den
+        ok = np.isfinite(tt) & (np.abs(tt) < 0.5 * k0)   # else keep the real minimum
+        root = centre + np.where(ok, tt, 0.0)
+        centre = root.real
+        delta = np.maximum(np.abs(root.imag), 1e-4 * k0)
+    return root
+
+
+# ----------------------------------------------------------------------------------------
+# track on rigid ground
+# ----------------------------------------------------------------------------------------
+def _lossless(track):
+    return replace(track, pad_loss=0.0, ballast_loss=0.0)
+
+
+def track_wavenumber(track, omega) -> np.ndarray:
+    """Real kx [rad/m] of the track's free wave on rigid ground at Omega [rad/s] (NaN: none)."""
+    from ..track import track_coefficients
+
+    omega = np.atleast_1d(np.asarray(omega, float))
+    lossless = _lossless(track)
+    A1_0, A3, _, _, kp = track_coefficients(lossless, 0.0 * omega, omega)   # A1 at kx = 0
+    A1_0, A3, kp = A1_0.real, A3.real, kp.real
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rhs = (-kp ** 2 / A3 - A1_0) / track.EI                                 # EI kx^4 = ...
+        return np.where(np.isfinite(rhs) & (rhs > 0), np.abs(rhs) ** 0.25, np.nan)
+
+
+def track_dispersion(track, frequencies) -> DispersionCurves:
+    """Phase velocity [m/s] of the track's free wave on rigid ground (elastic limit; module doc)."""
+    f = np.atleast_1d(np.asarray(frequencies, float))
+    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ParameterError(f"frequencies must be finite and > 0 [Hz], got {f.tolist()}")
+    omega = 2 * math.pi * f
+    c = omega / track_wavenumber(track, omega)
+    return DispersionCurves(frequency=f, phase_velocity=c[:, None], kind="track")
+
+
+def track_branch(track) -> tuple[float, float]:
+    """(cut-on, end) frequencies [Hz] of the track's first propagating branch on rigid ground.
+
+    With x = Omega^2, the cut-on solves (m_R x - k_P)(M x - k_P - k_B) = k_P^2,
+    M = m_S + m_B / 3 (the root below the resonance); the branch ends at the sleeper-ballast
+    resonance x = (k_P + k_B) / M (inf without sleeper and ballast mass).
+    """
+    kp, kb = track.pad_stiffness, track.ballast_stiffness
+    mr, M = track.rail_mass, track.sleeper_mass + track.ballast_mass / 3.0
+    if M == 0:
+        x_on = (kp - kp ** 2 / (kp + kb)) / mr if mr > 0 else 0.0
+        return math.sqrt(x_on) / (2 * math.pi), math.inf
+    x_res = (kp + kb) / M
+    if mr == 0:   # A1_0 = k_P: -k_P^2/A3 > k_P  <=>  A3 in (-k_P, 0)
+        x_on = kb / M
+    else:
+        bq = mr * (kp + kb) + kp * M
+        disc = bq * bq - 4 * mr * M * kp * kb
+        x_on = 2 * kp * kb / (bq + math.sqrt(disc))      # the smaller root, no cancellation
+    return math.sqrt(x_on) / (2 * math.pi), math.sqrt(x_res) / (2 * math.pi)
