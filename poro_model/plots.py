@@ -121,9 +121,11 @@ def plot_map(path, x, y, u, title=""):
     """Map of Re u_z(x, y) [m] of the soil surface (x along the track, y across, [m])."""
     plt, (fig, ax) = _figure(figsize=(7.0, 4.8))
     u = np.asarray(u, complex)
-    lim = float(np.max(np.abs(u.real))) or 1.0
+    # the field under the load is much larger than the waves around it: clip the colours at
+    # the 98th percentile of |Re u_z| so that the wave pattern shows (the load area saturates)
+    lim = float(np.percentile(np.abs(u.real), 98)) or float(np.max(np.abs(u.real))) or 1.0
     mesh = ax.pcolormesh(x, y, u.real.T, shading="auto", cmap="RdBu_r", vmin=-lim, vmax=lim)
-    fig.colorbar(mesh, ax=ax, label="Re u_z [m] (downward)")
+    fig.colorbar(mesh, ax=ax, extend="both", label="Re u_z [m] (downward; clipped at the 98th percentile)")
     ax.set_xlabel("x [m] (along the track, moving frame)")
     ax.set_ylabel("y [m] (across the track)")
     ax.set_aspect("equal", adjustable="box")

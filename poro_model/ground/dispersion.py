@@ -3,31 +3,35 @@
 Ground modes
 ------------
 A surface-wave mode of the layered ground at frequency Omega is a pole of the surface
-flexibility G(kr, Omega) (:func:`poro_model.ground.stiffness.surface_flexibility`) in kr: a
-zero of the secular function h(kr) = 1 / G(kr, Omega). Its phase velocity is c = Omega / kr.
+flexibility G(kr, Omega) in kr; its phase velocity is c = Omega / kr.
 
 * Undamped elastic grounds: along real kr with c below the base's shear speed no wave
-  radiates, h is real and the modes are its real zeros, the Rayleigh modes of
-  Haskell-Thomson theory (what ``disba`` computes).
-* Damped grounds (loss factors > 0, and every Biot medium: its viscous fluid flow dissipates)
-  have complex poles kr_p = a + i b. What is reported there is **the wavenumber of the
-  local maximum of |G(kr, Omega)| over real kr** (= the local minimum of |h|). Near a simple
-  pole G ~ R / (kr - kr_p), whose modulus peaks at kr = a: the reported c is Omega / Re kr_p
-  to first order in b / a (the peak a surface-wave survey (SASW/MASW) picks in the f-k
-  spectrum). It reduces to the exact real zeros of h as the damping vanishes. A pole so
-  damped that |G| shows no peak on the real axis (a dip of |h| shallower than ``prominence``)
-  is not reported.
+  radiates, and the modes are the real zeros of the secular determinant D = det K_global
+  (:func:`poro_model.ground.stiffness.secular_determinant`), the Rayleigh modes of
+  Haskell-Thomson theory (what ``disba`` computes). D is used rather than 1/G because a mode
+  trapped in a buried soft layer barely moves the surface: its pole in G nearly cancels
+  against a zero of G (3e-6 apart in c at 50 Hz in the tests' velocity-inversion profile),
+  while it is a clean zero of D. D's poles (single layers resonating between clamped faces)
+  are told from zeros by |D| rising towards them.
+* Damped grounds (loss factors > 0, and every Biot medium: its viscous fluid flow
+  dissipates) have complex poles kr_p. Here D is not usable (its zeros sit next to the
+  now complex clamped-layer poles), and the modes are read from G: the local maxima of
+  |G(kr, Omega)| over real kr (prominence test on ln|1/G|), refined by golden section, then
+  the complex zero of 1/G is extrapolated from three real samples by a quadratic, and
+  **Omega / Re kr_p** is reported. Verified against the exact scaling kr_p = kr_0 /
+  sqrt(1 + i eta) of a profile with one loss factor eta. Limits: a damped mode that makes no
+  peak of |G| on the real axis (trapped modes; two modes osculating, as modes 0 and 1 of the
+  tests' soft-over-stiff profile at 6-12 Hz) is missed or mislocated, and poles with
+  |Im kr| > ``max_damping`` Re kr are not reported.
 
 The scan is uniform in kr from Omega / c_max to Omega / c_min for every frequency at once
-(one vectorised call), the local minima of |h| are selected with a prominence test, and each
-is refined by a golden-section search on |h| between its scan neighbours (vectorised over all
-candidates; 60 steps shrink the bracket by 3e-13). Modes are numbered by increasing phase
+(one vectorised call), the candidates are refined by golden-section searches vectorised over
+all of them (60 steps shrink the bracket by 3e-13). Modes are numbered by increasing phase
 velocity at each frequency: mode 0 is the fundamental (the slowest), as in Haskell-Thomson
 codes. Defaults: c_min = 0.7 x the smallest Rayleigh speed of the media (drained or
 undrained for Biot media); c_max = the base's shear speed at Omega (faster modes leak into
 the half-space: they are not poles on the real axis) or, on a rigid base, the largest P speed
-of the layers (undrained for Biot layers); modes faster than c_max (near their cut-off) are
-not reported.
+of the layers (undrained for Biot layers); modes faster than c_max are not reported.
 
 Track dispersion
 ----------------
@@ -75,15 +79,13 @@ class DispersionCurves:
     frequency [Hz] (n_f,); omega [rad/s] (n_f,); phase_velocity [m/s] (n_f, n_modes), NaN
     where a mode does not exist (or lies outside the scanned speed range); wavenumber
     [rad/m] = omega / phase_velocity; kind 'ground' or 'track'; c_range [m/s] (n_f, 2) the
-    scanned speeds (ground); attenuation [Np/m] (n_f, n_modes) |Im kr| of the complex pole
-    (ground; 0 up to round-off for undamped media).
+    scanned speeds (ground).
     """
 
     frequency: np.ndarray
     phase_velocity: np.ndarray
     kind: str
     c_range: np.ndarray | None = None
-    attenuation: np.ndarray | None = None
 
     @property
     def omega(self) -> np.ndarray:
@@ -139,6 +141,17 @@ def _secular(ground, kr, omega, lossless):
         h = 1.0 / surface_flexibility(ground, kr, omega)
     a = np.abs(h)
     return np.log(np.maximum(a, 1e-300)), np.where(a > 0, h / np.where(a > 0, a, 1.0), 1.0)
+
+
+def _zero_crossings(logd, sign):
+    """Scan intervals [j, j+1] where the real D changes sign through zero: |D| falls towards
+    the interval from its outer neighbours (where they exist; it rises towards a pole)."""
+    j = np.nonzero(sign[:-1] * sign[1:] < 0)[0]
+    n = logd.size
+    left = (j == 0) | (logd[np.maximum(j - 1, 0)] > logd[j])
+    right = (j + 2 >= n) | (logd[np.minimum(j + 2, n - 1)] > logd[j + 1])
+    j = j[left & right]
+    return j, j + 1
 
 
 def _lossless_ground(ground: Ground) -> bool:
@@ -222,14 +235,15 @@ def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None
     logd, phase = _secular(ground, kr, omega[:, None], lossless)
     rows, a, b = [], [], []
     for i in range(f.size):
-        peaks, _ = find_peaks(-logd[i], prominence=prominence)
-        if lossless:   # D is real: a mode is a sign change (a bare minimum is a complex pair)
-            peaks = peaks[phase[i, peaks - 1].real * phase[i, peaks + 1].real < 0]
-        rows += [i] * len(peaks)
-        a += list(kr[i, peaks - 1])
-        b += list(kr[i, peaks + 1])
+        if lossless:   # D is real: a mode is a sign change through zero (a pole is one through infinity)
+            lo_i, hi_i = _zero_crossings(logd[i], phase[i].real)
+        else:
+            peaks, _ = find_peaks(-logd[i], prominence=prominence)
+            lo_i, hi_i = peaks - 1, peaks + 1
+        rows += [i] * len(lo_i)
+        a += list(kr[i, lo_i])
+        b += list(kr[i, hi_i])
     c = np.full((f.size, int(modes)), np.nan)
-    att = np.full((f.size, int(modes)), np.nan)
     if rows:
         rows = np.asarray(rows)
         om_r = omega[rows]
@@ -240,9 +254,8 @@ def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None
             kp = k_pole[(rows == i) & keep]
             kp = kp[np.argsort(-kp.real)][:int(modes)]           # slowest first
             c[i, :kp.size] = omega[i] / kp.real
-            att[i, :kp.size] = np.abs(kp.imag)
     return DispersionCurves(frequency=f, phase_velocity=c, kind="ground",
-                            c_range=np.stack([lo, hi], axis=1), attenuation=att)
+                            c_range=np.stack([lo, hi], axis=1))
 
 
 def _complex_zero(ground, k0, omega):
@@ -250,7 +263,9 @@ def _complex_zero(ground, k0, omega):
 
     h is analytic in kr near a simple pole of G, so h(k0 + t) = alpha + beta t + gamma t^2 + O(t^3) on the real axis
     and off it; the root t of the quadratic nearest 0 is the zero to O(max(delta, |Im t|)^3).
-    Two passes: delta = 1e-4 k0, then delta = max(|Im t|, 1e-4 k0).
+    Two passes: delta = 1e-4 k0, then delta = max(|Im t|, 1e-4 k0). Only Re of the zero is
+    reported: its Im (the attenuation) is not accurate enough to publish (off by up to 2.6x
+    where 1/G varies on the scale of Im kr, measured on the tests' damped profile).
     """
     delta = 1e-4 * k0
     centre = k0
