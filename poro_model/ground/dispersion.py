@@ -21,8 +21,10 @@ flexibility G(kr, Omega) in kr; its phase velocity is c = Omega / kr.
   **Omega / Re kr_p** is reported. Verified against the exact scaling kr_p = kr_0 /
   sqrt(1 + i eta) of a profile with one loss factor eta. Limits: a damped mode that makes no
   peak of |G| on the real axis (trapped modes; two modes osculating, as modes 0 and 1 of the
-  tests' soft-over-stiff profile at 6-12 Hz) is missed or mislocated, and poles with
-  |Im kr| > ``max_damping`` Re kr are not reported.
+  tests' soft-over-stiff profile at 6-12 Hz) is missed or mislocated; a higher mode whose
+  peak fades below ``prominence`` is dropped and the modes above it are renumbered; poles
+  with |Im kr| > ``max_damping`` Re kr, or whose extrapolated Re kr leaves the peak's scan
+  bracket, are not reported.
 
 The scan is uniform in kr from Omega / c_max to Omega / c_min for every frequency at once
 (one vectorised call), the candidates are refined by golden-section searches vectorised over
@@ -249,7 +251,10 @@ def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None
         om_r = omega[rows]
         k_min = _golden_min(lambda k: _secular(ground, k, om_r, lossless)[0], np.asarray(a), np.asarray(b))
         k_pole = k_min + 0j if lossless else _complex_zero(ground, k_min, om_r)
-        keep = np.abs(k_pole.imag) <= max_damping * k_pole.real
+        # a nearly real pole has Re kr_p within O((Im kr_p)^2 / scale) of the peak: farther
+        # than |Im kr_p| (or the scan bracket) means the peak is not that of a nearly real pole
+        near = np.abs(k_pole.real - k_min) <= np.maximum(np.asarray(b) - np.asarray(a), np.abs(k_pole.imag))
+        keep = near & (np.abs(k_pole.imag) <= max_damping * k_pole.real)
         for i in range(f.size):
             kp = k_pole[(rows == i) & keep]
             kp = kp[np.argsort(-kp.real)][:int(modes)]           # slowest first
