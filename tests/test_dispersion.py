@@ -123,3 +123,19 @@ def test_track_without_sleepers_is_the_winkler_beam():
     c = track_dispersion(track, f).phase_velocity[:, 0]
     # min over f of the phase velocity = (4 k EI / m^2)^(1/4); grid resolution 2e-4 in f -> < 1e-6 in c
     np.testing.assert_allclose(np.nanmin(c), track.critical_speed_winkler(), rtol=1e-6)
+
+
+def test_layer_on_rigid_base():
+    """One elastic layer on a rigid base: no surface wave below the first thickness resonance
+    f_1 = c_S / 4H (the lowest cut-off, kr -> 0 with c -> infinity), and the fundamental tends to
+    the layer's Rayleigh speed when the wavelength is short against H."""
+    from poro_model.ground.layers import Rigid
+
+    med, H = _medium(400.0, 200.0, 1800.0), 10.0
+    g = Ground((Layer(med, H),), Rigid())
+    f1 = med.shear_speed / (4 * H)
+    c = ground_dispersion(g, [0.99 * f1, 1.01 * f1], c_max=2e4).phase_velocity[:, 0]
+    assert np.isnan(c[0]) and c[1] > 5 * med.shear_speed     # 1 % above the cut-off: c ~ 2500 m/s
+    c = ground_dispersion(g, [400.0]).phase_velocity[:, 0]   # default c_max: the layer's P speed
+    # at f H / c_S = 20 the rigid base is felt only through exp(-2 kr H) ~ 1e-100
+    np.testing.assert_allclose(c[0], med.rayleigh_speed(), rtol=1e-9)

@@ -167,3 +167,27 @@ def test_receptance_plot_and_frequency_range(small_table_path, tmp_path, capsys)
     d = json.loads(out)
     assert rc == 0 and d["frequency"] == [0, 10, 20, 30, 40, 50, 60] and len(d["rail"]) == 7
     assert png.stat().st_size > 10000
+
+
+def test_study_failed_task_is_retried_then_reported(tmp_path, capsys, monkeypatch):
+    import poro_model.study as st
+
+    real, calls = st.run_task, []
+
+    def flaky(task):   # task 1 fails once, task 3 always (workers=1 runs in this process)
+        i = len(calls)
+        calls.append(task[0]["load"]["speed"])
+        mu = task[0]["layers"][0]["mu"]
+        if (task[0]["load"]["speed"], mu) == (0, 1.5e8) and calls.count(0) <= 2:
+            raise RuntimeError(f"transient {i}")
+        if (task[0]["load"]["speed"], mu) == (50, 1.5e8):
+            raise RuntimeError("permanent")
+        return real(task)
+
+    monkeypatch.setattr(st, "run_task", flaky)
+    study = _study(tmp_path)
+    rc, js, err = _run(capsys, "study", study, "-o", str(tmp_path / "r.csv"), "--workers", "1", "--json")
+    rows = {r[0]: r for r in _rows(tmp_path / "r.csv")[1:]}
+    assert rc == 0 and json.loads(js)["failed"] == 1 and "task 3 error" in err
+    assert rows["1"][-1] == "ok" and rows["3"][-1].startswith("error: RuntimeError: permanent (after 2 retries)")
+    assert len(rows) == 4   # never dropped
