@@ -40,7 +40,7 @@ import numpy as np
 from .ground.dispersion import ground_dispersion, track_branch, track_dispersion
 from .parallel import ordered, parallel_map
 
-__all__ = ["Intersection", "MovingLoadPeak", "dispersion_intersection", "moving_load_peak"]
+__all__ = ["Intersection", "MovingLoadPeak", "dispersion_intersection", "moving_load_peak", "critical_speed"]
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -185,3 +185,25 @@ def moving_load_peak(ground, load, track, *, c_max: float, n_scan: int = 13, xto
     j = int(np.argmax(rm))
     return MovingLoadPeak(speed=float(sp[j]), amplification=float(rm[j] / static), rail_static=float(static),
                           speeds=sp, rail_max=rm)
+
+
+def _real(v):
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def critical_speed(case, workers=None, n_scan: int = 13, progress=None):
+    """Both estimates for a case with a track: (JSON-ready dict, Intersection, MovingLoadPeak).
+
+    The moving-load scan runs up to 1.5 x the intersection speed (or, when the curves do not
+    cross, 1.5 x the largest shear speed of the media), with the case's numerics.
+    """
+    inter = dispersion_intersection(case.ground, case.track, n=80)
+    ref = inter.speed
+    if ref is None:
+        ref = max(m.shear_speed for m in case.ground.media if hasattr(m, "shear_speed"))
+    peak = moving_load_peak(case.ground, case.load, case.track, c_max=1.5 * ref, n_scan=n_scan,
+                            numerics=case.numerics, workers=workers, progress=progress)
+    out = {"dispersion_intersection": {"speed": _real(inter.speed), "frequency": _real(inter.frequency)},
+           "moving_load_peak": {"speed": _real(peak.speed), "amplification": _real(peak.amplification)},
+           "rail_static": _real(peak.rail_static)}
+    return out, inter, peak

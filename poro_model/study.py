@@ -212,9 +212,9 @@ def run_task(task) -> dict:
         i = max(range(len(s.u_max)), key=lambda j: s.u_max[j])
         return {"u_max_at_zero_speed": s.u_max_at_zero_speed, "u_max_peak": float(s.u_max[i]),
                 "speed_at_peak": float(s.speed[i]), "u_max_normalized_peak": float(s.u_max_normalized[i])}
-    from .cli.practice import critical_speed_result
+    from .critical_speed import critical_speed
 
-    out, _, _ = critical_speed_result(case, workers=1)
+    out, _, _ = critical_speed(case, workers=1)
     return {"intersection_speed": out["dispersion_intersection"]["speed"],
             "intersection_frequency": out["dispersion_intersection"]["frequency"],
             "peak_speed": out["moving_load_peak"]["speed"],

@@ -122,30 +122,15 @@ def cmd_dispersion(args) -> str:
 
 # --- critical speed ---------------------------------------------------------------------------
 
-def critical_speed_result(case, workers=None, n_scan=13, progress_cb=None):
-    """The JSON-ready dict of ``critical-speed`` (also a study's task) and the raw results."""
-    from ..critical_speed import dispersion_intersection, moving_load_peak
-
-    inter = dispersion_intersection(case.ground, case.track, n=80)
-    ref = inter.speed
-    if ref is None:   # no crossing: scan up to the base's (or the softest layer's) shear speed
-        ref = max(m.shear_speed for m in case.ground.media if hasattr(m, "shear_speed"))
-    peak = moving_load_peak(case.ground, case.load, case.track, c_max=1.5 * ref, n_scan=n_scan,
-                            numerics=case.numerics, workers=workers, progress=progress_cb)
-    out = {"dispersion_intersection": {"speed": real(inter.speed), "frequency": real(inter.frequency)},
-           "moving_load_peak": {"speed": real(peak.speed), "amplification": real(peak.amplification)},
-           "rail_static": real(peak.rail_static)}
-    return out, inter, peak
-
-
 def cmd_critical_speed(args) -> str:
     case = load_case_with_overrides(args)
     if case.track is None:
         raise UsageError(f"case '{case.source}' has no [track]: the critical speed is of a track")
     if args.plot:
         check_output(args.plot, "--plot")
-    out, inter, peak = critical_speed_result(case, workers=args.workers,
-                                             progress_cb=progress("critical-speed: speeds"))
+    from ..critical_speed import critical_speed
+
+    out, inter, peak = critical_speed(case, workers=args.workers, progress=progress("critical-speed: speeds"))
     out = {"case": case.source, **out}
     if args.plot:
         from ..plots import plot_critical_speed
