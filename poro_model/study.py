@@ -174,13 +174,20 @@ def load_study(path: str) -> Study:
     return study
 
 
-def _speeds(text):
-    from .cli.common import speeds_option
-
+def _speeds(text) -> list[float]:
+    """START:STOP:N -> N evenly spaced speeds [m/s], both ends included (as ``sweep --speeds``)."""
+    parts = str(text).split(":")
     try:
-        return speeds_option(str(text))
-    except Exception as exc:  # argparse.ArgumentTypeError
-        raise StudyError(f"[options] speeds: {exc}") from None
+        start, stop, n = float(parts[0]), float(parts[1]), int(parts[2])
+        if len(parts) != 3:
+            raise ValueError
+    except (ValueError, IndexError):
+        raise StudyError(f"[options] speeds = {text!r} must be \"START:STOP:N\"") from None
+    if not (math.isfinite(start) and math.isfinite(stop)) or start < 0 or stop < start or n < 1 \
+            or (n == 1 and start != stop):
+        raise StudyError(f"[options] speeds = {text!r}: need 0 <= START <= STOP and N >= 1 (N = 1 only "
+                         "with START = STOP)")
+    return [start] if n == 1 else [start + (stop - start) * i / (n - 1) for i in range(n)]
 
 
 def _point_case(study: Study, point) -> dict:
