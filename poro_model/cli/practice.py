@@ -58,16 +58,29 @@ def surface_map(case, path: str) -> str:
 
 
 def check_plot_paths(args) -> None:
+    if getattr(args, "plot", None) and hasattr(args, "x") and args.x is None:
+        raise UsageError("--plot needs --x (the profile's points)")
     for opt in ("plot", "map"):
         if getattr(args, opt, None):
             check_output(getattr(args, opt), f"--{opt}")
 
 
+def receptance_plot(args, table, omega, out) -> None:
+    """--plot of ``receptance``: rail, sleeper, ballast (from ``out``) and the soil at the
+    table's offsets, magnitude and phase against frequency."""
+    from ..plots import plot_receptance
+    from ..receptance import moving_receptance
+
+    curves = {q: [complex(*v) for v in out[q]] for q in ("rail", "sleeper", "ballast")}
+    for j, y in enumerate(table.envelope.offsets):
+        curves[f"soil, y = {y:g} m"] = moving_receptance(table, args.speed, omega, args.offset, j)
+    plot_receptance(args.plot, out["frequency"], curves,
+                    title=f"moving receptance, c = {args.speed:g} m/s, d = {args.offset:g} m")
+
+
 def response_plots(args, case, res) -> None:
     """--plot (the --x profile) and --map (the soil-surface map) of ``response``."""
     if args.plot:
-        if args.x is None:
-            raise UsageError("--plot needs --x (the profile's points)")
         from ..plots import plot_profile
         lines = {"u_z (soil)": res.u_z}
         if case.track is not None:

@@ -19,7 +19,7 @@ from .common import (
     text_table,
     workers_option,
 )
-from .practice import frequencies_option
+from .practice import check_output, frequencies_option, receptance_plot
 
 
 def cmd_table(args) -> str:
@@ -69,7 +69,6 @@ def cmd_receptance(args) -> str:
         raise UsageError(f"--speed/--offset: {exc}") from None
     freqs = list(args.frequency)
     if args.plot:
-        from .practice import check_output
         check_output(args.plot, "--plot")
     for f in freqs:
         if abs(f) > env.band_hz * (1 + 1e-9):
@@ -82,11 +81,7 @@ def cmd_receptance(args) -> str:
     for q in ("rail", "sleeper", "ballast"):
         out[q] = [cplx(v) for v in moving_receptance(table, args.speed, w, args.offset, q)]
     if args.plot:
-        from ..plots import plot_receptance
-        plot_receptance(args.plot, freqs, {q: [complex(*v) for v in out[q]] for q in ("rail", "sleeper", "ballast")}
-                        | {f"soil y = {y:g} m": moving_receptance(table, args.speed, w, args.offset, j)
-                           for j, y in enumerate(env.offsets)},
-                        title=f"receptance, c = {args.speed:g} m/s, d = {args.offset:g} m")
+        receptance_plot(args, table, w, out)
     if args.json:
         return dumps(out)
     rows = [[f"{f:g}"] + [f"{out[q][i][0]:.4e} {out[q][i][1]:+.4e}i" for q in ("rail", "sleeper", "ballast")]
