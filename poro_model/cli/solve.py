@@ -24,22 +24,26 @@ from .common import (
     warn,
     workers_option,
 )
+from .practice import check_plot_paths, response_plots
 
 _TRACK_MAXIMA = ("rail_max", "sleeper_max", "ballast_max")
 _TRACK_LINES = ("rail", "sleeper", "ballast")
 
 
 
-def _check_size(args, case, x=None) -> None:
+def _check_size(args, case, x=None, method=None) -> None:
     from ..case import check_solve_size
 
     if not args.allow_large:
-        check_solve_size(case, method_of(args, case), x)
+        check_solve_size(case, method or method_of(args, case), x)
 
 
 def cmd_response(args) -> str:
     case = load_case_with_overrides(args)
     _check_size(args, case, args.x)
+    if getattr(args, "map", None):
+        _check_size(args, case, method="fft2")     # the map is a 2-D FFT of the surface
+    check_plot_paths(args)
     from ..response import moving_load_response
 
     res = moving_load_response(case.ground, case.load, method=method_of(args, case), x=args.x,
@@ -69,6 +73,7 @@ def cmd_response(args) -> str:
         warn(out, f"the maximum |u_z| is at x_at_max = {float(res.x_at_max):g} m, the edge of the evaluation "
                   f"window [{min(xs):g}, {max(xs):g}] m: the true maximum may lie outside it (u_max is a lower "
                   "bound); widen the window with --x or check the speed")
+    response_plots(args, case, res)
     if args.json:
         return dumps(out)
 
@@ -109,6 +114,7 @@ def cmd_sweep(args) -> str:
     from ..response import sweep
 
     speeds = list(args.speeds)
+    check_plot_paths(args)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
                 track=case.track, workers=args.workers, progress=progress("sweep: speeds", args))
     u0 = float(res.u_max_at_zero_speed)
@@ -123,6 +129,9 @@ def cmd_sweep(args) -> str:
         "u_max_normalized": [real(v) for v in norm],
         "u_max_at_zero_speed": real(u0),
     }
+    if args.plot:
+        from ..plots import plot_sweep
+        plot_sweep(args.plot, speeds, u_max, title=f"sweep: {case.source}, f = {case.load.frequency:g} Hz")
     if args.json:
         return dumps(out)
     head = key_values([("case", str(case.source)),
@@ -187,6 +196,8 @@ def add_parsers(sub) -> None:
                    help="inverse transform: line (lines y = const), fft2 (2D FFT), auto (default; "
                         "overrides [numerics] method)")
     add_run_options(p)
+    p.add_argument("--plot", metavar="PNG", help="with --x: write the profile along the track to this PNG")
+    p.add_argument("--map", metavar="PNG", help="write a map of the soil surface u_z(x, y) (2-D FFT) to this PNG")
     p.set_defaults(func=cmd_response)
 
     p = sub.add_parser("sweep", help="u_max against load speed",
@@ -200,6 +211,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
     add_run_options(p)
+    p.add_argument("--plot", metavar="PNG", help="write u_max against speed to this PNG")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("waves", help="body and surface waves of each medium",
