@@ -348,6 +348,10 @@ _COMMANDS = [
     lambda c, j: ["build-fmu", c, "-o", "x.fmu", "--wheels", j],
     lambda c, j: ["receptance", c, "--speed", "1", "--frequency", j],
     lambda c, j: ["demo", "--duration", j, "--out", "d"],
+    lambda c, j: ["dispersion", c, "--frequencies", j],
+    lambda c, j: ["dispersion", c, "--frequencies", "10", "--modes", j],
+    lambda c, j: ["critical-speed", c, "--workers", j],
+    lambda c, j: ["response", c, "--x=1", "--plot", "missing/" + j + ".png"],
 ]
 
 
