@@ -60,7 +60,11 @@ def check_options(duration: float, speed: float | None) -> None:
     from .case import load_case
     from .fmu.build import DEFAULT_CASE, DEFAULT_SPEED
     if speed is None:
-        c = load_case(DEFAULT_CASE).load.speed
+        from .case import CaseError
+        try:
+            c = load_case(DEFAULT_CASE).load.speed
+        except CaseError:       # the build reports a bad case; the range check needs a speed only
+            c = 0.0
         speed = c if c > 0 else DEFAULT_SPEED
     if not speed <= 1000.0:
         raise ValueError(f"--speed = {speed:g} m/s is above the demo's limit of 1000 m/s")

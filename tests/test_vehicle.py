@@ -191,7 +191,7 @@ def test_demo_builds_caches_and_rebuilds(tmp_path, monkeypatch, capsys):
     calls = []
 
     def build_case_fmu(case_path, out_fmu, *, wheels, observers, dt=1e-3, memory=2.0, speed=None,
-                       table=None, envelope=None):
+                       table=None, envelope=None, log=None, progress=None):
         calls.append((Path(case_path), wheels, observers, speed))
         k = tmp_path / f"k{len(calls)}.npz"
         V.synthetic_track_kernels(k, dt=dt, memory=0.2, speed=speed or SPEED, wheel_positions=wheels,
