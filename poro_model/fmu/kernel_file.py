@@ -1,10 +1,18 @@
 """The FMU's kernel file: made from a receptance table, written and validated in one place.
 
 ``make_kernels`` turns a :class:`~poro_model.receptance.ReceptanceTable` into the kernel arrays
-for one speed, step and wheel/observer layout; ``write_kernel_file`` validates them with the
-runtime's own reader (``poro_model.fmu.runtime.kernels``, numpy only, whose docstring is the
-format's specification) and writes them. Every kernel file - the builder's, the tests'
-synthetic ones, the benchmarks' - goes through ``write_kernel_file``.
+for one speed, step and wheel/observer layout; ``write_kernel_file`` validates them, encodes them
+in the binary format (float32, trimmed below a tolerance) and checks the bytes with the runtime's
+own reader (``poro_model.fmu.runtime.kernels``, numpy only, whose docstring is the format's
+specification). Every kernel file - the builder's, the tests' synthetic ones, the benchmarks' -
+goes through ``write_kernel_file``.
+
+Trimming (``tolerance``, relative to each kernel's largest |value|: rail, ballast, and each
+observer's soil kernel): rail and ballast are stored up to the last lag where either exceeds it;
+each soil row from its first to its last lag above it; the xi grid from one row before the first
+to one row after the last non-zero row. Measured on the demo's kernels (default case, 2 s at
+1 kHz, one observer), the default 1e-5 changes the soil displacement of a passage by 1.2e-5 of
+its maximum and float32 storage alone by 2.6e-8 (README, "Kernel file").
 """
 
 from __future__ import annotations
@@ -14,15 +22,28 @@ import os
 import numpy as np
 
 from ..receptance import ReceptanceTable, observer_kernels, zoh_kernels
-from .runtime.kernels import KERNEL_FILE_NAME, KERNEL_FORMAT_VERSION, KernelFileError, Kernels, load_kernels
+from .runtime.kernels import (
+    _HEADER,
+    HEADER_SIZE,
+    KERNEL_FILE_NAME,
+    KERNEL_FORMAT_VERSION,
+    KERNEL_MAGIC,
+    KernelFileError,
+    Kernels,
+    decode_kernels,
+    load_kernels,
+)
 
-__all__ = ["make_kernels", "write_kernel_file", "load_kernels", "Kernels", "KernelFileError",
-           "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION"]
+__all__ = ["make_kernels", "write_kernel_file", "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
+           "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION", "DEFAULT_TOLERANCE"]
+
+#: default trimming tolerance of the kernel file (relative to each kernel's largest |value|)
+DEFAULT_TOLERANCE = 1e-5
 
 
 def make_kernels(table: ReceptanceTable, speed: float, dt: float, wheels, observers, memory: float,
                  xi_range: float = 60.0, xi_step: float = 0.1) -> tuple[dict, dict]:
-    """Kernel arrays (format v1) from a table; returns (arrays, info).
+    """The kernel file's in-memory arrays (full float64) from a table; returns (arrays, info).
 
     rail[l, j, i] / ballast[l, j, i]: ZOH responses at wheel j to wheel i (d = x_j - x_i);
     soil[o, k, l]: the observer kernel on xi in [-xi_range, xi_range] (xi = x_obs - x_wheel),
@@ -74,8 +95,65 @@ def make_kernels(table: ReceptanceTable, speed: float, dt: float, wheels, observ
     return arrays, info
 
 
-def write_kernel_file(path, arrays: dict) -> str:
-    """Validate ``arrays`` as a kernel file (raises KernelFileError) and write it; returns the path."""
-    Kernels(arrays, os.fspath(path))
-    np.savez_compressed(path, **arrays)
-    return os.fspath(path)
+def _row_range(row, threshold):
+    """(start, count) of the lags of ``row`` from the first to the last |value| > threshold."""
+    big = np.flatnonzero(np.abs(row) > threshold)
+    return (0, 0) if big.size == 0 else (int(big[0]), int(big[-1] - big[0] + 1))
+
+
+def encode_kernels(arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> bytes:
+    """The kernel file's bytes (format v2) of validated in-memory ``arrays`` (see the module)."""
+    if not (np.isfinite(tolerance) and 0.0 <= tolerance < 1.0):
+        raise ValueError(f"tolerance = {tolerance!r} must be in [0, 1)")
+    K = Kernels(arrays)
+    nw, no, n_mem = K.nw, K.no, K.n_mem
+    f32 = {q: getattr(K, q).astype("<f4") for q in ("rail", "ballast", "soil")}
+    for q, a in f32.items():
+        if not np.all(np.isfinite(a)):
+            raise KernelFileError(f"'{q}' has values beyond the float32 range")
+    keep = np.zeros(n_mem, bool)
+    for q in ("rail", "ballast"):
+        a = np.abs(f32[q])
+        keep |= (a > tolerance * a.max()).any(axis=(1, 2))
+    n_track = int(np.flatnonzero(keep)[-1]) + 1 if keep.any() else 1
+    soil = f32["soil"]
+    ranges = np.zeros((no, K.n_xi, 2), np.int64)
+    for j in range(no):
+        threshold = tolerance * float(np.abs(soil[j]).max())
+        for k in range(K.n_xi):
+            ranges[j, k] = _row_range(soil[j, k], threshold)
+    nonzero = np.flatnonzero((ranges[:, :, 1] > 0).any(axis=0))
+    k0, k1 = (max(0, nonzero[0] - 1), min(K.n_xi - 1, nonzero[-1] + 1)) if nonzero.size else (0, 1)
+    k1 = max(k1, k0 + 1)
+    ranges = ranges[:, k0:k1 + 1]
+    xi = K.soil_xi[k0:k1 + 1]
+    rows = [soil[j, k0 + k, s0:s0 + c] for j in range(no) for k, (s0, c) in enumerate(ranges[j])]
+    values = np.concatenate([f32["rail"][:n_track].ravel(), f32["ballast"][:n_track].ravel(), *rows])
+    header = np.zeros((), _HEADER)
+    header["magic"] = KERNEL_MAGIC
+    for key, value in (("format_version", KERNEL_FORMAT_VERSION), ("header_size", HEADER_SIZE), ("nw", nw),
+                       ("no", no), ("n_mem", n_mem), ("n_track", n_track), ("n_xi", xi.size),
+                       ("n_soil", int(ranges[:, :, 1].sum())), ("dt", K.dt), ("speed", K.speed),
+                       ("tolerance", tolerance)):
+        header[key] = value
+    planes = values.astype("<f4").view("u1").reshape(-1, 4).T
+    parts = [header.tobytes(), *(np.asarray(a, "<f8").tobytes() for a in
+                                 (K.wheel_position, K.observer_x, K.observer_y, xi)),
+             ranges[:, :, 0].astype("<i4").tobytes(), ranges[:, :, 1].astype("<i4").tobytes(),
+             np.ascontiguousarray(planes).tobytes()]
+    return b"".join(parts)
+
+
+def write_kernel_file(path, arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> str:
+    """Validate ``arrays`` (raises KernelFileError), write them as a kernel file; returns the path.
+
+    The bytes are read back with the runtime's reader before anything is written.
+    """
+    path = os.fspath(path)
+    data = encode_kernels(arrays, tolerance)
+    Kernels(decode_kernels(data, path), path)
+    tmp = path + ".part"
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+    os.replace(tmp, path)
+    return path

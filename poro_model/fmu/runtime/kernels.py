@@ -1,41 +1,73 @@
-"""Kernel file (``kernels.npz``, format v1) of the track-ground FMU: loader and validation.
+"""Kernel file (``kernels.bin``, format v2) of the track-ground FMU: reader and validation.
 
 This module imports numpy only. It is used twice:
 
-* at build time by ``poro_model.fmu.kernel_file`` (to refuse a bad kernel file before building), and
-* at run time inside the FMU: ``poro_model.fmu.build`` pastes this file's source into the
-  generated slave module, so that each FMU is one self-contained module with a unique name.
+* at build time by ``poro_model.fmu.kernel_file`` (the writer checks every file it writes by
+  reading it back with this reader), and
+* at run time inside the Python FMU: ``poro_model.fmu.build`` pastes this file's source into the
+  generated slave module. The native FMU's C runtime (``poro_fmu.c``) reads the same file.
 
-Format v1 (all arrays float64 unless told; SI units)::
+Format v2: a little-endian binary file, a 64-byte header and then the arrays, no padding::
 
-    format_version  ()                 int, = 1
-    dt              ()                 [s]   the fixed communication step of the kernels
-    speed           ()                 [m/s] the speed the kernels were made for (>= 0)
-    n_mem           ()                 int, memory length in steps (>= 1)
-    wheel_position  (nw,)              [m]   wheel positions along the track at t = 0 (build defaults)
-    observer_x      (no,)              [m]   observer points on the ground surface (build defaults)
-    observer_y      (no,)              [m]
-    rail            (n_mem, nw, nw)    [m/N] rail[l, j, i]: rail displacement at wheel j at the end of
-                                             step n+l per unit force at wheel i held during step n
-    ballast         (n_mem, nw, nw)    [m/N] the same for the ballast under wheel j
-    soil_xi         (n_xi,)            [m]   strictly increasing grid of xi = x_observer - x_wheel
-                                             (wheel position at mid-step of the force), n_xi >= 2
-    soil            (no, n_xi, n_mem)  [m/N] soil[j, k, l]: soil displacement at observer j at the end
-                                             of step n+l per unit force held during step n by a wheel
-                                             at x_observer - soil_xi[k]; zero outside the xi range,
-                                             linear interpolation in xi inside it
+    offset  type        name            meaning
+    0       char[8]     magic           "POROKRN" and a NUL byte
+    8       uint32      format_version  = 2
+    12      uint32      header_size     = 64
+    16      uint32      nw              wheels, >= 1
+    20      uint32      no              ground observers, >= 0
+    24      uint32      n_mem           memory in steps, >= 1
+    28      uint32      n_track         stored lags of rail and ballast, 1 <= n_track <= n_mem
+    32      uint32      n_xi            points of the soil's xi grid, >= 2
+    36      uint32      n_soil          stored soil values (the sum of soil_count)
+    40      float64     dt              [s]   the fixed communication step of the kernels, > 0
+    48      float64     speed           [m/s] the speed the kernels were made for, >= 0
+    56      float64     tolerance       the writer's trimming tolerance (relative to each kernel's
+                                        largest |value|; information only)
+    64      float64     wheel_position[nw]   [m] wheel positions at t = 0 (build values)
+            float64     observer_x[no]       [m] observer points on the ground surface (build values)
+            float64     observer_y[no]       [m]
+            float64     soil_xi[n_xi]        [m] strictly increasing grid of xi = x_observer - x_wheel
+            int32       soil_start[no*n_xi]  first stored lag of soil row (j, k), row-major (j, k)
+            int32       soil_count[no*n_xi]  stored lags of that row (0: the row is zero)
+            float32 x 4 byte planes          rail[n_track][nw][nw], ballast[n_track][nw][nw] and the
+                                             soil rows' values (row (j, k): lags start..start+count-1,
+                                             rows in (j, k) order), n_f = 2 n_track nw^2 + n_soil
+                                             values stored as 4 planes of n_f bytes: byte 0 (least
+                                             significant) of every value, then byte 1, 2, 3 (the
+                                             FMU's deflate compresses planes much better)
 
-Displacements and forces are downward positive. ``no`` may be 0 (no observers). Extra keys are
-allowed and ignored (room for later formats' data).
+The file's size is exactly 64 + 8 (nw + 2 no + n_xi) + 8 no n_xi + 4 n_f bytes. Meaning of the
+kernels (SI units, forces and displacements downward positive), lags l >= 0 in steps:
+
+    rail[l, j, i]     [m/N] rail displacement at wheel j at the end of step n+l per unit force at
+                            wheel i held during step n; zero for l >= n_track
+    ballast[l, j, i]  [m/N] the same for the ballast under wheel j
+    soil[j, k, l]     [m/N] soil displacement at observer j at the end of step n+l per unit force held
+                            during step n by a wheel at x_observer - soil_xi[k] (wheel position at
+                            mid-step); zero outside the stored lags of the row and outside the xi
+                            range, linear interpolation in xi inside it
+
+Values are stored as float32 and accumulated in float64 by both runtimes; the writer sets values
+below its tolerance to zero where that shortens a row (leading and trailing lags) or the xi grid.
+In memory (``Kernels``, the writer's input) the kernels are full float64 arrays: rail, ballast
+(n_mem, nw, nw) and soil (no, n_xi, n_mem).
 """
 
 import numpy as np
 
-KERNEL_FORMAT_VERSION = 1
-KERNEL_FILE_NAME = "kernels.npz"
+KERNEL_FORMAT_VERSION = 2
+KERNEL_FILE_NAME = "kernels.bin"
+KERNEL_MAGIC = b"POROKRN\0"
+HEADER_SIZE = 64
+_HEADER = np.dtype([("magic", "S8"), ("format_version", "<u4"), ("header_size", "<u4"),
+                    ("nw", "<u4"), ("no", "<u4"), ("n_mem", "<u4"), ("n_track", "<u4"),
+                    ("n_xi", "<u4"), ("n_soil", "<u4"), ("dt", "<f8"), ("speed", "<f8"),
+                    ("tolerance", "<f8")])
+#: largest count a header field may hold (keeps every size below 2^31 for the C runtime)
+MAX_COUNT = 2 ** 28
 
 _REQUIRED_KEYS = (
-    "format_version", "dt", "speed", "n_mem", "wheel_position", "observer_x", "observer_y",
+    "dt", "speed", "n_mem", "wheel_position", "observer_x", "observer_y",
     "rail", "ballast", "soil_xi", "soil",
 )
 
@@ -94,7 +126,8 @@ class Kernels:
         missing = [k for k in _REQUIRED_KEYS if k not in data]
         if missing:
             raise KernelFileError(f"{path}: missing key(s) {', '.join(missing)}")
-        version = _scalar(data, "format_version", path)
+        version = _scalar(data, "format_version", path) if "format_version" in data \
+            else KERNEL_FORMAT_VERSION
         if isinstance(version, float) and version.is_integer():
             version = int(version)
         if not isinstance(version, (int, np.integer)) or int(version) != KERNEL_FORMAT_VERSION:
@@ -149,6 +182,8 @@ class Kernels:
                 f"{path}: 'soil' must have shape (no, n_xi, n_mem) = {(no, n_xi, n_mem)}, got "
                 f"{self.soil.shape}")
         self.n_xi = n_xi
+        self.n_track = int(data["n_track"]) if "n_track" in data else n_mem
+        self.tolerance = float(data["tolerance"]) if "tolerance" in data else 0.0
 
         # Derived arrays for the runtime.
         # Rail and ballast side by side, (n_mem, 2 nw, nw), split at the block length B into a head
@@ -192,11 +227,71 @@ class Kernels:
             self.tail_spectrum.setflags(write=False)
 
 
+def _plane_floats(planes, n):
+    """n float32 values from their 4 byte planes (see the format)."""
+    return np.ascontiguousarray(planes.reshape(4, n).T).view("<f4").reshape(n)
+
+
+def decode_kernels(buf, path="kernels"):
+    """The in-memory arrays (full float64 kernels) of a format-v2 file's bytes ``buf``."""
+    buf = memoryview(buf).cast("B")
+    if bytes(buf[:2]) == b"PK":
+        raise KernelFileError(
+            f"{path}: this is a NumPy .npz kernel file (format v1); this runtime reads the binary "
+            f"format v{KERNEL_FORMAT_VERSION}: rebuild the kernels and the FMU with this version of "
+            "poro-model (poro-model build-fmu)")
+    if len(buf) < HEADER_SIZE or bytes(buf[:8]) != KERNEL_MAGIC:
+        raise KernelFileError(f"{path}: not a poro-model kernel file (no {KERNEL_MAGIC[:7].decode()} header)")
+    h = np.frombuffer(buf, _HEADER, count=1)[0]
+    if int(h["format_version"]) != KERNEL_FORMAT_VERSION or int(h["header_size"]) != HEADER_SIZE:
+        raise KernelFileError(
+            f"{path}: format_version {int(h['format_version'])} is not supported (this runtime reads "
+            f"{KERNEL_FORMAT_VERSION})")
+    nw, no, n_mem, n_track, n_xi, n_soil = (int(h[k]) for k in
+                                            ("nw", "no", "n_mem", "n_track", "n_xi", "n_soil"))
+    if max(nw, no, n_mem, n_xi, n_soil) > MAX_COUNT or not (nw >= 1 and n_mem >= 1 and n_xi >= 2
+                                                            and 1 <= n_track <= n_mem):
+        raise KernelFileError(f"{path}: header sizes out of range (nw {nw}, no {no}, n_mem {n_mem}, "
+                              f"n_track {n_track}, n_xi {n_xi}, n_soil {n_soil})")
+    n_f = 2 * n_track * nw * nw + n_soil
+    size = HEADER_SIZE + 8 * (nw + 2 * no + n_xi) + 8 * no * n_xi + 4 * n_f
+    if len(buf) != size:
+        raise KernelFileError(f"{path}: file size {len(buf)} bytes does not match its header ({size} bytes)")
+    o = HEADER_SIZE
+
+    def take(dtype, n):
+        nonlocal o
+        a = np.frombuffer(buf, dtype, count=n, offset=o)
+        o += a.nbytes
+        return a
+
+    wheel, obs_x, obs_y, xi = (take("<f8", n).astype(np.float64) for n in (nw, no, no, n_xi))
+    start = take("<i4", no * n_xi).astype(np.int64)
+    count = take("<i4", no * n_xi).astype(np.int64)
+    values = _plane_floats(take("u1", 4 * n_f), n_f).astype(np.float64)
+    if np.any(start < 0) or np.any(count < 0) or np.any(start + count > n_mem) or count.sum() != n_soil:
+        raise KernelFileError(f"{path}: soil row ranges out of range (start, count, n_mem {n_mem})")
+    m = n_track * nw * nw
+    rail = np.zeros((n_mem, nw, nw))
+    ballast = np.zeros((n_mem, nw, nw))
+    rail[:n_track] = values[:m].reshape(n_track, nw, nw)
+    ballast[:n_track] = values[m:2 * m].reshape(n_track, nw, nw)
+    soil = np.zeros((no, n_xi, n_mem))
+    flat = soil.reshape(no * n_xi, n_mem)
+    row_values = np.split(values[2 * m:], np.cumsum(count)[:-1]) if count.size else []
+    for r, (s0, v) in enumerate(zip(start, row_values)):
+        flat[r, s0:s0 + v.size] = v
+    return {"format_version": KERNEL_FORMAT_VERSION, "dt": float(h["dt"]), "speed": float(h["speed"]),
+            "n_mem": n_mem, "n_track": n_track, "tolerance": float(h["tolerance"]),
+            "wheel_position": wheel, "observer_x": obs_x, "observer_y": obs_y,
+            "rail": rail, "ballast": ballast, "soil_xi": xi, "soil": soil}
+
+
 def load_kernels(path):
     """Read and validate a kernel file; return a :class:`Kernels`. Raises :class:`KernelFileError`."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except Exception as e:  # OSError, ValueError, zipfile.BadZipFile, ...
+        with open(path, "rb") as fh:
+            buf = fh.read()
+    except OSError as e:
         raise KernelFileError(f"{path}: cannot read the kernel file ({e})") from None
-    return Kernels(data, str(path))
+    return Kernels(decode_kernels(buf, str(path)), str(path))
