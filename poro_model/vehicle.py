@@ -717,11 +717,13 @@ def synthetic_track_kernels(path, *, dt=1e-3, speed=25.0, wheel_positions=DEFAUL
     no = len(observer_x)
     soil = np.stack([soil_ratio / (1 + 0.5 * j) * np.exp(-(xi[:, None] / 3.0) ** 2) * w1[None, :]
                      for j in range(no)]) if no else np.zeros((0, xi.size, n_mem))
-    from .fmu.kernel_file import KERNEL_FORMAT_VERSION, write_kernel_file
+    from .fmu.kernel_file import KERNEL_FORMAT_VERSION, load_kernels, write_kernel_file
     data = dict(format_version=KERNEL_FORMAT_VERSION, dt=dt, speed=speed, n_mem=n_mem, wheel_position=x0,
                 observer_x=np.asarray(observer_x, float), observer_y=np.asarray(observer_y, float),
                 rail=rail, ballast=0.5 * rail, soil_xi=xi, soil=soil)
     write_kernel_file(path, data)
+    stored = load_kernels(path)     # the kernels the FMU computes with (float32, trimmed)
+    data.update(rail=stored.rail, ballast=stored.ballast, soil_xi=stored.soil_xi, soil=stored.soil)
     return data, (M, C, K)
 
 

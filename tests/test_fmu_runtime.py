@@ -27,15 +27,19 @@ from fmpy.fmi2 import (  # noqa: E402
 )
 
 from poro_model.fmu.build import build_fmu  # noqa: E402
-from poro_model.fmu.kernel_file import KernelFileError, write_kernel_file  # noqa: E402
+from poro_model.fmu.kernel_file import (  # noqa: E402
+    KERNEL_FORMAT_VERSION,
+    KernelFileError,
+    write_kernel_file,
+)
+from poro_model.fmu.runtime.kernels import decode_kernels  # noqa: E402
 
 NW, NO, N_MEM, DT, SPEED = 4, 2, 300, 1e-3, 25.0   # N_MEM > 128: head/tail split
 STATUS_DISCARD, STATUS_FATAL = 2, 4
 
 
 # --------------------------------------------------------------------------- synthetic kernels
-def make_kernels(path, *, nw=NW, no=NO, n_mem=N_MEM, dt=DT, speed=SPEED, scale=1.0, seed=0, raw=False,
-                 **override):
+def make_kernels(path, *, nw=NW, no=NO, n_mem=N_MEM, dt=DT, speed=SPEED, scale=1.0, seed=0, **override):
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(nw, nw))
     C = (A @ A.T + nw * np.eye(nw)) * 1e-9 * scale          # positive definite [m/N]
@@ -46,17 +50,15 @@ def make_kernels(path, *, nw=NW, no=NO, n_mem=N_MEM, dt=DT, speed=SPEED, scale=1
     soil = np.stack([(1.0 + 0.3 * j) * 1e-10 * scale * np.exp(-(xi[:, None] / 0.8) ** 2)
                      * np.exp(-lag / 15.0)[None, :] * np.cos(0.2 * lag)[None, :] for j in range(no)]) \
         if no else np.zeros((0, xi.size, n_mem))
-    data = dict(format_version=1, dt=dt, speed=speed, n_mem=n_mem,
+    data = dict(format_version=KERNEL_FORMAT_VERSION, dt=dt, speed=speed, n_mem=n_mem,
                 # wheel 1 enters the soil kernels' xi range after 45 ms, wheel 4 is out of it
                 wheel_position=np.array([-4.5, -2.7, 0.5, 2.3][:nw]) if nw <= 4 else np.arange(nw) * 2.0,
                 observer_x=np.linspace(-0.3, 0.4, no), observer_y=np.full(no, 3.5),
                 rail=rail, ballast=ballast, soil_xi=xi, soil=soil)
     data.update(override)
-    if raw:   # a deliberately malformed file, to test the readers: written as it is
-        np.savez(path, **data)
-    else:
-        write_kernel_file(path, data)
-    return {k: np.asarray(v) for k, v in data.items()}
+    write_kernel_file(path, data)
+    # the kernels as stored (float32, trimmed): what the FMU computes with
+    return {k: np.asarray(v) for k, v in decode_kernels(open(path, "rb").read()).items()}
 
 
 def reference(k, forces, t0=0.0):
@@ -213,12 +215,17 @@ def test_model_description_contract(built):
     assert all("[" in x.description for x in md.modelVariables)   # units in the descriptions
 
 
-def test_unique_model_identifier_per_build(tmp_path, built):
+def test_model_identifier_is_a_hash_of_the_inputs(tmp_path, built):
     make_kernels(tmp_path / "k.npz")
-    a = build_fmu(tmp_path / "k.npz", tmp_path / "a.fmu")
-    b = build_fmu(tmp_path / "k.npz", tmp_path / "b.fmu")
-    ids = {read_model_description(p).coSimulation.modelIdentifier for p in (a, b, built[0])}
-    assert len(ids) == 3
+    make_kernels(tmp_path / "k2.npz", scale=2.0)
+    a = build_fmu(tmp_path / "k.npz", tmp_path / "a.fmu", model_name="TestTrack")
+    b = build_fmu(tmp_path / "k.npz", tmp_path / "b.fmu", model_name="TestTrack")
+    c = build_fmu(tmp_path / "k2.npz", tmp_path / "c.fmu", model_name="TestTrack")
+    mds = [read_model_description(p) for p in (a, b, built[0], c)]
+    ids = [md.coSimulation.modelIdentifier for md in mds]
+    assert ids[0] == ids[1] == ids[2] and ids[3] != ids[0]     # same kernels, same identity
+    assert mds[0].guid == mds[1].guid and mds[3].guid != mds[0].guid
+    assert a.read_bytes() == b.read_bytes()                    # a rebuild is byte for byte the same
     assert not any(i in sys.modules for i in ids)   # the build leaves no module behind
 
 
@@ -417,7 +424,7 @@ def test_other_step_size_is_refused_and_the_instance_goes_on(sim, built):
 
 def test_bad_kernel_files_are_refused_by_the_build(tmp_path):
     cases = {
-        "format_version": dict(format_version=2),
+        "format_version": dict(format_version=99),
         "rail": dict(rail=np.zeros((N_MEM, NW, NW + 1))),
         "strictly increasing": dict(soil_xi=np.r_[np.linspace(-1, 1, 54), 0.5]),
         "dt": dict(dt=-1e-3),
@@ -425,12 +432,14 @@ def test_bad_kernel_files_are_refused_by_the_build(tmp_path):
         "observer_x and observer_y": dict(observer_y=np.zeros(NO + 1)),
     }
     for needle, override in cases.items():
-        make_kernels(tmp_path / "bad.npz", raw=True, **override)
         with pytest.raises(KernelFileError, match=needle):
-            build_fmu(tmp_path / "bad.npz", tmp_path / "bad.fmu")
-    np.savez(tmp_path / "short.npz", dt=1e-3)
+            make_kernels(tmp_path / "bad.npz", **override)
+        assert not (tmp_path / "bad.npz").exists()
     with pytest.raises(KernelFileError, match="missing key"):
-        build_fmu(tmp_path / "short.npz", tmp_path / "bad.fmu")
+        write_kernel_file(tmp_path / "short.npz", {"dt": 1e-3})
+    np.savez(tmp_path / "old.npz", dt=1e-3)     # a format-v1 (.npz) kernel file
+    with pytest.raises(KernelFileError, match="npz"):
+        build_fmu(tmp_path / "old.npz", tmp_path / "bad.fmu")
     assert not (tmp_path / "bad.fmu").exists()
 
 

@@ -23,6 +23,8 @@ def cmd_build_fmu(args) -> str:
         raise UsageError(f"--dt = {args.dt:g} s is below the supported 1e-4 s")
     if args.memory < args.dt:
         raise UsageError(f"--memory = {args.memory:g} s must be at least one step (--dt = {args.dt:g} s)")
+    if args.runtime == "python" and args.fmi != 2:
+        raise UsageError("--fmi 3 needs --runtime native (pythonfmu makes FMI 2.0 FMUs only)")
     from ..fmu.build import DEFAULT_OBSERVERS, DEFAULT_WHEELS, build_case_fmu
     from ..receptance import TableFormatError
 
@@ -32,8 +34,9 @@ def cmd_build_fmu(args) -> str:
     try:
         path = build_case_fmu(case.source, args.output, wheels=wheels, observers=observers, dt=args.dt,
                               memory=args.memory, speed=args.speed, table=args.table,
-                              workers=args.workers, log=messages.append)
-    except (ValueError, TableFormatError, FileNotFoundError) as exc:
+                              workers=args.workers, log=messages.append, runtime=args.runtime,
+                              fmi=args.fmi)
+    except (ValueError, TableFormatError, FileNotFoundError, RuntimeError) as exc:
         raise UsageError(str(exc)) from None
     return "\n".join(messages + [f"wrote {path}"])
 
@@ -46,10 +49,11 @@ def cmd_demo(args) -> str:
 
 def add_parsers(sub) -> None:
     """Add this module's subcommands to the subparsers ``sub``."""
-    p = sub.add_parser("build-fmu", help="FMI 2.0 co-simulation FMU of a track case",
+    p = sub.add_parser("build-fmu", help="FMI 2.0 / 3.0 co-simulation FMU of a track case",
                        description="Build the FMU of a track case: a receptance table (computed, or "
                                    "reused with --table), the zero-order-hold kernels for the speed, "
-                                   "step and wheel/observer layout, and the pythonfmu slave.")
+                                   "step and wheel/observer layout, and the runtime: native C (default; "
+                                   "the FMU needs nothing else) or the pythonfmu slave.")
     p.add_argument("case", metavar="CASE", help="case file (TOML) with a [track]")
     p.add_argument("-o", "--output", required=True, metavar="FILE.fmu", help="FMU file to write")
     p.add_argument("--wheels", type=number_list, metavar="X1,X2,...",
@@ -63,6 +67,11 @@ def add_parsers(sub) -> None:
                    help="communication step [s], >= 1e-4 (default 1e-3)")
     p.add_argument("--memory", type=positive, default=2.0, metavar="S",
                    help="kernel memory [s] (default 2)")
+    p.add_argument("--runtime", choices=("native", "python"), default="native",
+                   help="native: C, compiled now with the system compiler (and zig, if installed, for "
+                        "win64/darwin64/aarch64), no Python at run time; python: the pythonfmu slave "
+                        "(needs Python and numpy on the host) (default native)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version 2 or 3 (3: native only; default 2)")
     p.add_argument("--workers", type=workers_option, default=None, metavar="N", help="processes (default: all cores)")
     p.set_defaults(func=cmd_build_fmu)
 

@@ -273,8 +273,8 @@ def compile_native(out: Path, platform: str, src_dir: Path) -> str:
     compiler used. linux64 with the system compiler, or with zig targeting glibc 2.17 where zig is
     present; the other platforms with zig only. Raises RuntimeError on failure."""
     zig = find_zig()
-    sources = [str(src_dir / f) for f in NATIVE_COMPILED]
-    flags = ["-std=c99", "-O2", "-fvisibility=hidden", "-I", str(src_dir)]
+    sources = list(NATIVE_COMPILED)    # relative to src_dir (the cwd): no build path in the binary
+    flags = ["-std=c99", "-O2", "-fvisibility=hidden", f"-ffile-prefix-map={src_dir}=.", "-I", "."]
     if zig is not None:
         target = ZIG_TARGETS[platform]
         cmd = [*zig, "cc", "-target", target, *flags, "-shared", *(["-fPIC"] if "windows" not in target else []),
@@ -289,7 +289,7 @@ def compile_native(out: Path, platform: str, src_dir: Path) -> str:
         used = f"{Path(cc).name} (system)"
     else:
         raise RuntimeError(f"no cross compiler for {platform} ('pip install ziglang')")
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=src_dir)
     if r.returncode != 0 or not out.is_file():
         raise RuntimeError(f"compiling the native runtime for {platform} failed ({' '.join(cmd)}):\n"
                            f"{r.stdout}{r.stderr}")
