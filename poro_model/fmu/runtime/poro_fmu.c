@@ -10,6 +10,10 @@
  *       of step n + l; S is interpolated linearly in xi (rows k, k + 1 of the stored grid, padded
  *       with a zero row on each side a tiny margin beyond the grid, exactly as the Python runtime)
  *       and each row is stored only on the lags where it is non-zero.
+ * Rail and ballast are split at a block length B: the head (lags < B) is added at every step, the
+ * tail (lags >= B) once per block of B steps by one FFT convolution of the block's forces with the
+ * tail's precomputed spectra (its first entries are for the step after the block, so every output
+ * is exact up to round-off); kernels of <= 128 lags are applied directly.
  * Outputs at the end of a step are the accumulators' current entries; rail_free_displacement is
  * the next entry before the next forces are added; rail_compliance = K[0].
  * The accumulators are sliding buffers of 2 W rows (W = n_mem + 1): contiguous adds; every W
@@ -40,6 +44,7 @@
 #define MAX_COUNT (1u << 28)
 #define STATE_MAGIC 0x504f524fu /* "PORO" */
 #define STATE_VERSION 1u
+#define M_PI_ 3.14159265358979323846
 
 static const double SPEED_RTOL = 1e-9;    /* speed vs the build value */
 static const double POSITION_RTOL = 1e-9; /* relative to max(1 m, |build value|) */
@@ -55,6 +60,11 @@ typedef struct {
     double *wheel0, *obs_x0, *obs_y0; /* build values */
     double *xp;                       /* padded xi grid, n_xi + 2 points */
     double *track;                    /* track[i][l][q]: q < nw rail at wheel q, else ballast; l < n_track */
+    int block, n_head;                /* B, and the lags applied at every step (min(B, n_track)) */
+    int fft_len;                      /* L (power of 2 >= n_track - 1), 0: no tail */
+    double *tail_spec;                /* [q][i][L] complex (re, im): FFT of track lags B.. */
+    double *twiddle;                  /* [L/2] complex: exp(-2 pi i k / L) */
+    int *bitrev;                      /* [L] */
     double *compliance;               /* [i][k] = rail[0][i][k] */
     float *soil;                      /* packed soil rows */
     int *row_start, *row_count;       /* [j][k] */
@@ -67,6 +77,7 @@ typedef struct {
     uint32_t magic, version;
     int32_t mode, params_ok, have_t0;
     int32_t p;     /* buffer row of the current step */
+    int32_t b;     /* steps of the current block done */
     int64_t n;     /* steps done */
     double t0;     /* time of the first step */
     double time;   /* current time (FMI 3.0 'time') */
@@ -89,6 +100,8 @@ typedef struct {
     Scalars *s;
     double *values;   /* speed, wheel_position, observer_x, observer_y, forces, rail, ballast, soil, free */
     double *acc;      /* track accumulator [2W][2 nw] */
+    double *blockF;   /* forces of the current block [B][nw] */
+    double *fwork;    /* FFT scratch: [nw][L] force spectra, [L] one output (not state) */
     double *sacc;     /* soil accumulator [no][2W] */
     double *xi_base;  /* [j][i] = observer_x_j - wheel_position_i, set at initialization */
 } Instance;
@@ -264,12 +277,72 @@ done:
     return ok;
 }
 
+/* In-place radix-2 FFT of x[L] (complex, interleaved re/im); sign -1 forward, +1 inverse (unscaled). */
+static void fft(const Kernels *K, double *x, int sign)
+{
+    const int L = K->fft_len;
+    for (int k = 0; k < L; k++) {
+        int r = K->bitrev[k];
+        if (r > k) {
+            double t0 = x[2 * k], t1 = x[2 * k + 1];
+            x[2 * k] = x[2 * r]; x[2 * k + 1] = x[2 * r + 1];
+            x[2 * r] = t0; x[2 * r + 1] = t1;
+        }
+    }
+    for (int half = 1; half < L; half *= 2) {
+        const int stride = L / (2 * half);
+        for (int start = 0; start < L; start += 2 * half) {
+            for (int k = 0; k < half; k++) {
+                const double wr = K->twiddle[2 * k * stride], wi = sign * K->twiddle[2 * k * stride + 1];
+                double *a = x + 2 * (start + k), *b = x + 2 * (start + k + half);
+                const double tr = wr * b[0] - wi * b[1], ti = wr * b[1] + wi * b[0];
+                b[0] = a[0] - tr; b[1] = a[1] - ti;
+                a[0] += tr; a[1] += ti;
+            }
+        }
+    }
+}
+
+/* Block length, FFT length and the tail spectra; returns 0 when out of memory. */
+static int setup_tail(Instance *c)
+{
+    Kernels *K = &c->K;
+    const int nw = K->nw, n = K->n_track, q2 = 2 * nw;
+    int L = 1, bits = 0;
+    K->block = n <= 128 ? n : 128;   /* head 2 nw^2 B per step vs ~(3 nw FFTs + 2 nw^2 L) / B */
+    K->n_head = K->block < n ? K->block : n;
+    if (n <= K->block) { K->fft_len = 0; return 1; }
+    while (L < n - 1) { L *= 2; bits++; }
+    K->fft_len = L;
+    K->tail_spec = (double *)mem_alloc(c, sizeof(double) * 2 * (size_t)L * q2 * nw);
+    K->twiddle = (double *)mem_alloc(c, sizeof(double) * L);
+    K->bitrev = (int *)mem_alloc(c, sizeof(int) * L);
+    if (!K->tail_spec || !K->twiddle || !K->bitrev) return 0;
+    for (int k = 0; k < L / 2; k++) {
+        K->twiddle[2 * k] = cos(2.0 * M_PI_ * k / L);
+        K->twiddle[2 * k + 1] = -sin(2.0 * M_PI_ * k / L);
+    }
+    for (int k = 0; k < L; k++) {
+        int r = 0;
+        for (int bit = 0; bit < bits; bit++) r |= ((k >> bit) & 1) << (bits - 1 - bit);
+        K->bitrev[k] = r;
+    }
+    for (int q = 0; q < q2; q++)
+        for (int i = 0; i < nw; i++) {
+            double *x = K->tail_spec + 2 * (size_t)L * (q * nw + i);
+            for (int l = K->block; l < n; l++) x[2 * (l - K->block)] = K->track[((size_t)i * n + l) * q2 + q];
+            fft(K, x, -1);
+        }
+    return 1;
+}
+
 static void free_kernels(Instance *c)
 {
     Kernels *K = &c->K;
     mem_free(c, K->wheel0); mem_free(c, K->obs_x0); mem_free(c, K->obs_y0); mem_free(c, K->xp);
     mem_free(c, K->track); mem_free(c, K->compliance); mem_free(c, K->soil);
     mem_free(c, K->row_start); mem_free(c, K->row_count); mem_free(c, K->row_offset);
+    mem_free(c, K->tail_spec); mem_free(c, K->twiddle); mem_free(c, K->bitrev);
 }
 
 /* ----------------------------------------------------------------------------- instance set-up */
@@ -319,6 +392,7 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         snprintf(path, sizeof path, "%s%s%s", resource_dir, sep ? "" : "/", KERNEL_FILE_NAME);
     }
     if (!load_kernels(c, path)) goto fail;
+    if (!setup_tail(c)) { logf_(c, 1, "instantiate: out of memory"); goto fail; }
     {
         Kernels *K = &c->K;
         int nw = K->nw, no = K->no;
@@ -336,14 +410,16 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         n_values = (size_t)c->off_comp;
         n_acc = (size_t)2 * c->W * 2 * nw;
         n_sacc = (size_t)no * 2 * c->W;
-        c->state_bytes = sizeof(Scalars) + sizeof(double) * (n_values + n_acc + n_sacc);
+        c->state_bytes = sizeof(Scalars) + sizeof(double) * (n_values + n_acc + n_sacc + (size_t)K->block * nw);
+        c->fwork = (double *)mem_alloc(c, sizeof(double) * 2 * ((size_t)K->fft_len * (nw + 1) + 1));
         c->state = (unsigned char *)mem_alloc(c, c->state_bytes);
         c->xi_base = (double *)mem_alloc(c, sizeof(double) * (no * nw + 1));
-        if (!c->state || !c->xi_base) { logf_(c, 1, "instantiate: out of memory"); goto fail; }
+        if (!c->state || !c->xi_base || !c->fwork) { logf_(c, 1, "instantiate: out of memory"); goto fail; }
         c->s = (Scalars *)c->state;
         c->values = (double *)(c->state + sizeof(Scalars));
         c->acc = c->values + n_values;
         c->sacc = c->acc + n_acc;
+        c->blockF = c->sacc + n_sacc;
         reset_state(c);
     }
     logf_(c, 0, "instantiated: %d wheel(s), %d observer(s), n_mem %d, dt %g s, speed %g m/s", c->K.nw, c->K.no,
@@ -353,6 +429,7 @@ fail:
     free_kernels(c);
     mem_free(c, c->state);
     mem_free(c, c->xi_base);
+    mem_free(c, c->fwork);
     mem_free(c, c->name);
     mem_free(&tmp, c);
     return NULL;
@@ -365,6 +442,7 @@ static void free_instance(Instance *c)
     free_kernels(c);
     mem_free(c, c->state);
     mem_free(c, c->xi_base);
+    mem_free(c, c->fwork);
     mem_free(c, c->name);
     tmp = *c;
     mem_free(&tmp, c);
@@ -419,13 +497,63 @@ static void setup_geometry(Instance *c)
             c->xi_base[j * c->K.nw + i] = c->values[c->off_ox + j] - c->values[c->off_wheel + i];
 }
 
-/* acc[p + start ..] += a * row, for one soil row (r = j n_xi + k) */
-static void add_soil_row(const Kernels *K, double *acc, int r, double a)
+/* acc[l] += a * row_r[l] for the lags l in [lo, hi) of soil row r (r = j n_xi + k) */
+static void add_soil_range(const Kernels *K, double *acc, int r, double a, int lo, int hi)
 {
-    const float *row = K->soil + K->row_offset[r];
-    double *dst = acc + K->row_start[r];
-    int n = K->row_count[r];
-    for (int l = 0; l < n; l++) dst[l] += a * (double)row[l];
+    const float *row = K->soil + K->row_offset[r] - K->row_start[r];
+    for (int l = lo; l < hi; l++) acc[l] += a * (double)row[l];
+}
+
+/* acc += a * row_r + b * row_(r+1) (either may be absent: r < 0, or r + 1 past the grid), in one
+ * pass over the lags the two rows share */
+static void add_soil_pair(const Kernels *K, double *acc, int r, int has_a, int has_b, double a, double b)
+{
+    const int s1 = has_a ? K->row_start[r] : 0, e1 = has_a ? s1 + K->row_count[r] : 0;
+    const int s2 = has_b ? K->row_start[r + 1] : 0, e2 = has_b ? s2 + K->row_count[r + 1] : 0;
+    const int lo = s1 > s2 ? s1 : s2, hi = e1 < e2 ? e1 : e2;
+    if (!has_a || !has_b || lo >= hi) {
+        if (has_a) add_soil_range(K, acc, r, a, s1, e1);
+        if (has_b) add_soil_range(K, acc, r + 1, b, s2, e2);
+        return;
+    }
+    add_soil_range(K, acc, r, a, s1, lo);
+    add_soil_range(K, acc, r + 1, b, s2, lo);
+    {
+        const float *ra = K->soil + K->row_offset[r] - s1, *rb = K->soil + K->row_offset[r + 1] - s2;
+        for (int l = lo; l < hi; l++) acc[l] += a * (double)ra[l] + b * (double)rb[l];
+    }
+    add_soil_range(K, acc, r, a, hi, e1);
+    add_soil_range(K, acc, r + 1, b, hi, e2);
+}
+
+/* Tail (lags >= B): collect the block's forces; when it is complete, convolve them with the tail
+ * kernels by FFT and add the result to the accumulator rows from the next step on. */
+static void add_tail(Instance *c, const double *F, double *acc)
+{
+    const Kernels *K = &c->K;
+    const int nw = K->nw, q2 = 2 * nw, L = K->fft_len, B = K->block, n_out = K->n_track - 1;
+    double *Fh = c->fwork, *y = c->fwork + 2 * (size_t)L * nw;
+    memcpy(c->blockF + (size_t)c->s->b * nw, F, sizeof(double) * nw);
+    if (++c->s->b < B) return;
+    c->s->b = 0;
+    for (int i = 0; i < nw; i++) {   /* spectra of the block's forces */
+        double *x = Fh + 2 * (size_t)L * i;
+        memset(x, 0, sizeof(double) * 2 * L);
+        for (int m = 0; m < B; m++) x[2 * m] = c->blockF[(size_t)m * nw + i];
+        fft(K, x, -1);
+    }
+    for (int q = 0; q < q2; q++) {
+        memset(y, 0, sizeof(double) * 2 * L);
+        for (int i = 0; i < nw; i++) {
+            const double *T = K->tail_spec + 2 * (size_t)L * (q * nw + i), *X = Fh + 2 * (size_t)L * i;
+            for (int k = 0; k < L; k++) {
+                y[2 * k] += T[2 * k] * X[2 * k] - T[2 * k + 1] * X[2 * k + 1];
+                y[2 * k + 1] += T[2 * k] * X[2 * k + 1] + T[2 * k + 1] * X[2 * k];
+            }
+        }
+        fft(K, y, +1);
+        for (int r = 0; r < n_out; r++) acc[(size_t)(r + 1) * q2 + q] += y[2 * r] / L;
+    }
 }
 
 /* One kernel step dt starting at time t with the current forces. */
@@ -437,14 +565,15 @@ static void kernel_step(Instance *c, double t)
     Scalars *s = c->s;
     int p = s->p;
     double *acc = c->acc + (size_t)p * q2;
-    /* rail and ballast: per wheel one contiguous axpy over (lag, output) */
+    /* rail and ballast, head (lags < B): per wheel one contiguous axpy over (lag, output) */
     for (int i = 0; i < nw; i++) {
         const double f = F[i];
         const double *k = K->track + (size_t)i * K->n_track * q2;
-        const int n = K->n_track * q2;
+        const int n = K->n_head * q2;
         if (f == 0.0) continue;
         for (int m = 0; m < n; m++) acc[m] += f * k[m];
     }
+    if (K->fft_len) add_tail(c, F, acc);
     /* soil: the rows of each observer-wheel pair within the xi range */
     if (no > 0) {
         const double xi_shift = K->speed * (t + 0.5 * K->dt);
@@ -461,8 +590,8 @@ static void kernel_step(Instance *c, double t)
                 }
                 w = (xi - K->xp[a]) / (K->xp[a + 1] - K->xp[a]);
                 /* padded row a is data row a - 1 (rows 0 and n_xi + 1 are zero) */
-                if (a >= 1 && a <= K->n_xi) add_soil_row(K, sacc, j * K->n_xi + a - 1, F[i] * (1.0 - w));
-                if (a + 1 <= K->n_xi) add_soil_row(K, sacc, j * K->n_xi + a, F[i] * w);
+                add_soil_pair(K, sacc, j * K->n_xi + a - 1, a >= 1 && a <= K->n_xi, a + 1 <= K->n_xi,
+                              F[i] * (1.0 - w), F[i] * w);
             }
         }
     }
@@ -651,7 +780,7 @@ static int state_fits(Instance *c, const void *state, size_t size, const char *c
     }
     memcpy(&sc, state, sizeof sc);
     if (sc.magic != STATE_MAGIC || sc.version != STATE_VERSION || sc.mode < MODE_INSTANTIATED
-        || sc.mode > MODE_TERMINATED || sc.p < 0 || sc.p >= c->W) {
+        || sc.mode > MODE_TERMINATED || sc.p < 0 || sc.p >= c->W || sc.b < 0 || sc.b >= c->K.block) {
         logf_(c, 1, "%s: cannot restore this state: it was not made by this FMU", call);
         return 0;
     }
