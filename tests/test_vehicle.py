@@ -191,12 +191,12 @@ def test_demo_builds_caches_and_rebuilds(tmp_path, monkeypatch, capsys):
     calls = []
 
     def build_case_fmu(case_path, out_fmu, *, wheels, observers, dt=1e-3, memory=2.0, speed=None,
-                       table=None, envelope=None):
+                       table=None, envelope=None, runtime="native"):
         calls.append((Path(case_path), wheels, observers, speed))
         k = tmp_path / f"k{len(calls)}.npz"
         V.synthetic_track_kernels(k, dt=dt, memory=0.2, speed=speed or SPEED, wheel_positions=wheels,
                                   observer_x=[o[0] for o in observers], observer_y=[o[1] for o in observers])
-        return build_fmu(k, out_fmu, model_name="DemoTrack")
+        return build_fmu(k, out_fmu, model_name="DemoTrack", runtime=runtime, platforms=["x86_64-linux"])
 
     monkeypatch.setattr(fmu_build, "build_case_fmu", build_case_fmu)
     monkeypatch.setattr(fmu_build, "DEFAULT_CASE", case)

@@ -11,8 +11,8 @@ Trimming (``tolerance``, relative to each kernel's largest |value|: rail, ballas
 observer's soil kernel): rail and ballast are stored up to the last lag where either exceeds it;
 each soil row from its first to its last lag above it; the xi grid from one row before the first
 to one row after the last non-zero row. Measured on the demo's kernels (default case, 2 s at
-1 kHz, one observer), the default 1e-5 changes the soil displacement of a passage by 1.2e-5 of
-its maximum and float32 storage alone by 2.6e-8 (README, "Kernel file").
+1 kHz, one observer), the default 1e-5 changes a passage's outputs by at most 1.7e-5 of their
+maximum (soil; rail 1.1e-6) and float32 storage alone by 2.6e-8 (README, "The FMU").
 """
 
 from __future__ import annotations
