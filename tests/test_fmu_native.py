@@ -395,3 +395,20 @@ def test_cli_build_fmu_native_fmi3(cli, small_table_path, tmp_path):
     r = cli("build-fmu", DEFAULT_CASE, "-o", out, "--table", small_table_path, "--runtime", "python",
             "--fmi", "3")
     assert r.returncode == 2 and r.stderr.startswith("poro-model: error:") and "--fmi 3" in r.stderr
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_fmpy_compiles_the_source_code_fmu(fmus, tmp_path, fmi):
+    """The sources/ layout (FMI 2.0 <SourceFiles>, FMI 3.0 buildDescription.xml) is enough for a tool
+    to compile the FMU: fmpy builds the binary with cmake; it gives the shipped binary's outputs."""
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    from fmpy.build import build_platform_binary
+    src = tmp_path / "src"
+    with zipfile.ZipFile(fmus["native", fmi]) as z:
+        z.extractall(src)
+    shutil.rmtree(src / "binaries")
+    build_platform_binary(str(src.resolve()))
+    rebuilt = Path(shutil.make_archive(str(tmp_path / "rebuilt"), "zip", src)).rename(tmp_path / "rebuilt.fmu")
+    F = forces(400)
+    assert_same_outputs(step_fmpy(fmus["native", fmi], F), step_fmpy(rebuilt, F))
