@@ -5,4 +5,4 @@ displacements and loads positive downward; time factor exp(i omega t); Fourier p
 g(x, y) = int int g^(kx, ky) exp(i kx x + i ky y) dkx dky.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
