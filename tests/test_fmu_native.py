@@ -316,14 +316,15 @@ def test_fmusim_under_empty_environment(fmus, tmp_path, fmi):
     assert res.size >= 300 and np.abs(res["rail_displacement_1"]).max() > 0
 
 
-def test_fmutool_check(fmus):
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_fmutool_check(fmus, fmi):
     exe = shutil.which("fmutool")
     if exe is None:
         pytest.skip("fmu_manipulation_toolbox (fmutool) not installed")
-    r = subprocess.run([exe, "-input", str(fmus["native", 2]), "-check"], capture_output=True, text=True,
+    r = subprocess.run([exe, "-input", str(fmus["native", fmi]), "-check"], capture_output=True, text=True,
                        timeout=120)
     text = r.stdout + r.stderr
-    assert r.returncode == 0 and "No semantic error" in text, text
+    assert r.returncode == 0 and f"compliant with FMI-{fmi}.0" in text and "No semantic error" in text, text
 
 
 def test_zig_cross_compiles_all_platforms(tmp_path):
