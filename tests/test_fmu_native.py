@@ -11,6 +11,7 @@ C, FFT blocks for the Python tail - which costs ~1e-15).
 import os
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -33,7 +34,17 @@ from poro_model.fmu.variables import UNITS, fmu_variables
 
 NW, NO, N_MEM, DT, SPEED = 4, 2, 300, 1e-3, 25.0
 HOST_SRC = Path(__file__).resolve().parent / "fmu_host.c"
-TOOLS = Path("/work/shared/tools")
+# the FMI Compliance Checker and fmusim: shared/tools beside the checkout, or PORO_MODEL_FMI_TOOLS;
+# CI sets PORO_MODEL_REQUIRE_TOOLS=1 so that a missing checker fails instead of skipping
+TOOLS = Path(os.environ.get("PORO_MODEL_FMI_TOOLS",
+                            Path(__file__).resolve().parents[2] / "shared" / "tools"))
+
+
+def _require_tool(exe: Path) -> None:
+    if not exe.is_file():
+        if os.environ.get("PORO_MODEL_REQUIRE_TOOLS"):
+            pytest.fail(f"{exe} is missing (PORO_MODEL_REQUIRE_TOOLS is set)")
+        pytest.skip(f"{exe.name} not available")
 REL = 1e-12   # native vs pythonfmu, relative to each output's maximum (round-off of two summation orders)
 
 
@@ -288,8 +299,7 @@ def test_c_runtime_refuses_a_bad_kernel_file(host, fmus, tmp_path):
 # --------------------------------------------------------------------------- external checkers
 def test_fmucheck_under_empty_environment(fmus, tmp_path):
     exe = TOOLS / "fmuCheck.linux64"
-    if not exe.is_file():
-        pytest.skip("fmuCheck.linux64 not available")
+    _require_tool(exe)
     r = subprocess.run(["env", "-i", str(exe), "-h", "0.001", "-s", "0.5", "-o", str(tmp_path / "out.csv"),
                         str(fmus["native", 2])], capture_output=True, text=True, timeout=120)
     text = r.stdout + r.stderr
@@ -300,8 +310,7 @@ def test_fmucheck_under_empty_environment(fmus, tmp_path):
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_fmusim_under_empty_environment(fmus, tmp_path, fmi):
     exe = TOOLS / "fmusim"
-    if not exe.is_file():
-        pytest.skip("fmusim not available")
+    _require_tool(exe)
     t = np.arange(0, 301) * DT
     header = "time," + ",".join(f"wheel_force_{i + 1}" for i in range(NW))
     rows = np.column_stack([t] + [6e4 + 1e4 * np.sin(20 * t * (i + 1)) for i in range(NW)])
@@ -318,7 +327,8 @@ def test_fmusim_under_empty_environment(fmus, tmp_path, fmi):
 
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_fmutool_check(fmus, fmi):
-    exe = shutil.which("fmutool")
+    beside = Path(sys.executable).parent / "fmutool"   # the test venv's script, PATH or not
+    exe = str(beside) if beside.is_file() else shutil.which("fmutool")
     if exe is None:
         pytest.skip("fmu_manipulation_toolbox (fmutool) not installed")
     r = subprocess.run([exe, "-input", str(fmus["native", fmi]), "-check"], capture_output=True, text=True,

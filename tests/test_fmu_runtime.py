@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -177,7 +178,8 @@ def test_fmpy_validate_reports_no_problems(built):
 
 
 def test_fmutool_check_passes(built):
-    exe = shutil.which("fmutool")
+    beside = Path(sys.executable).parent / "fmutool"   # the test venv's script, PATH or not
+    exe = str(beside) if beside.is_file() else shutil.which("fmutool")
     if exe is None:
         pytest.skip("fmu_manipulation_toolbox (fmutool) not installed")
     r = subprocess.run([exe, "-input", str(built[0]), "-check"], capture_output=True, text=True,
