@@ -163,7 +163,10 @@ def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None, progress=None):
     fmu_dir = Path(out_dir) / "fmu"
     fmu = fmu_dir / FMU_NAME
     meta = fmu_dir / (FMU_NAME + ".json")
-    kwargs = {"wheels": DEFAULT_WHEELS, "observers": DEFAULT_OBSERVERS}
+    from .fmu.build import find_cc, find_zig
+    # the native FMU needs a C compiler at build time; without one the demo uses the python runtime
+    kwargs = {"wheels": DEFAULT_WHEELS, "observers": DEFAULT_OBSERVERS,
+              "runtime": "native" if (find_cc() or find_zig()) else "python"}
     if speed is not None:
         kwargs["speed"] = float(speed)
     digest = fingerprint(DEFAULT_CASE, kwargs)
