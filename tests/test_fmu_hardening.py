@@ -1,7 +1,8 @@
 """The FMU refuses what it cannot honour: non-finite inputs, wrong call order, wrong steps.
 
-The FMU under test is the fixture ``fmu_under_test`` (parametrised by runtime: the pythonfmu
-slave here; another runtime adds a builder to ``FMU_BUILDERS``). The kernels are the synthetic
+The FMU under test is a fixture: ``fmu_under_test`` (the pythonfmu runtime, for the checks of its
+statuses) and ``any_fmu`` (every runtime of ``FMU_BUILDERS``: pythonfmu and native, for the slow fuzz
+test of what all runtimes promise). The kernels are the synthetic
 ones of test_fmu_runtime.py. Refusal statuses: pythonfmu 0.7 can return only OK, Discard (a
 refused doStep) and Fatal (a Python exception), see the runtime's module docstring; so a
 refused doStep is checked to be Discard, and a refused fmi2SetReal of an input to return OK
@@ -34,17 +35,39 @@ def _build_pythonfmu(directory: Path) -> Path:
     return build_fmu(directory / "k.npz", directory / "track.fmu", model_name="Hardening")
 
 
+def _build_native(directory: Path) -> Path:
+    return build_fmu(directory / "k.npz", directory / "track.fmu", model_name="Hardening", runtime="native")
+
+
 #: runtime name -> function(directory with k.npz) -> path of the built FMU
-FMU_BUILDERS = {"pythonfmu": _build_pythonfmu}
+FMU_BUILDERS = {"pythonfmu": _build_pythonfmu, "native": _build_native}
 
 
-@pytest.fixture(scope="module", params=sorted(FMU_BUILDERS))
-def fmu_under_test(request, tmp_path_factory):
-    """(FMU path, unzip dir, kernels) of each runtime, built from the synthetic kernels."""
-    d = tmp_path_factory.mktemp(f"fmu_{request.param}")
+def _built(request, tmp_path_factory, runtime):
+    d = tmp_path_factory.mktemp(f"fmu_{runtime}")
     k = make_kernels(d / "k.npz")
-    fmu = FMU_BUILDERS[request.param](d)
+    fmu = FMU_BUILDERS[runtime](d)
     return Path(fmu), extract(fmu), k
+
+
+@pytest.fixture(scope="module")
+def fmu_under_test(request, tmp_path_factory):
+    """(FMU path, unzip dir, kernels) of the pythonfmu runtime, whose statuses the tests below
+    check (pythonfmu: a refused doStep is fmi2Discard, a refused input setReal returns OK)."""
+    return _built(request, tmp_path_factory, "pythonfmu")
+
+
+_NATIVE_GAP = pytest.mark.xfail(strict=True, reason="the native runtime takes a finite wheel force of "
+                                "1e300 N without a refusal (it refuses non-finite values only); issue 15 "
+                                "asks for 1e300 to be refused")
+
+
+@pytest.fixture(scope="module", params=[pytest.param(r, marks=[_NATIVE_GAP] if r == "native" else [])
+                                        for r in sorted(FMU_BUILDERS)])
+def any_fmu(request, tmp_path_factory):
+    """The same for every runtime: the slow fuzz test checks what all runtimes promise (the native
+    build compiles C: minutes on a loaded machine, so the default run fuzzes pythonfmu only)."""
+    return _built(request, tmp_path_factory, request.param)
 
 
 @pytest.fixture
@@ -239,5 +262,5 @@ def test_fuzz_call_sequences_never_crash_the_host(fmu_under_test, sequences):
 @pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 @given(sequences=_SEQUENCES)
-def test_fuzz_call_sequences_never_crash_the_host_long(fmu_under_test, sequences):
-    _fuzz(fmu_under_test, sequences)
+def test_fuzz_call_sequences_never_crash_the_host_long(any_fmu, sequences):
+    _fuzz(any_fmu, sequences)
