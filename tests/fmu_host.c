@@ -222,6 +222,11 @@ static int run_checks(void)
         check(set(&fv, 1, &nan_f) == 3 && logged("wheel_force_1", e), "NaN force -> Error naming the variable");
         get(&fv, 1, &after);
         check(memcmp(&before, &after, sizeof before) == 0, "NaN force: the input is untouched");
+        double huge = 1e300;
+        e = n_errors_logged;
+        check(set(&fv, 1, &huge) == 3 && logged("exceeds", e), "1e300 N force -> Error, logged");
+        get(&fv, 1, &after);
+        check(memcmp(&before, &after, sizeof before) == 0, "1e300 N force: the input is untouched");
         e = n_errors_logged;
         check(set(&speed_vr, 1, &v) == 3 && logged("speed", e), "setting a fixed parameter after init -> Error");
         e = n_errors_logged;

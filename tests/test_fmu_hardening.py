@@ -57,13 +57,7 @@ def fmu_under_test(request, tmp_path_factory):
     return _built(request, tmp_path_factory, "pythonfmu")
 
 
-_NATIVE_GAP = pytest.mark.xfail(strict=True, reason="the native runtime takes a finite wheel force of "
-                                "1e300 N without a refusal (it refuses non-finite values only); issue 15 "
-                                "asks for 1e300 to be refused")
-
-
-@pytest.fixture(scope="module", params=[pytest.param(r, marks=[_NATIVE_GAP] if r == "native" else [])
-                                        for r in sorted(FMU_BUILDERS)])
+@pytest.fixture(scope="module", params=sorted(FMU_BUILDERS))
 def any_fmu(request, tmp_path_factory):
     """The same for every runtime: the slow fuzz test checks what all runtimes promise (the native
     build compiles C: minutes on a loaded machine, so the default run fuzzes pythonfmu only)."""

@@ -271,7 +271,8 @@ def test_c_host_checks_refusals_state_and_substeps(host, fmus, tmp_path, fmi):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "FAIL" not in r.stdout and r.stdout.count("ok ") >= 25
     # every refusal was logged with its reason
-    for needle in ("doStep refused", "speed = ", "wheel_force_1 = nan", "step size", "is an output",
+    for needle in ("doStep refused", "speed = ", "wheel_force_1 = nan", "wheel_force_1 = 1e+300", "step size",
+                   "is an output",
                    "communication point", "not allowed in terminated"):
         assert needle in r.stderr, needle
 

@@ -42,6 +42,7 @@
 #define KERNEL_FORMAT_VERSION 2u
 #define HEADER_SIZE 64u
 #define MAX_COUNT (1u << 28)
+#define MAX_FORCE 1e9 /* [N] largest |wheel force| accepted (a wheel load is ~1e5 N), as the Python runtime */
 #define STATE_MAGIC 0x504f524fu /* "PORO" */
 #define STATE_VERSION 1u
 #define M_PI_ 3.14159265358979323846
@@ -729,6 +730,11 @@ static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double v
         }
         if (!isfinite(value[k])) {
             logf_(c, 1, "set refused: %s = %g is not finite", name, value[k]);
+            return ST_ERROR;
+        }
+        if (v >= (uint32_t)c->off_force && fabs(value[k]) > MAX_FORCE) {
+            logf_(c, 1, "set refused: %s = %g N exceeds the largest wheel force %g N in magnitude", name, value[k],
+                  MAX_FORCE);
             return ST_ERROR;
         }
         if (v < (uint32_t)c->off_force) {
