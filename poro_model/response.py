@@ -22,9 +22,11 @@ import numpy as np
 
 from . import transforms as T
 from .parallel import parallel_map
+from .track import track_response
 from .transforms import ResolutionWarning
 
-__all__ = ["MovingLoadResponse", "SweepResult", "moving_load_response", "sweep", "ResolutionWarning"]
+__all__ = ["MovingLoadResponse", "SweepResult", "moving_load_response", "sweep", "ResolutionWarning",
+           "line_response", "fft2_response"]
 
 METHODS = ("auto", "line", "fft2")
 
@@ -140,6 +142,64 @@ def _check_line_resolution(load, kmax, tol):
                       ResolutionWarning, stacklevel=3)
 
 
+TRACK_LINES = ("rail", "sleeper", "ballast")
+
+
+def _track_integrand(track, load):
+    """The kx-integrands of the track coupling: soil = (F/q) J sinc(kx a), and the rail,
+    sleeper and ballast lines (w/q) q(kx), from the track equations with the ground's line
+    flexibility A6(kx, Omega) = 2 pi J0(kx) / Q0 (J0: the ky integral on y = 0)."""
+    omega, c = load.omega, load.speed
+
+    def integrand(kx, J, J0):
+        s = load.spectrum(kx, 0.0) / load.spectrum(0.0, 0.0)
+        tr = track_response(track, kx, omega - kx * c, 2.0 * math.pi * J0 / load.amplitude)
+        q = load.amplitude * s / (2.0 * math.pi)
+        return np.stack([tr["force"] * J * s, tr["rail"] * q, tr["sleeper"] * q, tr["ballast"] * q])
+    return integrand
+
+
+def line_response(ground, load, x=None, y=0.0, *, track=None, **numerics) -> T.LineResult:
+    """u_z(x, y0) by the line path (:func:`poro_model.transforms.line_response`), through a track.
+
+    With a ``track`` (poro_model.track.Track) the load is a rail line load over |x| < a; the
+    ground is loaded by the ballast over |y| < L with the force F(kx) = (F/q) q(kx) of the
+    track equations; the rail, sleeper and ballast deflections along x come out of the same kx
+    nodes (``lines``). ``numerics``: flexibility, kmax, tolerance, window, nx, ky_max.
+    """
+    if track is None:
+        return T.line_response(ground, load, x, y, **numerics)
+    load = replace(load, half_width=track.ballast_half_width)
+    return T.line_response(ground, load, x, y, integrand=_track_integrand(track, load), n_out=4,
+                           needs_y0=True, names=TRACK_LINES, **numerics)
+
+
+def fft2_response(ground, load, n, kmax, *, flexibility=None, track=None,
+                  tolerance: float = T.DEFAULT_TOLERANCE):
+    """The 2-D FFT field (:func:`poro_model.transforms.fft2_surface_field`), through a track.
+
+    With a ``track`` the track equations need A6(kx, Omega) on every kx of the grid, taken
+    from the adaptive ky quadrature (:func:`poro_model.transforms.line_flexibility`, as the
+    seed does with Gauss-Legendre); the soil field is that of the ballast force, and the rail,
+    sleeper and ballast lines come from 1-D inverse FFTs on the same kx grid
+    (info['track_lines']).
+    """
+    if track is None:
+        return T.fft2_surface_field(ground, load, n, kmax, flexibility=flexibility)
+    load = replace(load, half_width=track.ballast_half_width)
+    k = T.fft2_wavenumbers(n, kmax)
+    om = load.omega - k * load.speed
+    a6, a6_info = T.line_flexibility(ground, k, om, load.half_width, 0.0, tolerance=tolerance,
+                                     ky_max=kmax, flexibility=flexibility)
+    tr = track_response(track, k, om, a6)
+    x, y, u, info = T.fft2_surface_field(ground, load, n, kmax, flexibility=flexibility,
+                                         kx_factor=tr["force"])
+    q = load.amplitude * load.spectrum(k, 0.0) / load.spectrum(0.0, 0.0) / (2.0 * math.pi)
+    info["track_lines"] = {name: T.fft1_line(k, tr[name] * q) for name in TRACK_LINES}
+    info["evaluations"] += a6_info["evaluations"]
+    return x, y, u, info
+
+
 def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics=None,
                          flexibility=None, track=None) -> MovingLoadResponse:
     """u_z(x, y = 0) of the ground surface under the moving harmonic rectangular load.
@@ -175,13 +235,13 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
         pts = xs
         if pts is not None and not np.any(pts == 0.0):
             pts = np.concatenate([pts, [0.0]])
-        res = T.line_response(ground, load, x=pts, y=0.0, kmax=kmax, tolerance=tol,
-                              flexibility=flexibility, track=track)
+        res = line_response(ground, load, x=pts, y=0.0, kmax=kmax, tolerance=tol,
+                            flexibility=flexibility, track=track)
         xo, uo = res.x, res.u
-        lines = dict(res.track_lines or {})
+        lines = dict(res.lines or {})
         u_origin = complex(uo[np.argmin(np.abs(xo))]) if np.any(xo == 0.0) else complex(
-            T.line_response(ground, load, x=[0.0], kmax=kmax, tolerance=tol, flexibility=flexibility,
-                            track=track).u[0])
+            line_response(ground, load, x=[0.0], kmax=kmax, tolerance=tol, flexibility=flexibility,
+                          track=track).u[0])
         if xs is not None:
             uo = uo[:xs.size]
             lines = {k: v[:xs.size] for k, v in lines.items()}
@@ -197,8 +257,8 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
             _check_fft2_resolution(ground, load, n, kmax, tol, window)
         else:
             n, kmax = T.auto_fft2_grid(ground, load, tol)
-        gx, gy, u2, info = T.fft2_surface_field(ground, load, n, kmax, flexibility=flexibility,
-                                                track=track, tolerance=tol)
+        gx, gy, u2, info = fft2_response(ground, load, n, kmax, flexibility=flexibility,
+                                         track=track, tolerance=tol)
         j = n // 2
         line = u2[:, j]
         u_origin = complex(u2[j, j])

@@ -25,6 +25,12 @@ Two paths:
   smooth J(kx) = I(kx)/sinc(kx a) plus interpolation beyond it, then a direct sum at the
   requested x.  All G evaluations of one refinement pass go in one batched call.
 
+Structure: planners (:func:`_ky_plan` the ky panels of many kx lines, :func:`_line_plan`
+the kx panels), one adaptive rule (:func:`adaptive_gk`, used by the ky and the kx level), the
+integrands (:func:`_ky_integrals`; the kx integrand is J sinc(kx a), or a coupling's, e.g.
+the track's in :mod:`poro_model.response`), and one interpolate-onto-fine-panels step for
+both smooth ranges (:func:`_fine_groups`). This module is numerics only.
+
 Implementation notes (speed; none of them changes the criterion below):
 
 * No Python loops over kx lines or panels: the panels of all lines (smooth-range geometric
@@ -53,13 +59,12 @@ sinc tail below tol; with the default tol = 1e-4 u_max is converged to about 0.1
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from .ground.layers import Ground, Rigid
 from .ground.stiffness import surface_flexibility
-from .track import track_response
 
 __all__ = [
     "ResolutionWarning",
@@ -70,6 +75,9 @@ __all__ = [
     "auto_fft2_grid",
     "DEFAULT_TOLERANCE",
     "line_flexibility",
+    "adaptive_gk",
+    "fft2_wavenumbers",
+    "fft1_line",
 ]
 
 DEFAULT_TOLERANCE = 1e-4
@@ -212,9 +220,23 @@ def _static_singular_coefficient(flex, ground, dk):
     return float(np.real(ks * flex(ground, np.array([ks]), np.array([0.0]))[0]))
 
 
+def fft2_wavenumbers(n: int, kmax: float) -> np.ndarray:
+    """The 2-D FFT grid axis k_j = (j - n/2) dk, dk = 2 kmax / n [rad/m] (k = 0 is a node)."""
+    n = int(n)
+    if n < 2 or n % 2:
+        raise ValueError(f"nk = {n} must be an even integer >= 2")
+    return (np.arange(n) - n // 2) * (2.0 * kmax / n)
+
+
+def fft1_line(k: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """f(x_m) = dk sum_j values_j exp(i k_j x_m) on the grid of :func:`fft2_wavenumbers`."""
+    n = k.size
+    dk = k[1] - k[0]
+    return dk * n * np.fft.fftshift(np.fft.ifft(np.fft.ifftshift(values)))
+
+
 def fft2_surface_field(ground: Ground, load, n: int, kmax: float, flexibility=None,
-                       rows_per_batch: int | None = None, track=None,
-                       tolerance: float = DEFAULT_TOLERANCE):
+                       rows_per_batch: int | None = None, kx_factor=None):
     """Surface displacement u_z(x, y) by one n x n inverse 2-D FFT (seed paper, section 4).
 
     The grid is k_j = (j - n/2) dk, j = 0..n-1, dk = 2 kmax / n (so |kx|, |ky| <= kmax and
@@ -222,32 +244,25 @@ def fft2_surface_field(ground: Ground, load, n: int, kmax: float, flexibility=No
 
         u(x_m, y_l) = dk^2 sum_j sum_i F(kx_j, ky_i) exp(i kx_j x_m + i ky_i y_l),
 
-    F = G q^, evaluated as dk^2 n^2 fftshift(ifft2(ifftshift(F))). It is the field of a
-    periodic array of loads spaced 2 pi / dk (Poisson summation).
+    F = G q^ [x kx_factor(kx)], evaluated as dk^2 n^2 fftshift(ifft2(ifftshift(F))). It is
+    the field of a periodic array of loads spaced 2 pi / dk (Poisson summation).
 
     Static ground on a half-space: the cell kr = 0 (G = +inf, an integrable 1/kr
     singularity) takes the cell average C <1/kr>, C = lim kr G, with the exact mean of 1/kr
     over the square cell of side dk: <1/kr> = (1/dk^2) int int 1/r = 4 ln(1 + sqrt 2) / dk.
 
-    With a ``track``, the ground is loaded by the ballast force F(kx) = (F/q) q(kx) over
-    |y| < L; the track equations need A6(kx, Omega) on every kx of the grid, which is taken
-    from the adaptive ky quadrature (as the seed does with Gauss-Legendre), and the rail,
-    sleeper and ballast lines come from 1-D inverse FFTs on the same kx grid.
+    ``kx_factor`` (n,) multiplies the load spectrum per kx row (a coupling such as the track's
+    force ratio F/q, computed on :func:`fft2_wavenumbers`).
 
     Returns
     -------
     x, y : 1-D arrays [m]; u : complex (n, n) array indexed [ix, iy]; info : dict with
-    ``evaluations`` (G points), ``dk``, ``period`` (2 pi / dk), and with a track
-    ``track_lines`` {'rail', 'sleeper', 'ballast'} along x.
+    ``evaluations`` (G points), ``dk``, ``period`` (2 pi / dk).
     """
     flex = flexibility if flexibility is not None else surface_flexibility
-    if track is not None:
-        load = replace(load, half_width=track.ballast_half_width)
-    n = int(n)
-    if n < 2 or n % 2:
-        raise ValueError(f"nk = {n} must be an even integer >= 2")
+    k = fft2_wavenumbers(n, kmax)
+    n = k.size
     dk = 2.0 * kmax / n
-    k = (np.arange(n) - n // 2) * dk
     omega, c = load.omega, load.speed
     if rows_per_batch is None:
         rows_per_batch = max(1, 2 ** 20 // n)   # ~1M points per G call
@@ -269,20 +284,12 @@ def fft2_surface_field(ground: Ground, load, n: int, kmax: float, flexibility=No
             raise FloatingPointError("non-finite flexibility away from kr = 0")
         C = _static_singular_coefficient(flex, ground, dk)
         F[j, j] = C * 4.0 * math.log(1.0 + math.sqrt(2.0)) / dk * load.spectrum(0.0, 0.0)
-    info = {}
-    if track is not None:
-        counting = CountingFlexibility(flex)
-        J0 = _ky_integrals(counting, ground, load, k, 0.0, tolerance, kmax, _Stats())
-        evals += counting.count
-        tr = track_response(track, k, omega - k * c, 2.0 * math.pi * J0 / load.amplitude)
-        F *= tr["force"][:, None]
-        q = load.amplitude * load.spectrum(k, 0.0) / load.spectrum(0.0, 0.0) / (2.0 * math.pi)
-        info["track_lines"] = {name: dk * n * np.fft.fftshift(np.fft.ifft(np.fft.ifftshift(tr[name] * q)))
-                               for name in ("rail", "sleeper", "ballast")}
+    if kx_factor is not None:
+        F *= np.asarray(kx_factor)[:, None]
     u = dk * dk * n * n * np.fft.fftshift(np.fft.ifft2(np.fft.ifftshift(F)))
     dx = 2.0 * math.pi / (n * dk)
     x = (np.arange(n) - n // 2) * dx
-    info.update({"evaluations": evals, "dk": dk, "period": n * dx, "kmax": kmax, "nk": n})
+    info = {"evaluations": evals, "dk": dk, "period": n * dx, "kmax": kmax, "nk": n}
     return x, x.copy(), u, info
 
 
@@ -379,43 +386,69 @@ def _pole_subtracted(v, half):
     return np.where(bad, 0.0, total), err
 
 
-def _adaptive(fun, lo, hi, line, tol_abs, max_level=40, stats=None, pole_fit=True):
-    """Vectorised adaptive G7-K15 over many panels; returns per-panel (K15 sums) and panels.
+@dataclass
+class Accepted:
+    """The accepted panels of :func:`adaptive_gk`: K15 sums (P[, m]) and the integral index of
+    each (line, P); with ``keep`` also the nodes and Kronrod weights (P, 15) and the extra
+    values (n, P, 15) the integrand returned; ``levels``: the number of passes."""
+    sums: np.ndarray
+    line: np.ndarray
+    nodes: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    extra: np.ndarray | None = None
+    levels: int = 0
 
-    fun(line_idx (P,), k (P, 15)) -> values (P, 15[, m]) of the integrand. A panel is
-    accepted when max |K15 - G7| <= tol_abs[line]; otherwise it is bisected. All panels of
-    a pass are evaluated in one call.  Returns the accepted panel sums (P, [m]) and their
-    line indices.
+
+def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=40,
+                keep=False, stats=None) -> Accepted:
+    """Vectorised adaptive G7-K15 over many panels of many integrals (the one adaptive rule).
+
+    fun(line (P,), k (P, 15)) -> values (P, 15) of a scalar integrand or (P, 15, m) of m
+    check values [, extra (n, P, 15) when ``keep``]. A panel is accepted when its error
+    estimate is <= tol[line]: |K15 - G7| for a scalar integrand, max_m |K15 - G7|_m / norm_m
+    for check values, with norm_m = ``norm``(K15 sums of the first pass) (None: 1), fixed
+    after the first pass. Otherwise it is bisected. ``pole_fit`` (scalar integrands): a
+    failing panel is retried with one nearly real pole subtracted (:func:`_pole_subtracted`).
+    Panels are also accepted at ``max_level``, when narrower than 1e-13 |mid|, or when the
+    estimate is not finite. All panels of a pass are evaluated in one call.
     """
-    acc_val, acc_line = [], []
+    tol = np.asarray(tol, float)
+    acc = {"s": [], "l": [], "k": [], "w": [], "x": []}
+    scale = None
     level = 0
     while lo.size:
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         k = mid[:, None] + half[:, None] * GK_NODES[None, :]
-        v = fun(line, k)
+        v, extra = fun(line, k) if keep else (fun(line, k), None)
         wk = (half[:, None] * GK_WK[None, :])
         wg = (half[:, None] * GK_WG[None, :])
         if v.ndim == 3:
             sk = np.einsum("pn,pnm->pm", wk, v)
             sg = np.einsum("pn,pnm->pm", wg, v)
-            err = np.abs(sk - sg).max(axis=1)
+            if scale is None:
+                scale = np.ones(v.shape[2]) if norm is None else norm(sk)
+            err = (np.abs(sk - sg) / scale).max(axis=1)
         else:
             sk = (wk * v).sum(axis=1)
             sg = (wg * v).sum(axis=1)
             err = np.abs(sk - sg)
             if pole_fit:
-                fail = np.flatnonzero(~(err <= tol_abs[line]) & np.isfinite(err))
+                fail = np.flatnonzero(~(err <= tol[line]) & np.isfinite(err))
                 if fail.size:
                     pk, perr = _pole_subtracted(v[fail], half[fail])
-                    good = perr <= tol_abs[line[fail]]
+                    good = perr <= tol[line[fail]]
                     sk[fail[good]] = pk[good]
                     err[fail[good]] = perr[good]
                     if stats is not None:
                         stats.pole_fits += int(good.sum())
-        ok = (err <= tol_abs[line]) | (level >= max_level) | (half <= 1e-13 * np.maximum(1.0, np.abs(mid)))
+        ok = (err <= tol[line]) | (level >= max_level) | (half <= 1e-13 * np.maximum(1.0, np.abs(mid)))
         ok |= ~np.isfinite(err)
-        acc_val.append(sk[ok])
-        acc_line.append(line[ok])
+        acc["s"].append(sk[ok])
+        acc["l"].append(line[ok])
+        if keep:
+            acc["k"].append(k[ok])
+            acc["w"].append(wk[ok])
+            acc["x"].append(extra[:, ok])
         bad = ~ok
         lo, hi, line, midb = lo[bad], hi[bad], line[bad], mid[bad]
         lo, hi, line = (np.concatenate([lo, midb]), np.concatenate([midb, hi]),
@@ -425,7 +458,12 @@ def _adaptive(fun, lo, hi, line, tol_abs, max_level=40, stats=None, pole_fit=Tru
             stats.passes += 1
             stats.panels += k.shape[0]
             stats.max_level = max(stats.max_level, level)
-    return np.concatenate(acc_val), np.concatenate(acc_line)
+    out = Accepted(np.concatenate(acc["s"]), np.concatenate(acc["l"]), levels=level)
+    if keep:
+        out.nodes = np.concatenate(acc["k"])
+        out.weights = np.concatenate(acc["w"])
+        out.extra = np.concatenate(acc["x"], axis=1)
+    return out
 
 
 def _panels_between(bps, hmax):
@@ -497,67 +535,76 @@ def _split_intervals(bp, h):
     return lo, hi, line
 
 
-def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
-    """J(kx) = 2 int_0^ky_max G(kr, Omega) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2,
-    Omega = omega - kx c (or the given ``Om`` per kx).
+def _fine_groups(mid, half, osc):
+    """The interpolate-onto-fine-panels step of the smooth ranges (ky and kx alike).
 
-    (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex. All kx lines are handled by array
-    operations: one G call for the coarse samples of every smooth range, one per adaptive
-    pass of the dynamic ranges.
+    A coarse panel (mid, half) carries _NC Gauss samples of a smooth function; it is cut into
+    m = ceil(2 half / osc) equal sub-panels with _NF Gauss nodes each, which resolve the
+    oscillating weight. Yields, per distinct m (a few dozen), (sel, kf, wf, M): the panels
+    sel, their fine nodes kf and weights wf (len(sel), m _NF), and the Lagrange matrix M
+    (m _NF, _NC) from the coarse samples to the fine nodes (values at kf = samples @ M.T).
     """
-    kx = np.asarray(kx, float)
+    m = np.maximum(1, np.ceil(2.0 * half / osc)).astype(int)
+    for mm in np.unique(m):
+        sel = np.flatnonzero(m == mm)
+        t, wt, M = _sub_rule(int(mm))
+        yield sel, mid[sel, None] + half[sel, None] * t[None, :], half[sel, None] * wt[None, :], M
+
+
+def _bincount_complex(idx, v, n):
+    return np.bincount(idx, weights=v.real, minlength=n) + 1j * np.bincount(idx, weights=v.imag, minlength=n)
+
+
+# ----------------------------------------------------------------------------------------
+# the ky integral on many kx lines at once: planner and integrand
+# ----------------------------------------------------------------------------------------
+@dataclass
+class _KyPlan:
+    """Panels of the ky integrals of L lines: the smooth range [kcore, ky_max] as coarse
+    panels (mid, half, line ``pl``), the dynamic range [0, kcore] as first adaptive panels
+    (lo, hi, line), and ``osc``, the quarter period of the oscillating weight."""
+    kd: np.ndarray
+    osc: float
+    pl: np.ndarray
+    mid: np.ndarray
+    half: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    line: np.ndarray
+
+
+def _ky_plan(ground, load, kx, Om, y0, ky_max) -> _KyPlan:
+    """Plan the ky panels of every kx line (array operations, no loop over lines).
+
+    Dynamic range [0, kcore], kcore = sqrt(K_dyn^2 - kx^2): breakpoints 0, kcore,
+    sqrt(k_f^2 - kx^2) of the features above |kx|, and |kx|, |kx|/4 (kx != 0), then panels
+    no wider than min(osc, K_dyn / _KY_DIV). Smooth range [kcore, ky_max]: one panel
+    [kcore, e1] then geometric panels (ratio <= 1.6) from e1 to ky_max.
+    """
     L = kx.size
-    omega, c, b = load.omega, load.speed, load.half_width
-    Om = omega - kx * c if Om is None else np.broadcast_to(np.asarray(Om, float), kx.shape)
-    s0 = load.spectrum(0.0, 0.0)
+    b = load.half_width
     kd = _kdyn(ground, Om, load)
     kcore = np.minimum(np.sqrt(np.maximum(kd ** 2 - kx ** 2, 0.0)), ky_max)
     feats = feature_wavenumbers(ground, Om)  # (nf, L)
     osc = math.pi / (2.0 * max(b, abs(y0)))  # quarter period of the oscillating weight
     kxa = np.abs(kx)
 
-    def weight(ky):
-        return 2.0 * load.spectrum(0.0, ky) * np.cos(ky * y0)
-
-    # --- smooth range [kcore, ky_max]: coarse samples of kr*G, interpolated ---------------
-    # per line: one panel [s1, e1], then geometric panels (ratio <= 1.6) from e1 to ky_max
-    Jt = np.zeros(L, complex)
     tl = np.flatnonzero(kcore < ky_max)
-    if tl.size:
-        s1 = kcore[tl]
-        e1 = s1 + np.maximum.reduce([0.5 * s1, 0.5 * kxa[tl], 0.05 * kd[tl], np.full(tl.size, 1e-9)])
-        one = e1 >= ky_max
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mg = np.where(one, 0, np.maximum(1, np.ceil(np.log(ky_max / e1) / math.log(1.6)))).astype(int)
-        owner, j = _ragged(mg + 1)
-        s1o, e1o, mgo = s1[owner], e1[owner], mg[owner]
-        first = j == 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = ky_max / e1o
-            ea = e1o * ratio ** ((j - 1) / np.maximum(mgo, 1))
-            eb = e1o * ratio ** (j / np.maximum(mgo, 1))
-        pa = np.where(first, s1o, ea)
-        pb = np.where(first, np.where(one[owner], ky_max, e1o), eb)
-        pl = tl[owner]                                     # line of each panel
-        mid, half = 0.5 * (pa + pb), 0.5 * (pb - pa)
-        nodes = mid[:, None] + half[:, None] * _XC[None, :]
-        kr = np.sqrt(kx[pl][:, None] ** 2 + nodes ** 2)
-        Gc = flex(ground, kr, np.broadcast_to(Om[pl][:, None], kr.shape)) * kr
-        # effective weights W (P, _NC): int over panel of interp(kr G) weight / kr = W . g
-        m = np.maximum(1, np.ceil((pb - pa) / osc)).astype(int)
-        tot = np.empty(pa.size, complex)
-        for mm in np.unique(m):  # one array operation per sub-panel count (a few dozen)
-            sel = np.flatnonzero(m == mm)
-            t, wt, M = _sub_rule(int(mm))
-            ky = mid[sel, None] + half[sel, None] * t[None, :]
-            krf = np.sqrt(kx[pl[sel]][:, None] ** 2 + ky ** 2)
-            W = ((half[sel, None] * wt[None, :]) * weight(ky) / krf) @ M
-            tot[sel] = np.einsum("pj,pj->p", W, Gc[sel])
-        Jt = np.bincount(pl, weights=tot.real, minlength=L) + 1j * np.bincount(pl, weights=tot.imag, minlength=L)
+    s1 = kcore[tl]
+    e1 = s1 + np.maximum.reduce([0.5 * s1, 0.5 * kxa[tl], 0.05 * kd[tl], np.full(tl.size, 1e-9)])
+    one = e1 >= ky_max
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mg = np.where(one, 0, np.maximum(1, np.ceil(np.log(ky_max / e1) / math.log(1.6)))).astype(int)
+    owner, j = _ragged(mg + 1)
+    s1o, e1o, mgo = s1[owner], e1[owner], mg[owner]
+    first = j == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = ky_max / e1o
+        ea = e1o * ratio ** ((j - 1) / np.maximum(mgo, 1))
+        eb = e1o * ratio ** (j / np.maximum(mgo, 1))
+    pa = np.where(first, s1o, ea)
+    pb = np.where(first, np.where(one[owner], ky_max, e1o), eb)
 
-    # --- dynamic range [0, kcore]: adaptive G7-K15 ---------------------------------------
-    # breakpoints per line: 0, kcore, sqrt(k_f^2 - kx^2) of the features above |kx|, and
-    # |kx|, |kx|/4 (kx != 0), clipped to [0, kcore]
     with np.errstate(invalid="ignore"):
         fb = np.where(np.isfinite(feats) & (feats > kxa[None, :]),
                       np.sqrt(np.maximum(feats ** 2 - kx[None, :] ** 2, 0.0)), np.nan)
@@ -568,39 +615,53 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     bp[kcore <= 0] = np.nan
     bp.sort(axis=1)
     lo, hi, line = _split_intervals(bp, np.minimum(osc, kd / _KY_DIV))
+    return _KyPlan(kd, osc, tl[owner], 0.5 * (pa + pb), 0.5 * (pb - pa), lo, hi, line)
+
+
+def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
+    """J(kx) = 2 int_0^ky_max G(kr, Omega) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2,
+    Omega = omega - kx c (or the given ``Om`` per kx).
+
+    (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex. The smooth range: coarse samples
+    of kr G (one G call for all lines) interpolated onto fine panels, i.e. effective weights W
+    with int interp(kr G) w(ky) / kr dky = W . (kr G)(coarse nodes); the dynamic range:
+    :func:`adaptive_gk` with the one-pole fit, tolerance tol * scale * _KY_TOL.
+    """
+    kx = np.asarray(kx, float)
+    L = kx.size
+    Om = load.omega - kx * load.speed if Om is None else np.broadcast_to(np.asarray(Om, float), kx.shape)
+    s0 = load.spectrum(0.0, 0.0)
+    p = _ky_plan(ground, load, kx, Om, y0, ky_max)
+
+    def weight(ky):
+        return 2.0 * load.spectrum(0.0, ky) * np.cos(ky * y0)
+
+    Jt = np.zeros(L, complex)
+    if p.pl.size:
+        nodes = p.mid[:, None] + p.half[:, None] * _XC[None, :]
+        kr = np.sqrt(kx[p.pl][:, None] ** 2 + nodes ** 2)
+        Gc = flex(ground, kr, np.broadcast_to(Om[p.pl][:, None], kr.shape)) * kr
+        tot = np.empty(p.pl.size, complex)
+        for sel, ky, w, M in _fine_groups(p.mid, p.half, p.osc):
+            krf = np.sqrt(kx[p.pl[sel]][:, None] ** 2 + ky ** 2)
+            tot[sel] = np.einsum("pj,pj->p", (w * weight(ky) / krf) @ M, Gc[sel])
+        Jt = _bincount_complex(p.pl, tot, L)
 
     def fun(ln, ky):
         kr = np.sqrt(kx[ln][:, None] ** 2 + ky ** 2)
-        om = np.broadcast_to(Om[ln][:, None], kr.shape)
-        g = flex(ground, kr, om)
+        g = flex(ground, kr, np.broadcast_to(Om[ln][:, None], kr.shape))
         sing = ~np.isfinite(g)
         if sing.any():
             g = np.where(sing, 0.0, g)
         return g * weight(ky)
 
     # tolerance: relative to a scale of |J| from the smooth part and a static estimate
-    scale = np.abs(Jt)
-    g_ref = np.abs(flex(ground, np.maximum(kd, 1e-6), Om)) * kd  # |G| kr at the dynamic edge
-    scale = np.maximum(scale, 2.0 * s0 * g_ref)
-    tol_abs = tol * scale * _KY_TOL
-    if lo.size == 0:
+    g_ref = np.abs(flex(ground, np.maximum(p.kd, 1e-6), Om)) * p.kd  # |G| kr at the dynamic edge
+    scale = np.maximum(np.abs(Jt), 2.0 * s0 * g_ref)
+    if p.lo.size == 0:
         return Jt
-    val, ln = _adaptive(fun, lo, hi, line, tol_abs, stats=stats)
-    Jd = np.bincount(ln, weights=val.real, minlength=L) + 1j * np.bincount(ln, weights=val.imag, minlength=L)
-    return Jd + Jt
-
-
-# ----------------------------------------------------------------------------------------
-# line path
-# ----------------------------------------------------------------------------------------
-@dataclass
-class LineResult:
-    """Line-path result: x [m], soil u_z(x, y0) [m], info, and with a track the rail,
-    sleeper and ballast deflections along x [m] (``track_lines``)."""
-    x: np.ndarray
-    u: np.ndarray
-    info: dict
-    track_lines: dict = None
+    r = adaptive_gk(fun, p.lo, p.hi, p.line, tol * scale * _KY_TOL, pole_fit=True, stats=stats)
+    return _bincount_complex(r.line, r.sums, L) + Jt
 
 
 def line_flexibility(ground: Ground, kx, omega, half_width: float, y: float = 0.0, *,
@@ -626,6 +687,24 @@ def line_flexibility(ground: Ground, kx, omega, half_width: float, y: float = 0.
     return J.reshape(kx_b.shape), {"evaluations": flex.count, "ky_max": kym}
 
 
+# ----------------------------------------------------------------------------------------
+# line path: planner, integrand, transform
+# ----------------------------------------------------------------------------------------
+@dataclass
+class LineResult:
+    """Line-path result: x [m], u(x, y0) of the first kx integrand [m] (the soil), info, and
+    the further integrands' lines along x by name (``lines``; with a track coupling the rail,
+    sleeper and ballast deflections [m])."""
+    x: np.ndarray
+    u: np.ndarray
+    info: dict
+    lines: dict = None
+
+    @property
+    def track_lines(self):
+        return self.lines
+
+
 def _doppler_points(ground, load):
     """kx where a feature meets the kx axis after the Doppler shift, and omega/c."""
     omega, c = load.omega, load.speed
@@ -641,16 +720,93 @@ def _doppler_points(ground, load):
     return np.array(pts)
 
 
+def _half_pi_truncation(N, size):
+    """kmax = (n + 1/2) pi / size >= N / size: the leading term of the sinc tail,
+    ~ cos(kmax size) / (kmax size)^2, vanishes there (the error is then O((kmax size)^-3))."""
+    return (math.ceil(N / math.pi - 0.5) + 0.5) * math.pi / size
+
+
+@dataclass
+class _LinePlan:
+    """Plan of the kx integral: output points xs, window X, truncations kx_max and ky_lim,
+    dynamic kx range KA with its first panels (lo, hi), the smooth range's coarse panels
+    (cmid, chalf; empty when KA = kx_max) with their fine-panel width oscx, the symmetry
+    ``mirror`` ('even', 'conj' or None), the check points xcheck."""
+    xs: np.ndarray
+    X: float
+    kx_max: float
+    ky_lim: float
+    KA: float
+    lo: np.ndarray
+    hi: np.ndarray
+    cmid: np.ndarray
+    chalf: np.ndarray
+    oscx: float
+    mirror: str | None
+    xcheck: np.ndarray
+
+    @property
+    def signs(self):
+        return (1.0,) if self.mirror else (1.0, -1.0)
+
+    def full(self, S):
+        """Values at the (symmetric) check points of a one-sided sum plus its mirror image."""
+        if self.mirror == "even":
+            return S + S[..., ::-1]
+        if self.mirror == "conj":
+            return S + np.conj(S)
+        return S
+
+
+def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePlan:
+    """The kx panels: the dynamic range |kx| < KA (Doppler points, the dynamic kr range at
+    omega, 2/X) split at the Doppler points into panels of width <= min(6/X, KA/8, pi/2a)
+    (6/X keeps G7-K15 exact on exp(i kx x) over the window), and geometric coarse panels
+    from KA to kx_max. Symmetry: with Omega independent of kx (c = 0) I(-kx) = I(kx); with
+    omega = 0 (real input) I(-kx) = conj(I(kx)); then only kx > 0 is planned."""
+    a, b = load.half_length, load.half_width
+    omega, c = load.omega, load.speed
+    N = _truncation_number(tolerance)
+    kx_max = float(kmax) if kmax is not None else _half_pi_truncation(N, a)
+    ky_lim = float(ky_max) if ky_max is not None else (kx_max * a / b if kmax is not None
+                                                      else _half_pi_truncation(N, b))
+    X = float(window) if window is not None else default_window(ground, load)
+    if x is None:
+        xs = np.linspace(-X, X, nx)
+    else:
+        xs = np.atleast_1d(np.asarray(x, float))
+        X = max(X, float(np.max(np.abs(xs)))) if xs.size else X
+    dop = _doppler_points(ground, load)
+    kd0 = float(_kdyn(ground, np.array([omega]), load)[0])
+    KA = max(1.5 * np.max(np.abs(dop[np.abs(dop) < 0.5 * kx_max])) if dop.size else 0.0, kd0, 2.0 / X)
+    KA = min(KA, kx_max)
+    hx = min(6.0 / X, KA / 8.0, math.pi / (2 * a))
+    mirror = "even" if c == 0 else ("conj" if omega == 0 else None)
+    if mirror:
+        bp = np.concatenate([[0.0, KA], dop[(dop > 0) & (dop < KA)]])
+    else:
+        bp = np.concatenate([[-KA, KA], dop[np.abs(dop) < KA]])
+    lo, hi = _panels_between(np.unique(bp), hx)
+    if KA < kx_max:
+        e = _geometric_edges(KA, kx_max)
+        cmid, chalf = 0.5 * (e[:-1] + e[1:]), 0.5 * (e[1:] - e[:-1])
+    else:
+        cmid = chalf = np.zeros(0)
+    return _LinePlan(xs, X, kx_max, ky_lim, KA, np.array(lo), np.array(hi), cmid, chalf,
+                     min(6.0 / X, math.pi / (2 * a)), mirror, np.linspace(-X, X, 9))
+
+
 def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
                   tolerance: float = DEFAULT_TOLERANCE, window: float | None = None,
-                  nx: int = 801, ky_max=None, track=None):
+                  nx: int = 801, ky_max=None, integrand=None, n_out: int = 1,
+                  needs_y0: bool = False, names=None):
     """u_z(x, y0) along a line y = y0 by ky quadrature and a direct kx sum (see module doc).
 
-    With a ``track`` (poro_model.track.Track) the load is a rail line load over |x| < a; the
-    ground is loaded by the ballast over |y| < L with the force F(kx) = (F/q) q(kx) of the
-    track equations, which need the ground's line flexibility A6(kx, Omega) =
-    2 pi J0(kx) / Q0 (J0: the ky integral on y = 0 with the ballast width). The rail,
-    sleeper and ballast deflections along x come out of the same kx nodes.
+    By default the kx integrand is the soil's, I(kx) = J(kx) sinc(kx a). A coupling (the
+    track, :func:`poro_model.response.line_response`) passes ``integrand``(kx, J, J0) ->
+    (n_out, len(kx)) kx-integrands built from J (the ky integral on y0) and J0 (on y = 0,
+    computed only with ``needs_y0``); the first is returned as ``u``, the others as
+    ``lines`` by ``names``.
 
     Parameters
     ----------
@@ -660,180 +816,85 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         The line y = y0 [m].
     kmax : float or None
         Truncation of |kx| (and of |ky|, scaled by a/b); None: the automatic rule
-        kmax = N/a, N = sqrt(0.3/tol) (>= 20).
+        kmax = N/a, N = sqrt(0.6/tol) (>= 20), rounded up to (n + 1/2) pi / a.
     tolerance : float
         Adaptive tolerance (relative), default 1e-4.
 
     Returns
     -------
-    LineResult(x, u, info, track_lines) with info keys ``evaluations``, ``kmax_x``, ``kmax_y``, ``kx_lines``,
-    ``window``, ``tolerance``.
+    LineResult(x, u, info, lines) with info keys ``evaluations``, ``kmax_x``, ``kmax_y``,
+    ``kx_nodes``, ``window``, ``tolerance``, ...
     """
-    flex0 = flexibility if flexibility is not None else surface_flexibility
-    flex = CountingFlexibility(flex0)
-    if track is not None:  # the ground sees the ballast width; the rail load is a line load
-        load = replace(load, half_width=track.ballast_half_width)
-    a, b = load.half_length, load.half_width
-    omega, c = load.omega, load.speed
-    N = _truncation_number(tolerance)
-    # automatic truncation at kmax a = (n + 1/2) pi, where the leading term of the sinc tail,
-    # ~ cos(kmax a) / (kmax a)^2, vanishes (the error is then O((kmax a)^-3))
-    half_pi = lambda L: (math.ceil(N / math.pi - 0.5) + 0.5) * math.pi / L  # noqa: E731
-    kx_max = float(kmax) if kmax is not None else half_pi(a)
-    ky_lim = float(ky_max) if ky_max is not None else (kx_max * a / b if kmax is not None else half_pi(b))
-    X = float(window) if window is not None else default_window(ground, load)
-    if x is None:
-        xs = np.linspace(-X, X, nx)
-    else:
-        xs = np.atleast_1d(np.asarray(x, float))
-        X = max(X, float(np.max(np.abs(xs)))) if xs.size else X
+    flex = CountingFlexibility(flexibility if flexibility is not None else surface_flexibility)
+    p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx)
     stats = _Stats()
     tol = tolerance
+    if integrand is None:
+        def integrand(kx, J, J0):
+            return (J * load.spectrum(kx, 0.0) / load.spectrum(0.0, 0.0))[None]
 
-    # dynamic kx range: the Doppler points and the dynamic kr range at omega
-    dop = _doppler_points(ground, load)
-    kd0 = float(_kdyn(ground, np.array([omega]), load)[0])
-    KA = max(1.5 * np.max(np.abs(dop[np.abs(dop) < 0.5 * kx_max])) if dop.size else 0.0, kd0, 2.0 / X)
-    KA = min(KA, kx_max)
-    # x-resolution of the kx panels: width * X <= 6 keeps G7-K15 exact on exp(i kx x)
-    hx = min(6.0 / X, KA / 8.0, math.pi / (2 * a))
-    # symmetry of the kx integrand: with Omega independent of kx (c = 0) I(-kx) = I(kx); with
-    # omega = 0 (real input) I(-kx) = conj(I(kx)). Then only kx > 0 is evaluated.
-    mirror = "even" if c == 0 else ("conj" if omega == 0 else None)
-    if mirror:
-        bp = np.concatenate([[0.0, KA], dop[(dop > 0) & (dop < KA)]])
-    else:
-        bp = np.concatenate([[-KA, KA], dop[np.abs(dop) < KA]])
-    bp = np.unique(bp)
-    lo, hi = _panels_between(bp, hx)
-    lo, hi = np.array(lo), np.array(hi)
-    xcheck = np.linspace(-X, X, 9)
-    sx = lambda kx: load.spectrum(kx, 0.0) / load.spectrum(0.0, 0.0)  # noqa: E731
-    names = ("soil",) if track is None else ("soil", "rail", "sleeper", "ballast")
-
-    def integrands(kx, J, J0):
-        """(n_out, ...) kx-integrands: soil = J sinc(kx a) [F/q]; rail etc. = (w/q) q(kx)."""
-        s = sx(kx)
-        if track is None:
-            return (J * s)[None]
-        a6 = 2.0 * math.pi * J0 / load.amplitude
-        tr = track_response(track, kx, omega - kx * c, a6)
-        q = load.amplitude * s / (2.0 * math.pi)
-        return np.stack([tr["force"] * J * s, tr["rail"] * q, tr["sleeper"] * q, tr["ballast"] * q])
-
-    def ky(kxs):
-        """J at y and J0 at y = 0 (the same integral when y = 0 or without a track)."""
-        J = _ky_integrals(flex, ground, load, kxs, y, tol, ky_lim, stats)
-        J0 = J if (track is None or y == 0.0) else _ky_integrals(flex, ground, load, kxs, 0.0, tol, ky_lim, stats)
-        return J, J0
+    def kx_integrand(kxs):
+        """The kx-integrands (n_out, L) at kx nodes: the ky integral(s), then ``integrand``."""
+        J = _ky_integrals(flex, ground, load, kxs, y, tol, p.ky_lim, stats)
+        J0 = J if (not needs_y0 or y == 0.0) else _ky_integrals(flex, ground, load, kxs, 0.0, tol, p.ky_lim, stats)
+        return integrand(kxs, J, J0)
 
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
-    nout = len(names)
-    signs = (1.0,) if mirror else (1.0, -1.0)
-    if KA < kx_max:
-        e = _geometric_edges(KA, kx_max)
-        ca, cb = e[:-1], e[1:]
-        cmid, chalf = 0.5 * (ca + cb), 0.5 * (cb - ca)
-        cnodes = cmid[:, None] + chalf[:, None] * _XC[None, :]
-        ck = np.concatenate([s * cnodes.ravel() for s in signs])
-        Jc, J0c = ky(ck)
-        Jc = Jc.reshape(len(signs), ca.size, _NC)
-        J0c = J0c.reshape(len(signs), ca.size, _NC)
-        oscx = min(6.0 / X, math.pi / (2 * a))
-        m = np.maximum(1, np.ceil((cb - ca) / oscx)).astype(int)
+    fine_k, fine_w = np.zeros(0), np.zeros((n_out, 0), complex)
+    n_tail_lines = 0
+    if p.cmid.size:
+        cnodes = p.cmid[:, None] + p.chalf[:, None] * _XC[None, :]
+        ck = np.concatenate([s * cnodes.ravel() for s in p.signs])
+        J = _ky_integrals(flex, ground, load, ck, y, tol, p.ky_lim, stats)
+        J0 = J if (not needs_y0 or y == 0.0) else _ky_integrals(flex, ground, load, ck, 0.0, tol, p.ky_lim, stats)
+        J = J.reshape(len(p.signs), p.cmid.size, _NC)
+        J0 = J0.reshape(len(p.signs), p.cmid.size, _NC)
         fk, fJ, fJ0, fw = [], [], [], []
-        for mm in np.unique(m):  # one array operation per sub-panel count
-            sel = np.flatnonzero(m == mm)
-            t, wt, M = _sub_rule(int(mm))
-            kf = cmid[sel, None] + chalf[sel, None] * t[None, :]
-            w = chalf[sel, None] * wt[None, :]
-            for si, s in enumerate(signs):
+        for sel, kf, w, M in _fine_groups(p.cmid, p.chalf, p.oscx):
+            for si, s in enumerate(p.signs):
                 fk.append((s * kf).ravel())
-                fJ.append((Jc[si, sel] @ M.T).ravel())
-                fJ0.append((J0c[si, sel] @ M.T).ravel())
+                fJ.append((J[si, sel] @ M.T).ravel())
+                fJ0.append((J0[si, sel] @ M.T).ravel())
                 fw.append(w.ravel())
         fine_k = np.concatenate(fk)
-        fine_w = np.concatenate(fw)[None] * integrands(fine_k, np.concatenate(fJ), np.concatenate(fJ0))
+        fine_w = np.concatenate(fw)[None] * integrand(fine_k, np.concatenate(fJ), np.concatenate(fJ0))
         n_tail_lines = ck.size
-    else:
-        fine_k, fine_w = np.zeros(0), np.zeros((nout, 0), complex)
-        n_tail_lines = 0
-
-    def full(S):
-        """Values at the (symmetric) check points of a one-sided sum plus its mirror image."""
-        if mirror == "even":
-            return S + S[..., ::-1]
-        if mirror == "conj":
-            return S + np.conj(S)
-        return S
 
     # --- dynamic kx range: adaptive G7-K15 on u at check points ---------------------------
-    # check values: every output at the check points, each scaled by its own magnitude
-    tail_check = (np.exp(1j * np.outer(fine_k, xcheck))[None] * fine_w[:, :, None]).sum(axis=1) \
-        if fine_k.size else np.zeros((nout, xcheck.size))
-    tail_check = full(tail_check)
+    # check values: every output at the check points; errors relative to each output's
+    # magnitude estimated from the first pass (plus the smooth range)
+    xc = p.xcheck
+    tail_check = p.full((np.exp(1j * np.outer(fine_k, xc))[None] * fine_w[:, :, None]).sum(axis=1)) \
+        if fine_k.size else np.zeros((n_out, xc.size))
     n_lines = [0]
-    col_scale = np.ones(nout)
 
-    def funx(kxn):
-        """Integrands I (nout, P, 15) at the kx nodes and the check values (P, 15, nout*9)."""
-        J, J0 = ky(kxn.ravel())
+    def funx(line, kxn):
+        I = kx_integrand(kxn.ravel()).reshape((n_out,) + kxn.shape)
         n_lines[0] += kxn.size
-        I = integrands(kxn.ravel(), J, J0).reshape((nout,) + kxn.shape)
-        ph = np.exp(1j * kxn[:, :, None] * xcheck[None, None, :])
-        v = I[:, :, :, None] * ph[None] / col_scale[:, None, None, None]
-        return I, np.moveaxis(v, 0, 2).reshape(kxn.shape + (nout * xcheck.size,))
+        v = I[:, :, :, None] * np.exp(1j * kxn[:, :, None] * xc[None, None, :])[None]
+        return np.moveaxis(v, 0, 2).reshape(kxn.shape + (n_out * xc.size,)), I
 
-    def gk_pass(plo, phi):
-        """G7-K15 on panels [plo, phi]: nodes, integrands, Kronrod weights, K15 and G7 sums."""
-        km = 0.5 * (plo + phi)[:, None] + 0.5 * (phi - plo)[:, None] * GK_NODES[None, :]
-        Iv, v = funx(km)
-        wk = 0.5 * (phi - plo)[:, None] * GK_WK[None, :]
-        wg = 0.5 * (phi - plo)[:, None] * GK_WG[None, :]
-        return km, Iv, wk, np.einsum("pn,pnm->pm", wk, v), np.einsum("pn,pnm->pm", wg, v)
+    def norm(sk):
+        est = np.abs(p.full(sk.sum(axis=0).reshape(n_out, xc.size)) + tail_check).max(axis=1)
+        return np.repeat(np.where(est > 0, est, 1.0), xc.size)
 
-    # scale: a first estimate of |u| from one coarse pass of the dynamic range
-    kmid, I0, wk, sk, sg = gk_pass(lo, hi)
-    # per-output magnitude estimates from this first pass; errors are judged relative to them
-    est = np.abs(full(sk.sum(axis=0).reshape(nout, xcheck.size)) + tail_check).max(axis=1)
-    col_scale = np.where(est > 0, est, 1.0)
-    scl = np.repeat(col_scale, xcheck.size)[None, :]
-    sk, sg = sk / scl, sg / scl
-    tolx = tol / 4.0
-    # per panel, max over the check points; with a mirror the check points are symmetric, so
-    # this bounds the error of the panel and of its mirror image alike
-    err = np.abs(sk - sg).max(axis=1)
-    ok = err <= tolx
-    # keep nodes & weights of accepted panels to form u at any x by a direct sum
-    acc_nodes = [kmid[ok].ravel()]
-    acc_weights = [wk[ok].ravel()]
-    acc_I = [I0[:, ok].reshape(nout, -1)]
-    blo, bhi = lo[~ok], hi[~ok]
-    level = 0
-    while blo.size and level < 30:
-        mid = 0.5 * (blo + bhi)
-        nlo, nhi = np.concatenate([blo, mid]), np.concatenate([mid, bhi])
-        km, Iv, wk, sk, sg = gk_pass(nlo, nhi)
-        err = np.abs(sk - sg).max(axis=1)
-        ok = (err <= tolx) | (level >= 29)
-        acc_nodes.append(km[ok].ravel())
-        acc_weights.append(wk[ok].ravel())
-        acc_I.append(Iv[:, ok].reshape(nout, -1))
-        blo, bhi = nlo[~ok], nhi[~ok]
-        level += 1
-    kn = np.concatenate(acc_nodes + [fine_k])
-    wI = np.concatenate([np.concatenate(acc_weights)[None] * np.concatenate(acc_I, axis=1), fine_w], axis=1)
-    if mirror:  # the nodes of kx < 0: I(-kx) = I(kx) (c = 0) or conj(I(kx)) (omega = 0)
+    # with a mirror the check points are symmetric, so the per-panel bound holds for the
+    # panel and for its mirror image alike
+    r = adaptive_gk(funx, p.lo, p.hi, np.zeros(p.lo.size, int), np.array([tol / 4.0]),
+                    norm=norm, max_level=30, keep=True)
+    kn = np.concatenate([r.nodes.ravel(), fine_k])
+    wI = np.concatenate([r.weights.ravel()[None] * r.extra.reshape(n_out, -1), fine_w], axis=1)
+    if p.mirror:  # the nodes of kx < 0: I(-kx) = I(kx) (c = 0) or conj(I(kx)) (omega = 0)
         kn = np.concatenate([kn, -kn])
-        wI = np.concatenate([wI, wI if mirror == "even" else np.conj(wI)], axis=1)
-    u = np.zeros((nout, xs.size), complex)
+        wI = np.concatenate([wI, wI if p.mirror == "even" else np.conj(wI)], axis=1)
+    xs = p.xs
+    u = np.zeros((n_out, xs.size), complex)
     for s in range(0, xs.size, 256):
-        xx = xs[s:s + 256]
-        u[:, s:s + 256] = (np.exp(1j * np.outer(xx, kn)) @ wI.T).T
-    info = {"evaluations": flex.count, "kmax_x": kx_max, "kmax_y": ky_lim,
+        u[:, s:s + 256] = (np.exp(1j * np.outer(xs[s:s + 256], kn)) @ wI.T).T
+    info = {"evaluations": flex.count, "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
             "kx_nodes": int(kn.size), "kx_lines_evaluated": int(n_lines[0] + n_tail_lines),
-            "kx_dynamic": KA, "window": X, "tolerance": tol, "kx_levels": level,
-            "kx_mirror": mirror or "none",
+            "kx_dynamic": p.KA, "window": p.X, "tolerance": tol, "kx_levels": r.levels - 1,
+            "kx_mirror": p.mirror or "none",
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
-    lines = {n: u[i] for i, n in enumerate(names[1:], start=1)}
-    return LineResult(xs, u[0], info, lines)
+    names = tuple(names) if names is not None else tuple(f"out{i}" for i in range(1, n_out))
+    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)})
