@@ -209,14 +209,23 @@ def _padded(a):
 
 
 def _a6_chunk(args):
-    """Worker: A6 at y = 0 and at each offset for a chunk of (kx, Omega) nodes."""
-    from ..transforms import line_flexibility
+    """Worker: A6 at y = 0 and at each offset for a chunk of (kx, Omega) nodes.
 
-    ground, kx, om, L, offsets, tol = args
+    One FlexibilityStore serves the chunk: G(kr, Omega) is sampled once per Omega of the
+    chunk and interpolated for every kx node and every offset (``store``: False for the
+    direct path)."""
+    from ..ground.flexibility_store import FlexibilityStore
+    from ..transforms import _half_pi_truncation, _truncation_number, line_flexibility
+
+    ground, kx, om, L, offsets, tol, store = args
+    if store:
+        kym = _half_pi_truncation(_truncation_number(tol), L)
+        store = FlexibilityStore(ground, 1.001 * math.hypot(float(np.max(np.abs(kx))), kym), tol,
+                                 size_scale=L)
     out = []
     evals = 0
     for y in (0.0,) + tuple(offsets):
-        v, info = line_flexibility(ground, kx, om, L, y, tolerance=tol)
+        v, info = line_flexibility(ground, kx, om, L, y, tolerance=tol, store=store)
         out.append(v)
         evals += info["evaluations"]
     return np.array(out), evals
@@ -263,7 +272,7 @@ class ReceptanceTable:
     @classmethod
     def compute(cls, ground: Ground, track: Track, envelope: Envelope | None = None, *,
                 dk=None, dw=None, tolerance: float = DEFAULT_TOLERANCE, workers: int | None = None,
-                case_text: str | None = None, progress=None) -> "ReceptanceTable":
+                case_text: str | None = None, progress=None, store: bool = True) -> "ReceptanceTable":
         """Compute a table with the solver.
 
         Parameters
@@ -275,6 +284,8 @@ class ReceptanceTable:
         workers : processes (default: all cores)
         case_text : the case file as given (stored as provenance)
         progress : called as progress(done, total) after each chunk of nodes
+        store : take G(kr, Omega) from a FlexibilityStore, sampled once per Omega column
+            (default; False: every node's ky integral evaluates G directly, the old path)
         """
         from .. import __version__
 
@@ -287,10 +298,13 @@ class ReceptanceTable:
         a6 = np.zeros((1 + len(offsets), kf.size), complex)
         evals = 0
         if not (isinstance(ground.base, Rigid) and not ground.layers):
-            n_chunks = max(1, min(4 * (workers or os.cpu_count() or 1), kf.size // 256))
-            # interleave so that chunks have similar cost (high Omega costs more)
-            parts = [np.arange(kf.size)[i::n_chunks] for i in range(n_chunks)]
-            jobs = [(ground, kf[p], wf[p], track.ballast_half_width, offsets, tolerance) for p in parts]
+            n_chunks = max(1, min(4 * (workers or os.cpu_count() or 1), kf.size // 256, om.size))
+            # whole Omega columns per chunk (one store column serves all kx of a column),
+            # interleaved so that chunks have similar cost (high Omega costs more)
+            cols = np.arange(kf.size).reshape(K.shape)
+            parts = [cols[:, i::n_chunks].ravel() for i in range(n_chunks)]
+            jobs = [(ground, kf[p], wf[p], track.ballast_half_width, offsets, tolerance, store)
+                    for p in parts]
             for done, (i, (vals, ev)) in enumerate(parallel_map(_a6_chunk, jobs, workers), 1):
                 a6[:, parts[i]] = vals
                 evals += ev
@@ -299,6 +313,7 @@ class ReceptanceTable:
         full = track_response(track, kf, wf, a6[0])
         rigid = track_response(track, kf, wf, 0.0)
         shape = K.shape
+        meta_store = {"store": bool(store)}
         delta = {q: (full[q] - rigid[q]).reshape(shape) for q in TRACK_QUANTITIES}
         soil = np.stack([(full["force"] * a6[1 + j]).reshape(shape) for j in range(len(offsets))]) \
             if offsets else np.zeros((0,) + shape, complex)
@@ -312,7 +327,7 @@ class ReceptanceTable:
             "quantities": {"rail": "w_R per unit rail point force [m/N], stored as T - T_rigid",
                            "sleeper": "w_S, same", "ballast": "w_B, same",
                            "soil": "soil surface u_z at offsets y per unit rail force [m/N]"},
-            "seconds": time.perf_counter() - t0, "evaluations": int(evals),
+            "seconds": time.perf_counter() - t0, "evaluations": int(evals), **meta_store,
         }
         return cls(meta, kx, om, delta, soil, np.asarray(offsets, float))
 

@@ -1,0 +1,265 @@
+"""A store of the ground's surface flexibility G(kr, Omega), sampled once per Omega along kr.
+
+At one frequency Omega every (kx, ky) node of a transform needs the same function of one
+variable, G(kr, Omega) with kr = sqrt(kx^2 + ky^2); so do all kx lines of a receptance table
+column, and every offset y. The store samples g(kr) = kr G(kr, Omega) (finite at kr = 0 also
+for a static ground on a half-space, where G ~ C / kr) once per Omega on adaptive panels and
+interpolates between the samples (Green's-function stores of seismology, e.g. pyrocko's, rest
+on the same idea).
+
+Sampling (per Omega, all panels of a pass in one batched G call):
+
+* breakpoints at the structure of G: 0, the real parts of every body wave of every medium (the
+  branch points k_P, k_S, ... of the half-space, the points where a layer's waves turn from
+  propagating to evanescent), the Rayleigh estimates, the dynamic edge K_dyn = 1.5 x the
+  largest of them; panels no wider than K_dyn / 12 below K_dyn and geometric panels (ratio 2)
+  from K_dyn to kr_max;
+* on each panel the 17 Chebyshev points of the second kind (endpoints included); the error of
+  the interpolant is estimated by the tail of its Chebyshev series, |c_14| + |c_15| + |c_16|
+  (for a function analytic in a Bernstein ellipse the coefficients decay geometrically, so
+  the tail bounds the neglected rest to within a small factor); a panel whose estimate exceeds
+  eps x S is bisected, S = max |g| on the panel at K_dyn (the scale of the ky integrals' own
+  tolerance), eps = ``tolerance`` x STORE_SAFETY, or is accepted at the samples' round-off
+  (1e-11 of its largest |g|); all columns of one call are refined together (one G call per
+  pass);
+* the poles of the layered ground (its surface-wave modes, the ridges of T(kx, Omega)) are
+  thereby located: bisection concentrates there, down to a width comparable to the distance
+  of the pole from the real axis; ``poles(omega)`` lists the deepest-refined panels.
+
+Evaluation: the panel by ``searchsorted``, then the barycentric formula on its 17 nodes
+(weights (-1)^j, halved at the ends), G = g / kr. Points outside [0, kr_max] and kr = 0 are
+evaluated directly (counted in ``direct``). The store is a drop-in ``flexibility`` callable,
+flex(ground, kr, omega) -> G, for the ground it was made for.
+
+References
+----------
+L. N. Trefethen (2013), Approximation Theory and Approximation Practice, SIAM (chapters 2, 5:
+Chebyshev points and barycentric interpolation).
+S. Heimann et al. (2019), On the use of Green's function databases for the computation of
+seismograms, Solid Earth 10, 1921-1935 (pyrocko's stores).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .layers import Ground
+from .stiffness import surface_flexibility
+
+__all__ = ["FlexibilityStore", "STORE_SAFETY"]
+
+#: store tolerance relative to the ky integrals' tolerance (interpolation error << quadrature)
+STORE_SAFETY = 0.1
+_N = 17                                               # Chebyshev points per panel
+_T = -np.cos(np.pi * np.arange(_N) / (_N - 1))         # ascending on [-1, 1]
+_W = (-1.0) ** np.arange(_N)
+_W[[0, -1]] *= 0.5
+_MAX_LEVEL = 48
+_MAX_PANELS = 4000   # per Omega; beyond it the column is left to direct evaluation
+_NOISE = 1e-11       # interpolation cannot beat the round-off of the samples themselves
+
+
+def _bary(t_nodes, w, f, t):
+    """Barycentric interpolation: nodes (n,), weights (n,), values (P, n) at t (P, m)."""
+    d = t[:, :, None] - t_nodes[None, None, :]
+    exact = d == 0.0
+    d = np.where(exact, 1.0, d)
+    c = w[None, None, :] / d
+    num = np.einsum("pmn,pn->pm", c, f)
+    val = num / c.sum(axis=2)
+    if exact.any():
+        hit = exact.any(axis=2)
+        p, m = np.nonzero(hit)
+        val[p, m] = f[p, np.argmax(exact[p, m], axis=1)]
+    return val
+
+
+# Chebyshev coefficients from the values at the 17 points: c = _CHEB @ f (f ascending in t)
+_CHEB = np.linalg.inv(np.cos(np.outer(np.arccos(_T), np.arange(_N))))
+
+
+class _Column:
+    """The panels of one Omega: left edges ``lo`` (sorted), ``hi``, samples g (P, 17), their
+    refinement ``levels``, and the error scale ``scale``."""
+
+    def __init__(self, lo, hi, g, levels, scale):
+        order = np.argsort(lo)
+        self.lo, self.hi, self.g, self.levels = lo[order], hi[order], g[order], levels[order]
+        self.scale = float(scale)   # S: the error scale of the column
+
+    def __call__(self, kr):
+        i = np.clip(np.searchsorted(self.lo, kr, side="right") - 1, 0, self.lo.size - 1)
+        mid, half = 0.5 * (self.lo[i] + self.hi[i]), 0.5 * (self.hi[i] - self.lo[i])
+        t = ((kr - mid) / half)[:, None]
+        return _bary(_T, _W, self.g[i], t)[:, 0]
+
+
+class FlexibilityStore:
+    """G(kr, Omega) of one ground, sampled along kr once per Omega and interpolated.
+
+    Parameters
+    ----------
+    ground : Ground
+    kr_max : float
+        Upper end [rad/m] of the stored kr range (beyond: direct evaluation).
+    tolerance : float
+        Relative tolerance of the transforms that use the store; the interpolation is held to
+        ``tolerance * STORE_SAFETY`` of the scale |kr G| at K_dyn.
+    flexibility : callable or None
+        flex(ground, kr, omega) -> G (default: ``surface_flexibility``).
+    size_scale : float
+        A length [m] of the loaded area (sets the floor of K_dyn at Omega = 0).
+
+    Attributes: ``evaluations`` (G points solved: samples and direct points), ``lookups``
+    (points interpolated), ``direct`` (points evaluated directly: outside the store, or at an
+    Omega in ``unconverged``, whose column would need more than _MAX_PANELS panels).
+    """
+
+    def __init__(self, ground: Ground, kr_max: float, tolerance: float, flexibility=None,
+                 size_scale: float = 1.0):
+        if not (kr_max > 0 and math.isfinite(kr_max)):
+            raise ValueError(f"kr_max = {kr_max!r} must be a positive finite wavenumber [rad/m]")
+        if not (0 < tolerance < 1):
+            raise ValueError(f"tolerance = {tolerance!r} must lie in (0, 1)")
+        self.ground = ground
+        self.kr_max = float(kr_max)
+        self.eps = float(tolerance) * STORE_SAFETY
+        self.flex = flexibility if flexibility is not None else surface_flexibility
+        self.size_scale = float(size_scale)
+        self.columns: dict[float, _Column] = {}
+        self.evaluations = 0
+        self.lookups = 0
+        self.direct = 0
+        self.unconverged: list[float] = []
+
+    # ---- sampling ----------------------------------------------------------------------
+    def _first_panels(self, omegas):
+        """Initial panels (lo, hi, column) and the dynamic edge K_dyn of every Omega."""
+        from ..transforms import feature_wavenumbers  # the ground's wave features (no cycle at import)
+
+        feats = feature_wavenumbers(self.ground, np.asarray(omegas, float))   # (nf, n)
+        lo, hi, col, kds = [], [], [], []
+        for j in range(len(omegas)):
+            f = feats[:, j]
+            f = f[np.isfinite(f) & (f > 0) & (f < self.kr_max)]
+            fmax = float(f.max()) if f.size else 0.0
+            kd = min(max(1.5 * fmax, 0.01 / self.size_scale), self.kr_max)
+            bp = np.unique(np.concatenate([[0.0, kd], f[f < kd]]))
+            e = [np.linspace(a, b, max(1, int(math.ceil((b - a) / (kd / 12.0)))) + 1)
+                 for a, b in zip(bp[:-1], bp[1:])]
+            if kd < self.kr_max:
+                m = max(1, int(math.ceil(math.log(self.kr_max / kd) / math.log(2.0))))
+                e.append(kd * (self.kr_max / kd) ** (np.arange(m + 1) / m))
+            lo.extend(np.concatenate([x[:-1] for x in e]))
+            hi.extend(np.concatenate([x[1:] for x in e]))
+            col.extend([j] * (len(lo) - len(col)))
+            kds.append(kd)
+        return np.array(lo), np.array(hi), np.array(col, int), np.array(kds)
+
+    def _sample(self, lo, hi, om):
+        """g = kr G at the 17 Chebyshev points of each panel (one G call for all panels)."""
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        kr = mid[:, None] + half[:, None] * _T[None, :]
+        omb = np.broadcast_to(om[:, None], kr.shape)
+        G = self.flex(self.ground, np.where(kr > 0, kr, 1.0), omb)
+        self.evaluations += kr.size
+        g = G * kr
+        at0 = kr == 0
+        if at0.any():   # g(0) = lim kr G: 0 for Omega != 0, C for a static half-space (G ~ C/kr)
+            ks = np.maximum(hi[at0.any(axis=1)] * 1e-7, 1e-12)
+            g[at0] = ks * self.flex(self.ground, ks, omb[at0])
+            self.evaluations += ks.size
+        return g
+
+    def prepare(self, omegas) -> None:
+        """Build the columns of all new Omega values [rad/s] together (batched G calls)."""
+        new = np.array(sorted({float(w) for w in np.atleast_1d(omegas)} - set(self.columns)))
+        if not new.size:
+            return
+        lo, hi, col, kd = self._first_panels(new)
+        g = self._sample(lo, hi, new[col])
+        # the scale S per column: max |g| on the panel starting at K_dyn (or the last one)
+        S = np.full(new.size, 1e-300)
+        at_kd = np.isclose(lo, kd[col]) | (hi >= self.kr_max)
+        np.maximum.at(S, col[at_kd], np.abs(g[at_kd]).max(axis=1))
+        acc = ([], [], [], [], [])
+        level = 0
+        n_panels = np.bincount(col, minlength=new.size)
+        dead = np.zeros(new.size, bool)
+        while lo.size:
+            c = g @ _CHEB.T                                # Chebyshev coefficients (P, 17)
+            err = np.abs(c[:, -3:]).sum(axis=1)            # the tail of the series
+            ok = (err <= np.maximum(self.eps * S[col], _NOISE * np.abs(g).max(axis=1))) \
+                | ~np.isfinite(err) | (level >= _MAX_LEVEL) | (hi - lo <= 1e-12 * np.maximum(hi, 1.0))
+            for lst, v in zip(acc, (lo[ok], hi[ok], g[ok], np.full(int(ok.sum()), level), col[ok])):
+                lst.append(v)
+            lo, hi, col = lo[~ok], hi[~ok], col[~ok]
+            n_panels += np.bincount(col, minlength=new.size)
+            dead |= n_panels > _MAX_PANELS                 # not representable: direct evaluation
+            keep = ~dead[col]
+            lo, hi, col = lo[keep], hi[keep], col[keep]
+            if not lo.size:
+                break
+            mid = 0.5 * (lo + hi)
+            lo, hi, col = np.concatenate([lo, mid]), np.concatenate([mid, hi]), np.concatenate([col, col])
+            g = self._sample(lo, hi, new[col])
+            level += 1
+        lo, hi, g, lev, cl = (np.concatenate(a) for a in acc)
+        for j, w in enumerate(new):
+            if dead[j]:
+                self.columns[float(w)] = None
+                self.unconverged.append(float(w))
+            else:
+                sel = cl == j
+                self.columns[float(w)] = _Column(lo[sel], hi[sel], g[sel], lev[sel], S[j])
+
+    def column(self, omega: float) -> _Column | None:
+        """The sampled column at Omega [rad/s] (built on first use; None: not representable
+        within _MAX_PANELS panels, e.g. an undamped ground's real poles; evaluated directly)."""
+        w = float(omega)
+        if w not in self.columns:
+            self.prepare([w])
+        return self.columns[w]
+
+    def poles(self, omega: float, min_level: int | None = None) -> np.ndarray:
+        """Centres [rad/m] of the panels refined at least ``min_level`` times at Omega (None:
+        the deepest level of the column): where G has its nearly real poles (surface-wave
+        modes) or sharp branch points."""
+        col = self.column(omega)
+        if col is None:
+            return np.zeros(0)
+        sel = col.levels >= (col.levels.max() if min_level is None else min_level)
+        return np.unique(np.round(0.5 * (col.lo[sel] + col.hi[sel]), 9))
+
+    # ---- evaluation --------------------------------------------------------------------
+    def __call__(self, ground, kr, omega):
+        """G(kr, Omega) [m/Pa] by interpolation (the signature of ``surface_flexibility``)."""
+        if ground is not self.ground:
+            raise ValueError("this FlexibilityStore was made for another ground")
+        kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
+        k, om = kr_b.ravel(), om_b.ravel()
+        out = np.empty(k.shape, complex)
+        outside = (k <= 0) | (k > self.kr_max)
+        if outside.any():
+            out[outside] = self.flex(self.ground, k[outside], om[outside])
+            self.direct += int(outside.sum())
+            self.evaluations += int(outside.sum())
+        inside = np.flatnonzero(~outside)
+        if inside.size:
+            oms, inv = np.unique(om[inside], return_inverse=True)
+            self.prepare(oms)
+            order = np.argsort(inv, kind="stable")
+            bounds = np.searchsorted(inv[order], np.arange(oms.size + 1))
+            for j, w in enumerate(oms):      # one interpolation per distinct Omega
+                sel = inside[order[bounds[j]:bounds[j + 1]]]
+                col = self.column(w)
+                if col is None:
+                    out[sel] = self.flex(self.ground, k[sel], om[sel])
+                    self.direct += sel.size
+                    self.evaluations += sel.size
+                else:
+                    out[sel] = col(k[sel]) / k[sel]
+                    self.lookups += sel.size
+        return out.reshape(kr_b.shape)
