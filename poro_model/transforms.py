@@ -664,9 +664,19 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     return _bincount_complex(r.line, r.sums, L) + Jt
 
 
+def _use_store(store, n_nodes, n_omega):
+    """The automatic choice: a FlexibilityStore pays when many nodes share each Omega."""
+    return bool(store) if store is not None else n_nodes >= STORE_MIN_SHARE * n_omega
+
+
+#: automatic store use: at least this many nodes per distinct Omega (a column costs ~ 2-7e3
+#: G evaluations, a ky integral ~ 150-1000)
+STORE_MIN_SHARE = 16
+
+
 def line_flexibility(ground: Ground, kx, omega, half_width: float, y: float = 0.0, *,
                      tolerance: float = DEFAULT_TOLERANCE, ky_max: float | None = None,
-                     flexibility=None):
+                     flexibility=None, store=None):
     """Line flexibility A(kx, Omega) = (1/2 pi) int G(sqrt(kx^2 + ky^2), Omega) sinc(ky L) e^{i ky y} dky.
 
     The ground's vertical displacement on the line y [m] per unit line force [N/m]
@@ -674,17 +684,30 @@ def line_flexibility(ground: Ground, kx, omega, half_width: float, y: float = 0.
     at wavenumber kx [rad/m] and frequency Omega [rad/s] (arrays, broadcast); the same
     adaptive ky quadrature as the line path. Unit: m per (N/m), i.e. m^2/N.
 
-    Returns (values, info) with info {'evaluations', 'ky_max'}.
+    ``store``: a :class:`poro_model.ground.flexibility_store.FlexibilityStore` to take G from
+    (reused across calls, e.g. for several offsets y), True/False to use a new one or not,
+    None (default) to use one when at least STORE_MIN_SHARE nodes share each Omega.
+
+    Returns (values, info) with info {'evaluations' (G points solved), 'ky_max', 'lookups'
+    (points interpolated from the store)}.
     """
+    from .ground.flexibility_store import FlexibilityStore
     from .loads import RectangularLoad
 
     kx_b, om_b = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
     load = RectangularLoad(amplitude=2.0 * math.pi, half_length=half_width, half_width=half_width)
-    kym = float(ky_max) if ky_max is not None else \
-        (math.ceil(_truncation_number(tolerance) / math.pi - 0.5) + 0.5) * math.pi / half_width
+    kym = float(ky_max) if ky_max is not None else _half_pi_truncation(_truncation_number(tolerance), half_width)
+    if not isinstance(store, FlexibilityStore) and _use_store(store, kx_b.size, np.unique(om_b).size):
+        kr_max = 1.001 * math.hypot(float(np.max(np.abs(kx_b), initial=0.0)), kym)
+        store = FlexibilityStore(ground, kr_max, tolerance, flexibility, size_scale=half_width)
+    if isinstance(store, FlexibilityStore):
+        ev0, lk0 = store.evaluations, store.lookups
+        J = _ky_integrals(store, ground, load, kx_b.ravel(), y, tolerance, kym, _Stats(), Om=om_b.ravel())
+        return J.reshape(kx_b.shape), {"evaluations": store.evaluations - ev0, "ky_max": kym,
+                                       "lookups": store.lookups - lk0}
     flex = CountingFlexibility(flexibility if flexibility is not None else surface_flexibility)
     J = _ky_integrals(flex, ground, load, kx_b.ravel(), y, tolerance, kym, _Stats(), Om=om_b.ravel())
-    return J.reshape(kx_b.shape), {"evaluations": flex.count, "ky_max": kym}
+    return J.reshape(kx_b.shape), {"evaluations": flex.count, "ky_max": kym, "lookups": 0}
 
 
 # ----------------------------------------------------------------------------------------
@@ -799,7 +822,7 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePla
 def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
                   tolerance: float = DEFAULT_TOLERANCE, window: float | None = None,
                   nx: int = 801, ky_max=None, integrand=None, n_out: int = 1,
-                  needs_y0: bool = False, names=None):
+                  needs_y0: bool = False, names=None, store=None, check=None):
     """u_z(x, y0) along a line y = y0 by ky quadrature and a direct kx sum (see module doc).
 
     By default the kx integrand is the soil's, I(kx) = J(kx) sinc(kx a). A coupling (the
@@ -819,14 +842,37 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         kmax = N/a, N = sqrt(0.6/tol) (>= 20), rounded up to (n + 1/2) pi / a.
     tolerance : float
         Adaptive tolerance (relative), default 1e-4.
+    store : FlexibilityStore, bool or None
+        Take G from a :class:`poro_model.ground.flexibility_store.FlexibilityStore` (True: a
+        new one); None (default): when Omega is the same on every kx line (c = 0).
+    check : bool or None
+        The convergence check in tolerance (:func:`_checked`); None (default): only where
+        the per-panel estimate is not to be trusted, near nearly real poles
+        (:func:`near_real_pole`).
 
     Returns
     -------
     LineResult(x, u, info, lines) with info keys ``evaluations``, ``kmax_x``, ``kmax_y``,
     ``kx_nodes``, ``window``, ``tolerance``, ...
     """
-    flex = CountingFlexibility(flexibility if flexibility is not None else surface_flexibility)
+    from .ground.flexibility_store import FlexibilityStore
+
+    if check is None:
+        check = near_real_pole(ground, load)
+    if check:
+        return _checked(lambda t: line_response(
+            ground, load, x, y, flexibility=flexibility, kmax=kmax, tolerance=t, window=window, nx=nx,
+            ky_max=ky_max, integrand=integrand, n_out=n_out, needs_y0=needs_y0, names=names,
+            store=store, check=False), tolerance)
     p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx)
+    if store is None:
+        store = load.speed == 0 and not isinstance(flexibility, FlexibilityStore)
+    if store is True:
+        flexibility = FlexibilityStore(ground, 1.001 * math.hypot(p.kx_max, p.ky_lim), tolerance,
+                                       flexibility, size_scale=max(load.half_length, load.half_width))
+    elif isinstance(store, FlexibilityStore):
+        flexibility = store
+    flex = CountingFlexibility(flexibility if flexibility is not None else surface_flexibility)
     stats = _Stats()
     tol = tolerance
     if integrand is None:
@@ -891,10 +937,76 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     u = np.zeros((n_out, xs.size), complex)
     for s in range(0, xs.size, 256):
         u[:, s:s + 256] = (np.exp(1j * np.outer(xs[s:s + 256], kn)) @ wI.T).T
-    info = {"evaluations": flex.count, "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
+    solved = flexibility.evaluations if isinstance(flexibility, FlexibilityStore) else flex.count
+    info = {"evaluations": solved, "lookups": flex.count if solved != flex.count else 0,
+            "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
             "kx_nodes": int(kn.size), "kx_lines_evaluated": int(n_lines[0] + n_tail_lines),
             "kx_dynamic": p.KA, "window": p.X, "tolerance": tol, "kx_levels": r.levels - 1,
             "kx_mirror": p.mirror or "none",
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
     names = tuple(names) if names is not None else tuple(f"out{i}" for i in range(1, n_out))
     return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)})
+
+
+# ----------------------------------------------------------------------------------------
+# convergence check near nearly real poles
+# ----------------------------------------------------------------------------------------
+#: a ground is "lightly damped" when its slowest waves lose less than this per wavelength
+#: (Im k / Re k of the S wave of every medium)
+LIGHT_DAMPING = 0.01
+#: the load speed is "near" a feature speed v (S, Rayleigh) within this fraction of v
+NEAR_SPEED = 0.15
+#: the check accepts when two tolerances a decade apart agree within CHECK_FACTOR x tol
+CHECK_FACTOR = 10.0
+#: the check refines the tolerance down to this, then warns
+CHECK_TOL_MIN = 1e-6
+
+
+def near_real_pole(ground: Ground, load) -> bool:
+    """True when the kx integrand has nearly real poles next to the Doppler points, where the
+    per-panel |K15 - G7| can accept panels that are not converged: a lightly damped ground
+    (every medium's S wave with |Im k| / Re k < LIGHT_DAMPING at omega) under a load moving
+    within NEAR_SPEED of a feature speed (S or Rayleigh), where omega/(c - v) runs off to
+    large kx and the Doppler-shifted poles of G crowd the kx axis."""
+    if load.speed <= 0 or load.omega <= 0:
+        return False
+    media = _media(ground)
+    if not media:
+        return False
+    for med in media:
+        kS = complex(np.asarray(med.body_wavenumbers(np.array([load.omega]))["S"]).ravel()[0])
+        if abs(kS.imag) >= LIGHT_DAMPING * abs(kS.real):
+            return False
+    v = _feature_speeds(ground, load.omega)
+    return bool(np.any(np.abs(load.speed - v) < NEAR_SPEED * v))
+
+
+def _checked(solve, tol):
+    """The convergence check in tolerance: solve at tol and tol/10; while the two differ by
+    more than CHECK_FACTOR x tol (relative to max |u|), the per-panel estimate was optimistic:
+    go a decade further (down to CHECK_TOL_MIN, then a ResolutionWarning). Returns the
+    tightest result, with info['error_estimate'] = the last change (an estimate of the error of
+    the returned result's coarser neighbour, so an upper estimate of its own), and the
+    history ``check`` [(tol, u_max), ...]."""
+    import warnings
+
+    prev = solve(tol)
+    hist = [(tol, float(np.max(np.abs(prev.u))))]
+    t = tol
+    evals = prev.info["evaluations"]
+    while True:
+        t /= 10.0
+        cur = solve(t)
+        evals += cur.info["evaluations"]
+        hist.append((t, float(np.max(np.abs(cur.u)))))
+        change = float(np.max(np.abs(cur.u - prev.u)) / max(np.max(np.abs(cur.u)), 1e-300))
+        if change <= CHECK_FACTOR * tol or t <= CHECK_TOL_MIN * (1 + 1e-9):
+            break
+        prev = cur
+    if change > CHECK_FACTOR * tol:
+        warnings.warn(f"line path not converged near a nearly real pole: u changes by {change:.2g} "
+                      f"between tolerances {10 * t:g} and {t:g} (asked {tol:g})", ResolutionWarning,
+                      stacklevel=3)
+    cur.info.update({"evaluations": evals, "error_estimate": change, "check": hist,
+                     "tolerance_used": t, "tolerance": tol})
+    return cur

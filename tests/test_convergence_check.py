@@ -1,0 +1,75 @@
+"""The line path's convergence check near nearly real poles (poro_model.transforms._checked).
+
+Next to nearly real poles the per-panel |K15 - G7| estimate can accept panels that are not
+converged: the seed's section 4.1 viscoelastic curves (an undamped elastic layer) near c_R
+changed by 36 % between tolerances 1e-3 and 1e-4 while each claimed ~1e-3. The check solves a
+decade tighter and goes on while the answers differ by more than 10 x tol.
+"""
+
+import math
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from poro_model import transforms as T
+from poro_model.case import load_case
+from poro_model.fmu.build import DEFAULT_CASE
+from poro_model.transforms import LineResult, ResolutionWarning
+
+VISCO = load_case("examples/cases/seed_4_1_viscoelastic1.toml")
+V_S = math.sqrt(1.0e8 / 1816.0)   # 234.7 m/s, the layer's shear speed
+
+
+def test_near_real_pole_flags_only_lightly_damped_grounds_near_a_wave_speed():
+    assert T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.96 * V_S))
+    assert T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.92 * V_S))
+    assert not T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.5 * V_S))
+    assert not T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.0))
+    damped = load_case(DEFAULT_CASE)   # soil loss 0.03: Im k_S / Re k_S = 0.015
+    assert not T.near_real_pole(damped.ground, replace(damped.load, speed=0.96 * 100.0, frequency=30.0))
+
+
+def _fake(errors):
+    """solve(tol) whose answer misses 1 by errors[tol] (a slowly converging integral)."""
+    def solve(tol):
+        key = min(errors, key=lambda k: abs(math.log(k / tol)))
+        return LineResult(np.zeros(1), np.array([1.0 + errors[key]]), {"evaluations": 1})
+    return solve
+
+
+def test_check_goes_on_while_the_per_panel_estimate_is_optimistic():
+    # misses of 36 %, 5 %, 0.2 %, 0.05 % at 1e-3 .. 1e-6: the change 1e-3 -> 1e-4 (31 %) and
+    # 1e-4 -> 1e-5 (4.8 %) exceed 10 tol = 1 %; 1e-5 -> 1e-6 (0.15 %) does not
+    res = T._checked(_fake({1e-3: 0.36, 1e-4: 0.05, 1e-5: 0.002, 1e-6: 0.0005}), 1e-3)
+    assert res.info["tolerance_used"] == pytest.approx(1e-6)
+    assert res.info["error_estimate"] == pytest.approx(0.0015 / 1.0005, rel=1e-9)
+    assert abs(res.u[0] - 1.0) <= res.info["error_estimate"]     # the estimate is honest here
+    assert [t for t, _ in res.info["check"]] == pytest.approx([1e-3, 1e-4, 1e-5, 1e-6])
+
+
+def test_check_warns_when_it_cannot_converge_and_stops_when_converged():
+    with pytest.warns(ResolutionWarning, match="not converged"):
+        T._checked(_fake({1e-4: 0.5, 1e-5: 0.2, 1e-6: 0.05}), 1e-4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = T._checked(_fake({1e-4: 1e-5, 1e-5: 2e-6}), 1e-4)
+    assert r.info["tolerance_used"] == pytest.approx(1e-5)
+
+
+@pytest.mark.slow
+def test_viscoelastic_near_c_r_is_converged_with_the_check():
+    # the seed's 4.1 viscoelastic 1 case, 64 Hz, c = 0.96 v_S (just above its c_R): at tolerance
+    # 1e-3 without the check the line path's answer is far from the converged one; with the
+    # check the answer agrees with an independent tight solution (tol 1e-5, no check) within
+    # the reported error estimate (and within 2 %)
+    load = replace(VISCO.load, speed=0.96 * V_S)
+    xs = np.linspace(-3, 3, 61)
+    old = T.line_response(VISCO.ground, load, x=xs, tolerance=1e-3, check=False)
+    new = T.line_response(VISCO.ground, load, x=xs, tolerance=1e-3)
+    ref = T.line_response(VISCO.ground, load, x=xs, tolerance=1e-5, check=False)
+    u_old, u_new, u_ref = (float(np.max(np.abs(r.u))) for r in (old, new, ref))
+    assert abs(u_old / u_ref - 1) > 0.05                         # what the old estimator returned
+    assert abs(u_new / u_ref - 1) <= max(new.info["error_estimate"], 1e-3)
+    assert abs(u_new / u_ref - 1) < 0.02
