@@ -12,7 +12,7 @@ Sampling (per Omega, all panels of a pass in one batched G call):
 * breakpoints at the structure of G: 0, the real parts of every body wave of every medium (the
   branch points k_P, k_S, ... of the half-space, the points where a layer's waves turn from
   propagating to evanescent), the Rayleigh estimates, the dynamic edge K_dyn = 1.5 x the
-  largest of them; panels no wider than K_dyn / 12 below K_dyn and geometric panels (ratio 2)
+  largest of them; panels no wider than K_dyn / 6 below K_dyn and geometric panels (ratio 2)
   from K_dyn to kr_max;
 * on each panel the 17 Chebyshev points of the second kind (endpoints included); the error of
   the interpolant is estimated by the tail of its Chebyshev series, |c_14| + |c_15| + |c_16|
@@ -59,6 +59,7 @@ _W[[0, -1]] *= 0.5
 _MAX_LEVEL = 48
 _MAX_PANELS = 4000   # per Omega; beyond it the column is left to direct evaluation
 _NOISE = 1e-11       # interpolation cannot beat the round-off of the samples themselves
+_FIRST_DIV = 6.0     # first panels below K_dyn: width <= K_dyn / _FIRST_DIV
 
 
 def _bary(t_nodes, w, f, t):
@@ -91,9 +92,18 @@ class _Column:
 
     def __call__(self, kr):
         i = np.clip(np.searchsorted(self.lo, kr, side="right") - 1, 0, self.lo.size - 1)
-        mid, half = 0.5 * (self.lo[i] + self.hi[i]), 0.5 * (self.hi[i] - self.lo[i])
-        t = ((kr - mid) / half)[:, None]
-        return _bary(_T, _W, self.g[i], t)[:, 0]
+        lo, hi = self.lo[i], self.hi[i]
+        t = (2.0 * kr - (lo + hi)) / (hi - lo)
+        d = t[:, None] - _T[None, :]
+        hit = d == 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = _W[None, :] / d
+            g = self.g[i]
+            val = np.einsum("pn,pn->p", c, g) / c.sum(axis=1)
+        rows = np.flatnonzero(hit.any(axis=1))
+        if rows.size:                      # a query on a node: its sample
+            val[rows] = g[rows, np.argmax(hit[rows], axis=1)]
+        return val
 
 
 class FlexibilityStore:
@@ -147,7 +157,7 @@ class FlexibilityStore:
             fmax = float(f.max()) if f.size else 0.0
             kd = min(max(1.5 * fmax, 0.01 / self.size_scale), self.kr_max)
             bp = np.unique(np.concatenate([[0.0, kd], f[f < kd]]))
-            e = [np.linspace(a, b, max(1, int(math.ceil((b - a) / (kd / 12.0)))) + 1)
+            e = [np.linspace(a, b, max(1, int(math.ceil((b - a) / (kd / _FIRST_DIV)))) + 1)
                  for a, b in zip(bp[:-1], bp[1:])]
             if kd < self.kr_max:
                 m = max(1, int(math.ceil(math.log(self.kr_max / kd) / math.log(2.0))))
