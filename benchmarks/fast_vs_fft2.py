@@ -4,7 +4,7 @@ Case 1, seed section 4.1 (examples/cases/seed_4_1_K1e-9.toml): an 18 m Biot laye
 (K = 1e-9) on a stiff elastic half-space, a 0.3 m x 0.3 m load, Q0 = 1 N, f = 64 Hz, speeds
 0 ... 1.5 c_S. Case 2, seed section 4.2.1 (examples/cases/seed_4_2_track_K1e-9.toml): the
 Sheng track on the same soil (rail load over |x| < 0.15 m, ballast width 1.6 m); fft2 then
-takes A6 from the adaptive ky quadrature (``fft2_surface_field(..., track=...)``).
+takes A6 from the adaptive ky quadrature (``response.fft2_response(..., track=...)``).
 
 fft2 uses the paper's grid (2048^2 points, |k| < 120 rad/m); the line path its automatic
 numerics. Per speed: the time of each path, their ratio, u_max of each (and the rail's with a

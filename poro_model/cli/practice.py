@@ -42,6 +42,7 @@ def surface_map(case, path: str) -> str:
     """Write the map of u_z(x, y) of the soil surface (2-D FFT of the case) to ``path``."""
     from .. import transforms as T
     from ..plots import plot_map
+    from ..response import fft2_response
 
     tol = float(case.numerics.get("tolerance", T.DEFAULT_TOLERANCE))
     n, kmax = T.auto_fft2_grid(case.ground, case.load, tol)
@@ -49,7 +50,7 @@ def surface_map(case, path: str) -> str:
         n = int(case.numerics["nk"])
     if "kmax" in case.numerics:
         kmax = float(case.numerics["kmax"])
-    gx, gy, u2, _ = T.fft2_surface_field(case.ground, case.load, n, kmax, track=case.track, tolerance=tol)
+    gx, gy, u2, _ = fft2_response(case.ground, case.load, n, kmax, track=case.track, tolerance=tol)
     window = T.default_window(case.ground, case.load)
     ix = abs(gx) <= window
     iy = abs(gy) <= window
