@@ -159,3 +159,25 @@ def test_depth_response_consistency():
     assert np.all(np.abs(r["p"][:, 2]) > 0)           # impermeable stiff base: pressure builds
     # decays into the stiff base
     assert np.all(np.abs(r["u_z"][:, 3]) < np.abs(r["u_z"][:, 2]))
+
+
+def test_lossless_layer_grazing_wave_is_removable():
+    # At kr = Omega/c of an undamped layer (c = c_S or c_P) the layer's down- and up-going
+    # waves of that family coincide and the plane-wave basis is singular; the exact G is
+    # analytic there (the pair exp(-+nu z) becomes 1, z). Before the fix 'auto' returned NaN
+    # or 0 (errors 100 %). The value at the point must match the mean of its neighbours at
+    # a relative 1e-10 either side; the slope |dG/dkr| kr ~ 10 gives a curvature term
+    # ~ 1e-19, so 1e-9 is the round-off of the neighbours themselves (observed <= 3e-13).
+    soft = ElasticMedium(1e8, 5e7, 1800.0)
+    mid = ElasticMedium(3e8, 1.5e8, 1900.0)
+    g = Ground((Layer(soft, 3.0), Layer(mid, 5.0)), ElasticMedium(2e9, 1e9, 2100.0))
+    for om in (2 * np.pi * 20, -2 * np.pi * 7):
+        for med in (soft, mid):
+            for c in (np.sqrt(med.mu / med.rho), np.sqrt((med.lam + 2 * med.mu) / med.rho)):
+                k0 = abs(om) / c
+                G = S.surface_flexibility(g, k0 * np.array([1 - 1e-10, 1.0, 1 + 1e-10]), om)
+                assert np.all(np.isfinite(G))
+                assert abs(G[1] / (0.5 * (G[0] + G[2])) - 1) < 1e-9, (om, c)
+                # the transfer evaluation (no basis) agrees at the point itself
+                Gt = S.surface_flexibility(g, k0, om, method="transfer")
+                assert abs(G[1] / Gt - 1) < 1e-8, (om, c)

@@ -30,7 +30,9 @@ Two evaluations of the same exact matrices are implemented:
 
 ``auto`` uses ``modal`` everywhere except the static column kr = 0, Omega = 0 (where all
 plane waves vanish) and the drained regime of Biot media, |k_slow| < 1e-3 kr (the slow
-wave then joins the confluent pair and the modal round-off grows like eps (kr/|k_slow|)^2);
+wave then joins the confluent pair and the modal round-off grows like eps (kr/|k_slow|)^2),
+and, in layers, the grazing points kr = k_j of an undamped wave (|nu_j| < 1e-4 |k_j|, where
+the down- and up-going waves coincide: a removable singularity of the exact matrix);
 those points, rare outside Omega ~ 0, go to ``transfer``. The modal basis is made
 non-degenerate by a confluent combination of the fast-P and S waves (see
 ``_modal_columns``); ``transfer`` is its independent check in the tests.
@@ -439,6 +441,27 @@ def _degenerate(media, k, omega):
     return bad
 
 
+GRAZING = 1e-4
+
+
+def _grazing(medium, k, omega):
+    """Points where a plane wave of a layer grazes, |nu_j| < GRAZING |k_j| (kr = k_j).
+
+    There the down- and up-going waves of that family coincide (u_z and w_z of P, u_r of S
+    are proportional to nu_j) and the modal layer matrix U is singular, although the exact
+    stiffness is analytic in nu_j^2 (a removable singularity: the pair exp(-+nu z) becomes
+    1 and z). Only undamped media reach nu_j = 0 at a real kr; the transfer evaluation has
+    no eigenvector basis and is exact there. |nu|/|k| < 1e-4 is |kr/k - 1| < 5e-9, well
+    inside the band where the modal result is still good to 1e-11.
+    """
+    k2 = np.asarray(k, float) ** 2
+    bad = np.zeros(k2.shape, bool)
+    for kj2 in medium.wavenumbers_squared(omega):
+        kj2 = kj2 * np.ones(k2.shape)
+        bad |= (omega != 0) & (np.abs(k2 - kj2) < GRAZING ** 2 * np.abs(kj2))
+    return bad
+
+
 def _effective(medium, omega_zero: bool):
     if omega_zero and isinstance(medium, BiotMedium):
         return medium.drained()
@@ -478,6 +501,8 @@ def _per_medium(func_modal, func_transfer, medium, k, omega, method, extra=()):
         trans = np.ones(N, bool)
     elif method == "auto":
         trans = _degenerate([medium], k, omega)
+        if extra:  # a layer (finite thickness): grazing waves make the modal basis singular
+            trans |= _grazing(medium, k, omega)
     else:
         raise ValueError(f"method must be 'auto', 'modal' or 'transfer', got {method!r}")
     n_full = _ndof(medium)
