@@ -48,9 +48,40 @@ def _kx_rules(table, speed, wmax, dmax):
     return (kd, np.full(kd.size, h)), (kr, np.full(kr.size, hr))
 
 
+def _crossing_rule(nodes, h, w, speed):
+    """Trapezoid nodes shifted per w so that the path's crossing of Omega = 0 is a node.
+
+    With hysteretic (sgn Omega) losses T jumps there (T(kx, 0-) = conj T(kx, 0+)); the
+    trapezoid rule then errs by O(h x jump) wherever the jump falls between nodes (the
+    wandering of the 10 Hz results with the grid). With a node on the jump carrying the mean
+    of the two sides, Re T(kx_c, 0+), the rule is second order again. Returns the shifted
+    nodes (n_w, n_k), the shift (n_w,) and the index of the crossing node (n_w,; -1: none).
+    """
+    if speed <= 0:
+        return np.broadcast_to(nodes, (w.size, nodes.size)), np.zeros(w.size), np.full(w.size, -1)
+    kc = w / speed
+    j = np.rint(kc / h)
+    shift = kc - j * h
+    idx = (j + (nodes.size - 1) // 2).astype(int)
+    idx = np.where((idx >= 0) & (idx < nodes.size), idx, -1)
+    return nodes[None, :] + shift[:, None], shift, idx
+
+
+def _at_crossing(vals, idx, mean_vals):
+    """Put the mean of the two one-sided limits on the crossing nodes."""
+    rows = np.flatnonzero(idx >= 0)
+    vals[rows, idx[rows]] = mean_vals[rows]
+    return vals
+
+
 def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"), window=None,
                      chunk=64):
-    """H(d, w) = (1/2 pi) int T(kx, w - kx c) e^{i kx d} dkx for w >= 0: (n_w, n_d) complex."""
+    """H(d, w) = (1/2 pi) int T(kx, w - kx c) e^{i kx d} dkx for w >= 0: (n_w, n_d) complex.
+
+    dT = (dT - S) + S: the bounded remainder by the trapezoid rule, the logarithmic part S of
+    the static singularity in closed form (ReceptanceTable.singular_transfer); both rules put
+    a node on the crossing of Omega = 0 (``_crossing_rule``).
+    """
     omegas = np.asarray(omegas, float)
     d = np.asarray(distances, float)
     wmax = float(np.max(np.abs(omegas))) if omegas.size else 0.0
@@ -58,15 +89,28 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
     out = np.zeros((omegas.size, d.size), complex)
     Ed = np.exp(1j * np.outer(kd, d)) * wd[:, None]
     Er = np.exp(1j * np.outer(kr, d)) * wr[:, None]
+    soil = isinstance(q, (int, np.integer))
     for s in range(0, omegas.size, chunk):
-        w = omegas[s:s + chunk, None]
+        w = omegas[s:s + chunk]
         acc = 0
         if "delta" in parts:
-            Om = w - kd[None, :] * speed
-            acc = acc + table.interp(q, kd[None, :], Om) @ Ed
-        if "rigid" in parts and not isinstance(q, (int, np.integer)):
-            Om = w - kr[None, :] * speed
-            acc = acc + table.rigid(q, kr[None, :], Om) @ Er
+            k, sh, idx = _crossing_rule(kd, wd[0], w, speed)
+            Om = w[:, None] - k * speed
+            vals = table.interp_regular(q, k, Om)
+            if np.any(idx >= 0):
+                kc = k[np.arange(w.size), np.maximum(idx, 0)]
+                vals = _at_crossing(vals, idx, table.interp_regular(q, kc, np.zeros(w.size)).real)
+            acc = acc + (vals @ Ed) * np.exp(1j * sh[:, None] * d[None, :])
+            if not soil:
+                acc = acc + 2 * math.pi * table.singular_transfer(speed, w, d)
+        if "rigid" in parts and not soil:
+            k, sh, idx = _crossing_rule(kr, wr[0], w, speed)
+            Om = w[:, None] - k * speed
+            vals = table.rigid(q, k, Om)
+            if np.any(idx >= 0):
+                kc = k[np.arange(w.size), np.maximum(idx, 0)]
+                vals = _at_crossing(vals, idx, table.rigid(q, kc, np.full(w.size, 1e-300)).real)
+            acc = acc + (vals @ Er) * np.exp(1j * sh[:, None] * d[None, :])
         if window is not None:
             acc = acc * window(omegas[s:s + chunk])[:, None]
         out[s:s + chunk] = acc / (2 * math.pi)

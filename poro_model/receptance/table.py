@@ -36,6 +36,23 @@ maximum speed c_max [m/s], a maximum wheel spacing d_max [m] and the soil offset
   spacings are halved.
 * Each entry's ky integral (the ground's A6) is converged to a relative tolerance of 1e-3.
 
+The static singularity at the origin
+------------------------------------
+On a half-space base the static flexibility is singular, G(kr, 0) -> C / kr (C = lim kr G, the
+base's static coefficient), so A6 and with it the rail, sleeper and ballast T grow like
+(C/pi) ln(1/k) towards (kx, Omega) = (0, 0), the point a constant moving load's path
+Omega = -kx c runs through. The table stores, and interpolates, the bounded remainder
+dT - S with the closed-form singular part
+
+    S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2)),  l = 12/K, tau = 12/W
+
+(K0 ~ ln(2/r) - gamma: the same logarithm in every direction; 12 puts S below 1e-5 of its
+origin value at the table's edges). Its moving-frame transform has a closed form
+(:meth:`ReceptanceTable.singular_transfer`), so the kernels never sample the logarithm. The
+origin node itself (kx = Omega = 0+, where A6 is infinite) takes the remainder of its Omega
+neighbour. C is stored in ``grid.static_singular``; a table without it (or on a rigid base,
+C = 0) has S = 0.
+
 Interpolation: Catmull-Rom cubic in the mapped coordinates (u, v), with mirrored ghost nodes
 (the maps are odd; T even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the
 last 15 % of each axis (outside the validity envelope).
@@ -46,7 +63,8 @@ File format (NumPy ``.npz``, no pickled objects), version 1
   ``format_version`` = 1, ``package_version``, ``created`` (UTC ISO time), ``case_text`` (the
   case file as given), ``track`` (the track parameters), ``envelope`` (band_hz, max_speed,
   max_spacing, offsets), ``grid`` (n_kx, dk, map_k, kx_max, n_omega, domega, map_omega,
-  omega_max, taper, tolerance), ``quantities``, ``seconds``, ``evaluations``;
+  omega_max, taper, tolerance, static_singular (C [m^2/N], optional, default 0)),
+  ``quantities``, ``seconds``, ``evaluations``;
 * ``kx``, (n_kx,) float: kx nodes >= 0 [rad/m];
 * ``omega``, (n_omega,) float: Omega nodes >= 0 [rad/s];
 * ``d_rail``, ``d_sleeper``, ``d_ballast``, (n_kx, n_omega) complex: T - T_rigid per unit rail
@@ -208,6 +226,24 @@ def _padded(a):
     return p
 
 
+#: l K and tau W of the singular part S (see the module docstring)
+SINGULAR_DECAY = 12.0
+
+
+def static_singular_coefficient(ground: Ground) -> float:
+    """C = lim_{kr -> 0} kr G(kr, 0) [m^2/N] of a ground on a half-space (0 on a rigid base, where G(0, 0) is finite).
+
+    Sampled at kr = 1e-9 / max(depth, 1 m): the next term of G = C/kr + D + ... changes it by
+    D kr / C ~ kr depth ~ 1e-9 (the static modal basis is exact at small kr).
+    """
+    from ..ground.stiffness import surface_flexibility
+
+    if isinstance(ground.base, Rigid):
+        return 0.0
+    kr = 1e-9 / max(ground.depth, 1.0)
+    return float(np.real(kr * surface_flexibility(ground, np.array([kr]), np.array([0.0]))[0]))
+
+
 def _a6_chunk(args):
     """Worker: A6 at y = 0 and at each offset for a chunk of (kx, Omega) nodes."""
     from ..transforms import line_flexibility
@@ -253,10 +289,13 @@ class ReceptanceTable:
             self.dw = float(g["domega"])
             self.map_k = (self.dk, *g.get("map_k", [0.0, 1.0]))
             self.map_w = (self.dw, *g.get("map_omega", [0.0, 1.0]))
+            self.static_singular = float(g.get("static_singular", 0.0))
         except (KeyError, TypeError, ValueError) as exc:
             raise TableFormatError(f"table meta is incomplete or invalid ({exc})") from None
+        if not math.isfinite(self.static_singular):
+            raise TableFormatError("table grid.static_singular must be finite")
         taper = _taper(self.kx.size)[:, None] * _taper(self.omega.size)[None, :]
-        self._pad = {q: _padded(self.delta[q] * taper) for q in TRACK_QUANTITIES}
+        self._pad = {q: _padded(self._regular_nodes(self.delta[q]) * taper) for q in TRACK_QUANTITIES}
         self._pad_soil = [_padded(s * taper) for s in self.soil]
 
     # ---- computing -----------------------------------------------------------------------
@@ -308,7 +347,8 @@ class ReceptanceTable:
             "case_text": case_text, "track": track.as_dict(), "envelope": env.as_dict(),
             "grid": {"n_kx": int(kx.size), "dk": dk, "map_k": list(MAP_K), "kx_max": float(kx[-1]),
                      "n_omega": int(om.size), "domega": dw, "map_omega": list(MAP_W),
-                     "omega_max": float(om[-1]), "taper": TAPER, "tolerance": tolerance},
+                     "omega_max": float(om[-1]), "taper": TAPER, "tolerance": tolerance,
+                     "static_singular": static_singular_coefficient(ground)},
             "quantities": {"rail": "w_R per unit rail point force [m/N], stored as T - T_rigid",
                            "sleeper": "w_S, same", "ballast": "w_B, same",
                            "soil": "soil surface u_z at offsets y per unit rail force [m/N]"},
@@ -392,10 +432,60 @@ class ReceptanceTable:
                              f"{offs.tolist()} (build the table with --offsets including it)")
         return int(np.argmin(np.abs(offs - y)))
 
+    # ---- the static singular part -----------------------------------------------------------
+    @property
+    def singular_scales(self) -> tuple:
+        """(l [m], tau [s]) of S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2))."""
+        return SINGULAR_DECAY / self.kx_max, SINGULAR_DECAY / self.omega_max
+
+    def singular(self, kx, omega):
+        """S(kx, Omega) [m/N], the logarithmic part of dT at the origin (0 without C)."""
+        from scipy.special import k0
+
+        kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
+        if self.static_singular == 0.0:
+            return np.zeros(kx.shape)
+        l, tau = self.singular_scales
+        r = np.hypot(l * kx, tau * omega)
+        with np.errstate(divide="ignore"):
+            return self.static_singular / math.pi * k0(r)
+
+    def singular_transfer(self, speed, omegas, distances):
+        """(1/2 pi) int S(kx, w - kx c) e^{i kx d} dkx in closed form, (n_w, n_d) [m/N].
+
+        Along the path, (l kx)^2 + tau^2 (w - kx c)^2 = A ((kx - k0)^2 + b^2) with
+        A = l^2 + tau^2 c^2, k0 = tau^2 c w / A, b = tau l |w| / A, and
+        int K0(sqrt(A) sqrt(t^2 + b^2)) e^{i d t} dt = pi exp(-b R) / R, R = sqrt(A + d^2)
+        (the cosine transform of K0(sqrt(t^2 + b^2)), scaled; checked by quadrature in the
+        tests), so the transfer is
+        (C / 2 pi) e^{i k0 d} exp(-b R) / R.
+        """
+        w = np.asarray(omegas, float)[:, None]
+        d = np.asarray(distances, float)[None, :]
+        if self.static_singular == 0.0:
+            return np.zeros(np.broadcast(w, d).shape, complex)
+        l, tau = self.singular_scales
+        A = l * l + (tau * speed) ** 2
+        k0 = tau * tau * speed * w / A
+        b = tau * l * np.abs(w) / A
+        R = np.sqrt(A + d * d)
+        return self.static_singular / (2 * math.pi) * np.exp(1j * k0 * d - b * R) / R
+
+    def _regular_nodes(self, a):
+        """dT - S at the nodes; the origin node (A6 infinite) takes its Omega neighbour's."""
+        if self.static_singular == 0.0:
+            return a
+        K, W = np.meshgrid(self.kx, self.omega, indexing="ij")
+        with np.errstate(invalid="ignore"):
+            r = a - self.singular(K, W)
+        if r.shape[1] > 1:
+            r[0, 0] = r[0, 1]
+        return r
+
     # ---- evaluation ------------------------------------------------------------------------
-    def interp(self, q, kx, omega):
-        """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
-        'ballast'; T_soil for an offset index (int). Zero outside the table."""
+    def interp_regular(self, q, kx, omega):
+        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
+        for an offset index (int). Zero outside the table."""
         pad = self._pad_soil[int(q)] if isinstance(q, (int, np.integer)) else self._pad[q]
         kx = np.abs(np.asarray(kx, float))
         om = np.asarray(omega, float)
@@ -416,6 +506,14 @@ class ReceptanceTable:
                 out = out + (wu[p] * wv[r]) * pad[i + 1 + p, j + 1 + r]
         out = np.where(inside, out, 0.0)
         return np.where(neg, np.conj(out), out)
+
+    def interp(self, q, kx, omega):
+        """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
+        'ballast' (the interpolated remainder plus S); T_soil for an offset index (int)."""
+        out = self.interp_regular(q, kx, omega)
+        if isinstance(q, (int, np.integer)):
+            return out
+        return out + self.singular(kx, omega)
 
     def rigid(self, q, kx, omega):
         """T_rigid: the track on rigid ground (closed form) for q in rail, sleeper, ballast."""
