@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import transforms as T
+from .ground.materials import ParameterError
 from .parallel import parallel_map
 from .track import track_response
 from .transforms import ResolutionWarning
@@ -51,38 +52,57 @@ class MovingLoadResponse:
     rail: np.ndarray | None = None
     sleeper: np.ndarray | None = None
     ballast: np.ndarray | None = None
+    #: located maxima {name: (max |value| [m], x [m])} for 'u_z', 'rail', 'sleeper',
+    #: 'ballast' over the window (line path); empty: the maxima are read on x (fft2)
+    maxima: dict = field(default_factory=dict)
+    #: the line path's result (its ``evaluate(x)`` gives every line at any x); None for fft2
+    line_result: object = field(default=None, repr=False, compare=False)
 
     @property
     def has_track(self) -> bool:
         return self.rail is not None
 
+    def _max(self, name):
+        if name in self.maxima:
+            return float(self.maxima[name][0])
+        v = getattr(self, name)
+        return None if v is None else float(np.max(np.abs(v)))
+
     @property
     def rail_max(self) -> float | None:
         """max over x of |w_R| [m] (track cases; None without a track)."""
-        return None if self.rail is None else float(np.max(np.abs(self.rail)))
+        return self._max("rail")
 
     @property
     def sleeper_max(self) -> float | None:
         """max over x of |w_S| [m] (track cases)."""
-        return None if self.sleeper is None else float(np.max(np.abs(self.sleeper)))
+        return self._max("sleeper")
 
     @property
     def ballast_max(self) -> float | None:
         """max over x of |w_B| [m] (track cases)."""
-        return None if self.ballast is None else float(np.max(np.abs(self.ballast)))
+        return self._max("ballast")
 
     @property
     def u_max(self) -> float:
-        """max over x of |u_z(x, 0)| [m]."""
-        return float(np.max(np.abs(self.u_z)))
+        """max over x of |u_z(x, 0)| [m] (line path: located to ~1e-9 in x over the window,
+        so its accuracy is that of the quadrature; fft2: the largest grid value)."""
+        return self._max("u_z")
 
     @property
     def x_at_max(self) -> float:
+        """x [m] of u_max."""
+        if "u_z" in self.maxima:
+            return float(self.maxima["u_z"][1])
         return float(self.x[int(np.argmax(np.abs(self.u_z)))])
 
 
 @dataclass(frozen=True)
 class SweepResult:
+    """u_max [m] against speed [m/s] at one frequency [Hz], normalised by ``u_max_reference``:
+    u_max at c = 0 (``normalize = 'zero'``) or its limit c -> 0+ ('limit'). With hysteretic
+    (sgn Omega) losses and a constant load the two differ (``u_max_at_zero_speed_limit``,
+    computed then; None where they coincide); ``note`` says so."""
     speed: np.ndarray
     u_max: np.ndarray
     u_max_normalized: np.ndarray
@@ -90,6 +110,39 @@ class SweepResult:
     u_max_at_zero_speed: float = 0.0
     method: str = "line"
     evaluations: int = 0
+    normalize: str = "zero"
+    u_max_at_zero_speed_limit: float | None = None
+    note: str | None = None
+
+    @property
+    def u_max_reference(self) -> float:
+        if self.normalize == "limit" and self.u_max_at_zero_speed_limit is not None:
+            return self.u_max_at_zero_speed_limit
+        return self.u_max_at_zero_speed
+
+
+NORMALIZATIONS = ("zero", "limit")
+#: c -> 0+ is evaluated at this fraction of the slowest shear speed: the moving response
+#: differs from its limit by O(c / c_S) ~ 1e-6 there (every kx != 0 already sees the loss
+#: sign of Omega = -kx c)
+ZERO_PLUS_FRACTION = 1e-6
+
+
+def has_sign_jump(ground, load, track=None) -> bool:
+    """True when u(c -> 0+) differs from u(c = 0): a constant load (f = 0) and a hysteretic
+    (sgn Omega) loss somewhere (a soil loss factor, or the track's hysteretic pad/ballast
+    loss). At c = 0 the static load sees no loss (sgn 0 = 0); at any c > 0 every kx != 0
+    sees Omega = -kx c != 0 and so the full loss factor."""
+    if load.frequency != 0:
+        return False
+    soil = any(getattr(m, "loss_factor", 0.0) > 0 for m in ground.media)
+    tr = track is not None and track.damping == "hysteretic" and (track.pad_loss > 0 or track.ballast_loss > 0)
+    return bool(soil or tr)
+
+
+def _zero_plus_speed(ground) -> float:
+    speeds = [m.shear_speed for m in ground.media if hasattr(m, "shear_speed")]
+    return ZERO_PLUS_FRACTION * (min(speeds) if speeds else 100.0)
 
 
 def _numerics(numerics):
@@ -143,6 +196,54 @@ def _check_line_resolution(load, kmax, tol):
 
 
 TRACK_LINES = ("rail", "sleeper", "ballast")
+
+#: sampling and zooming of the maxima search (see ``locate_maxima``)
+MAX_SAMPLES, MAX_ZOOM_POINTS, MAX_ZOOMS, MAX_CANDIDATES = 801, 9, 8, 3
+#: a local maximum of the samples more than this below the largest sample cannot be the
+#: maximum (between samples a peak rises by ~ (pi dx / lambda)^2 / 2 < 2 % for >= 16
+#: samples per wavelength, which the window's 801 points give down to ~0.8 m waves)
+MAX_MARGIN = 0.05
+
+
+def locate_maxima(evaluate, X: float, samples=None):
+    """max over [-X, X] of |f_i(x)| and where, for functions given by evaluate(x) ->
+    (n_out, len(x)) (the line path's direct sum, exact at any x).
+
+    Sampled at MAX_SAMPLES points (or ``samples``, (n_out, MAX_SAMPLES) on that grid); around
+    each of the MAX_CANDIDATES largest local maxima of the samples (those within MAX_MARGIN
+    of the largest sample), the bracket
+    [x_{j-1}, x_{j+1}] is resampled at MAX_ZOOM_POINTS points and narrowed to the best
+    point's neighbours MAX_ZOOMS times (by 4 each time: the step ends at ~1e-5 of the sample
+    spacing), all brackets in one call per level. The located value then differs from the
+    true maximum by ~ |f''| dx^2 / 2, far below the quadrature's tolerance. Returns
+    [(value, x)] per output.
+    """
+    xs = np.linspace(-X, X, MAX_SAMPLES)
+    a = np.abs(evaluate(xs) if samples is None else np.asarray(samples))
+    best, owner, lo, hi = [], [], [], []
+    for i, v in enumerate(a):
+        inner = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:])) + 1
+        cand = np.unique(np.concatenate([inner, [int(np.argmax(v))]]))
+        cand = cand[v[cand] >= (1.0 - MAX_MARGIN) * v.max()]   # only these can be the maximum
+        cand = cand[np.argsort(v[cand])[::-1][:MAX_CANDIDATES]]
+        best.append((float(v.max()), float(xs[int(np.argmax(v))])))
+        for j in cand:
+            owner.append(i)
+            lo.append(xs[max(j - 1, 0)])
+            hi.append(xs[min(j + 1, xs.size - 1)])
+    owner, lo, hi = np.array(owner), np.array(lo), np.array(hi)
+    s = np.linspace(0.0, 1.0, MAX_ZOOM_POINTS)
+    rows = np.arange(owner.size)
+    for _ in range(MAX_ZOOMS):
+        t = lo[:, None] + (hi - lo)[:, None] * s[None, :]           # (n_cand, P)
+        f = np.abs(evaluate(t.ravel()))[owner].reshape(owner.size, -1, s.size)[rows, rows]
+        m = np.argmax(f, axis=1)
+        for c in rows:
+            if f[c, m[c]] > best[owner[c]][0]:
+                best[owner[c]] = (float(f[c, m[c]]), float(t[c, m[c]]))
+        lo = t[rows, np.maximum(m - 1, 0)]
+        hi = t[rows, np.minimum(m + 1, s.size - 1)]
+    return best
 
 
 def _track_integrand(track, load):
@@ -200,6 +301,36 @@ def fft2_response(ground, load, n, kmax, *, flexibility=None, track=None,
     return x, y, u, info
 
 
+#: a lossless ground's moving constant load is accepted below this fraction of its slowest
+#: Rayleigh speed (no wave pole reaches the path Omega = -kx c there)
+LOSSLESS_SPEED_FRACTION = 0.9
+
+
+def check_losses(ground, frequency: float, speed: float) -> None:
+    """Raise ParameterError when the ground has no loss at all and its waves' poles lie on the
+    integration path (a harmonic load, or a constant one near or above the slowest Rayleigh
+    speed): there the wavenumber integrals have no value (and the adaptive quadrature would
+    only bisect towards the poles). Biot media always dissipate (the viscous term 1/K), so
+    only a ground of elastic media with loss_factor = 0 (and a rigid or elastic base) is
+    lossless. The message names the loss factor to set: the softest medium's.
+    """
+    from .ground.materials import ElasticMedium
+
+    media = [m for m in ground.media if hasattr(m, "shear_speed")]
+    if not media or any(not isinstance(m, ElasticMedium) or m.loss_factor > 0 for m in media):
+        return
+    c_r = min(m.rayleigh_speed() for m in media)
+    if frequency == 0 and speed < LOSSLESS_SPEED_FRACTION * c_r:
+        return
+    soft = min(range(len(media)), key=lambda i: media[i].shear_speed)
+    key = f"layers[{soft}].loss_factor" if soft < len(ground.layers) else "base.loss_factor"
+    raise ParameterError(
+        f"the ground is lossless (every medium elastic with loss_factor = 0): at f = {frequency:g} Hz "
+        f"and c = {speed:g} m/s the poles of its waves lie on the integration path and the "
+        f"wavenumber integrals have no value; give it a loss factor, e.g. {key} = 0.01 (the "
+        f"softest medium; results tend to the lossless limit as the loss factor tends to 0)")
+
+
 def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics=None,
                          flexibility=None, track=None) -> MovingLoadResponse:
     """u_z(x, y = 0) of the ground surface under the moving harmonic rectangular load.
@@ -219,6 +350,7 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
         rail, sleeper and ballast deflections along x.
     """
     num = _numerics(numerics)
+    check_losses(ground, float(load.frequency), float(load.speed))
     if method == "auto":
         method = num.get("method", "auto")
     if method == "auto":
@@ -248,6 +380,10 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
             xo = xs
         grid = {"method": "line", **{k: (float(v) if isinstance(v, (np.floating,)) else v)
                                      for k, v in res.info.items()}}
+        names = ("u_z",) + (TRACK_LINES if track is not None else ())
+        default_grid = xs is None and res.x.size == MAX_SAMPLES
+        samples = np.stack([res.u] + [res.lines[n] for n in names[1:]]) if default_grid else None
+        maxima = dict(zip(names, locate_maxima(res.evaluate, float(res.info["window"]), samples)))
     else:
         window = T.default_window(ground, load)
         if "nk" in num or "kmax" in num:
@@ -270,11 +406,13 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
         uo = _at(line)
         lines = {k: _at(v) for k, v in lines.items()}
         grid = {"method": "fft2", **info}
+        maxima = {}
     return MovingLoadResponse(x=np.asarray(xo), u_z=np.asarray(uo), y=0.0, speed=float(load.speed),
                               frequency=float(load.frequency), omega=float(load.omega),
                               method=method, grid=grid, u_origin=u_origin,
                               rail=lines.get("rail"), sleeper=lines.get("sleeper"),
-                              ballast=lines.get("ballast"))
+                              ballast=lines.get("ballast"), maxima=maxima,
+                              line_result=res if method == "line" else None)
 
 
 def _sweep_one(args):
@@ -286,21 +424,37 @@ def _sweep_one(args):
 
 
 def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility=None,
-          track=None, workers: int | None = None, progress=None) -> SweepResult:
-    """u_max at each speed, normalised by u_max at c = 0 (computed even if 0 is not listed).
+          track=None, workers: int | None = None, progress=None,
+          normalize: str = "zero") -> SweepResult:
+    """u_max at each speed, normalised by u_max at c = 0 (computed even if 0 is not listed)
+    or by its limit c -> 0+.
+
+    With hysteretic damping and a constant load, c -> 0+ is not c = 0 (``has_sign_jump``):
+    the seed's ballast loss 1.0 puts the rail at 1 m/s ~2 % below c = 0. Then u_max at
+    c -> 0+ (evaluated at ZERO_PLUS_FRACTION x the slowest shear speed) is computed too and
+    reported, and ``note`` says so.
 
     Parameters
     ----------
     speeds : sequence of float
         Load speeds [m/s].
+    normalize : {'zero', 'limit'}
+        Normalise by u_max at c = 0 (the seed's figures) or by its limit c -> 0+ (continuous
+        in c; equal to c = 0 without a sign jump).
     workers : int or None
         Processes to use (None: the machine's cores, at most the number of distinct speeds;
         1: in this process). Each speed is independent, so the sweep scales with cores.
     progress : callable or None
         Called as progress(done, total) after each speed.
     """
+    if normalize not in NORMALIZATIONS:
+        raise ValueError(f"normalize = {normalize!r} is not one of {', '.join(NORMALIZATIONS)}")
     speeds = np.asarray(list(speeds), float)
-    todo = sorted(set([0.0] + [float(c) for c in speeds]))
+    for c in speeds:   # before any work: a lossless ground fails at once, not in a worker
+        check_losses(ground, float(load.frequency), float(c))
+    jump = has_sign_jump(ground, load, track)
+    c_plus = _zero_plus_speed(ground)
+    todo = sorted(set([0.0] + [float(c) for c in speeds] + ([c_plus] if jump else [])))
     if workers is None:
         workers = min(os.cpu_count() or 1, len(todo))
     jobs = [(ground, load, c, method, numerics, track) for c in todo]
@@ -316,5 +470,14 @@ def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility
     u = np.array([results[float(c)][0] for c in speeds])
     evals = sum(v[1] for v in results.values())
     used = results[0.0][2]
-    return SweepResult(speed=speeds, u_max=u, u_max_normalized=u / u0, frequency=float(load.frequency),
-                       u_max_at_zero_speed=u0, method=used, evaluations=evals)
+    u_plus = results[c_plus][0] if jump else None
+    note = None
+    if jump:
+        note = (f"hysteretic (sgn Omega) damping with a constant load: u_max(c -> 0+) = "
+                f"{u_plus:.6e} m differs from u_max(c = 0) = {u0:.6e} m by "
+                f"{100 * (u_plus / u0 - 1):+.2f} % (at c = 0 the static load sees no loss); "
+                f"normalised by {'c -> 0+' if normalize == 'limit' else 'c = 0'}")
+    ref = u_plus if (normalize == "limit" and jump) else u0
+    return SweepResult(speed=speeds, u_max=u, u_max_normalized=u / ref, frequency=float(load.frequency),
+                       u_max_at_zero_speed=u0, method=used, evaluations=evals, normalize=normalize,
+                       u_max_at_zero_speed_limit=u_plus, note=note)

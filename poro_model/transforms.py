@@ -699,10 +699,22 @@ class LineResult:
     u: np.ndarray
     info: dict
     lines: dict = None
+    nodes: np.ndarray = None     # kx nodes [rad/m] of the direct sum (both signs)
+    weights: np.ndarray = None   # (n_out, n_nodes) weights times integrands
 
     @property
     def track_lines(self):
         return self.lines
+
+    def evaluate(self, x) -> np.ndarray:
+        """Every output (n_out, len(x)) at any points x [m] of the line, by the same direct
+        kx sum as ``u`` (no new G evaluation; the accuracy of the quadrature holds on the
+        window [-info['window'], info['window']])."""
+        xs = np.atleast_1d(np.asarray(x, float))
+        out = np.zeros((self.weights.shape[0], xs.size), complex)
+        for s in range(0, xs.size, 256):
+            out[:, s:s + 256] = (np.exp(1j * np.outer(xs[s:s + 256], self.nodes)) @ self.weights.T).T
+        return out
 
 
 def _doppler_points(ground, load):
@@ -888,13 +900,12 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         kn = np.concatenate([kn, -kn])
         wI = np.concatenate([wI, wI if p.mirror == "even" else np.conj(wI)], axis=1)
     xs = p.xs
-    u = np.zeros((n_out, xs.size), complex)
-    for s in range(0, xs.size, 256):
-        u[:, s:s + 256] = (np.exp(1j * np.outer(xs[s:s + 256], kn)) @ wI.T).T
+    res = LineResult(xs, None, {}, None, kn, wI)
+    u = res.evaluate(xs)
     info = {"evaluations": flex.count, "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
             "kx_nodes": int(kn.size), "kx_lines_evaluated": int(n_lines[0] + n_tail_lines),
             "kx_dynamic": p.KA, "window": p.X, "tolerance": tol, "kx_levels": r.levels - 1,
             "kx_mirror": p.mirror or "none",
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
     names = tuple(names) if names is not None else tuple(f"out{i}" for i in range(1, n_out))
-    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)})
+    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)}, kn, wI)

@@ -51,10 +51,10 @@ def test_singular_transfer_closed_form(table):
     # S itself (a log singularity at kx = 0 for w = 0, split there); quad to 1e-10
     S = table.singular
     for w, d in ((0.0, 0.0), (0.0, 2.5), (2 * math.pi * 10, 0.0), (2 * math.pi * 10, -3.0)):
-        def re(k):
+        def re(k, w=w, d=d):
             return (S(k, w - k * SPEED) * np.cos(k * d)).real
 
-        def im(k):
+        def im(k, w=w, d=d):
             return (S(k, w - k * SPEED) * np.sin(k * d)).real
 
         kmax = 60.0 / table.singular_scales[0]

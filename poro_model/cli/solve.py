@@ -83,10 +83,13 @@ def cmd_sweep(args) -> str:
 
     speeds = list(args.speeds)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
-                track=case.track, workers=args.workers, progress=progress("sweep: speeds"))
+                track=case.track, workers=args.workers, progress=progress("sweep: speeds"),
+                normalize=args.normalize)
     u0 = float(res.u_max_at_zero_speed)
+    uref = float(res.u_max_reference)
     u_max = [float(u) for u in res.u_max]
-    norm = [u / u0 if u0 and math.isfinite(u0) else None for u in u_max]
+    norm = [u / uref if uref and math.isfinite(uref) else None for u in u_max]
+    label = "c->0+" if res.normalize == "limit" and res.u_max_at_zero_speed_limit is not None else "c=0"
     out = {
         "case": case.source,
         "frequency": real(case.load.frequency),
@@ -94,16 +97,25 @@ def cmd_sweep(args) -> str:
         "speed": [real(c) for c in speeds],
         "u_max": [real(u) for u in u_max],
         "u_max_normalized": [real(v) for v in norm],
+        "normalized_by": label,
         "u_max_at_zero_speed": real(u0),
+        "u_max_at_zero_speed_limit": (real(res.u_max_at_zero_speed_limit)
+                                      if res.u_max_at_zero_speed_limit is not None else None),
+        "note": res.note,
     }
     if args.json:
         return dumps(out)
-    head = key_values([("case", str(case.source)),
-                        ("frequency", f"{case.load.frequency:g} Hz"),
-                        ("method", str(out["method"])),
-                        ("u_max(c=0)", f"{u0:.6e} m")])
+    pairs = [("case", str(case.source)),
+             ("frequency", f"{case.load.frequency:g} Hz"),
+             ("method", str(out["method"])),
+             ("u_max(c=0)", f"{u0:.6e} m")]
+    if res.u_max_at_zero_speed_limit is not None:
+        pairs.append(("u_max(c->0+)", f"{res.u_max_at_zero_speed_limit:.6e} m"))
+    if res.note:
+        pairs.append(("note", res.note))
+    head = key_values(pairs)
     rows = [[f"{c:g}", fmt(u), fmt(v, "10.4f")] for c, u, v in zip(speeds, u_max, norm)]
-    return head + "\n\n" + text_table(["speed [m/s]", "u_max [m]", "u_max/u_max(c=0)"], rows)
+    return head + "\n\n" + text_table(["speed [m/s]", "u_max [m]", f"u_max/u_max({label})"], rows)
 
 
 
@@ -116,12 +128,21 @@ def _wave_cell(entry) -> tuple[str, str]:
 
 
 
+#: the Rayleigh speeds above are each medium's as a half-space; a layered ground's
+#: critical speed is its slowest surface-wave (mode) phase speed instead
+WAVES_LAYERED_NOTE = ("each Rayleigh speed is that medium's as a half-space; none of them is a "
+                      "layered profile's critical speed (its slowest surface-wave phase speed): "
+                      "see `poro-model dispersion CASE` and `poro-model critical-speed CASE`")
+
+
 def cmd_waves(args) -> str:
     case = load_case_with_overrides(args)
     from ..ground.waves import media_waves
 
     media = media_waves(case.ground, case.load.frequency)
     out = {"case": case.source, "frequency": real(case.load.frequency), "media": jsonable(media)}
+    if len(case.ground.layers) > 0:
+        out["note"] = WAVES_LAYERED_NOTE
     if args.json:
         return dumps(out)
     n_layers = len(case.ground.layers)
@@ -138,7 +159,10 @@ def cmd_waves(args) -> str:
         for j, w in enumerate(waves):
             sp, at = _wave_cell(med[w])
             rows.append([name if j == 0 else "", model if j == 0 else "", w, sp, at])
-    return f"frequency  {case.load.frequency:g} Hz\n\n" + text_table(header, rows, left=3)
+    text = f"frequency  {case.load.frequency:g} Hz\n\n" + text_table(header, rows, left=3)
+    if "note" in out:
+        text += "\n\nnote: " + WAVES_LAYERED_NOTE
+    return text
 
 
 def add_parsers(sub) -> None:
@@ -168,6 +192,11 @@ def add_parsers(sub) -> None:
                    help="processes to use (default: all cores); progress goes to stderr on a terminal")
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
+    p.add_argument("--normalize", choices=("zero", "limit"), default="zero",
+                   help="normalise u_max by its value at c = 0 (zero, default, the seed's figures) or "
+                        "by its limit c -> 0+ (limit). They differ for a constant load with hysteretic "
+                        "damping: at c = 0 the static load sees no loss, at any c > 0 every kx != 0 "
+                        "sees the full loss factor")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("waves", help="body and surface waves of each medium",

@@ -316,8 +316,10 @@ class ReceptanceTable:
         progress : called as progress(done, total) after each chunk of nodes
         """
         from .. import __version__
+        from ..response import check_losses
 
         env = envelope if envelope is not None else Envelope()
+        check_losses(ground, env.band_hz, env.max_speed)  # a lossless ground: fail at once
         t0 = time.perf_counter()
         kx, om, (dk, dw) = table_grid(ground, track, env, dk, dw)
         K, W = np.meshgrid(kx, om, indexing="ij")
