@@ -76,3 +76,16 @@ def test_constant_load_through_the_static_singularity(table):
     h = moving_receptance(table, SPEED, [0.0], x, "rail")[0]
     assert np.max(np.abs(h - ref)) < 5e-3 * abs(ref[0])
     assert np.max(np.abs(h.imag)) < 1e-12 * abs(ref[0])
+
+
+@pytest.mark.slow
+def test_constant_load_converged_under_refinement():
+    # default, half and quarter spacing (~2 min on 2 cores): each within 5e-4 of the direct
+    # solution (measured 2e-4, 1e-5, 1.2e-4; before the treatment +0.52, +0.25, +0.11 %: the
+    # remaining scatter is the ky tolerance 1e-3 of the table's entries, not the grid)
+    ref = _direct(0.0)[0]
+    for scale in (1.0, 0.5, 0.25):
+        t = ReceptanceTable.compute(CASE.ground, CASE.track, Envelope(2.0, SPEED, 5.0, ()),
+                                    dk=0.1 * scale, dw=2 * math.pi * 1.5 * scale)
+        h = moving_receptance(t, SPEED, [0.0], 0.0, "rail")[0]
+        assert abs(h - ref) < 5e-4 * abs(ref), scale
