@@ -440,21 +440,24 @@ class ReceptanceTable:
         """(l [m], tau [s]) of S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2))."""
         return SINGULAR_DECAY / self.kx_max, SINGULAR_DECAY / self.omega_max
 
-    def singular(self, kx, omega):
+    def singular(self, kx, omega, floor: bool = True):
         """S(kx, Omega) [m/N], the logarithmic part of dT at the origin (0 without C).
 
-        Finite everywhere: r is floored at l kx_1 (the first kx node), so a caller summing T
-        over a grid through the origin gets a value of the size of its neighbours there (the
-        moving-frame kernels never sample S: they use its closed-form transform)."""
+        With ``floor`` (for :meth:`interp`) r is floored at l kx_1 (the first kx node), so a
+        caller summing T over a grid through the origin gets a finite value of the size of its
+        neighbours there; the moving-frame kernels never sample S (they use its closed-form
+        transform, of the exact S)."""
         from scipy.special import k0
 
         kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
         if self.static_singular == 0.0:
             return np.zeros(kx.shape)
         l, tau = self.singular_scales
-        floor = l * (self.kx[1] if self.kx.size > 1 else self.kx_max)
-        r = np.maximum(np.hypot(l * kx, tau * omega), floor)
-        return self.static_singular / math.pi * k0(r)
+        r = np.hypot(l * kx, tau * omega)
+        if floor:
+            r = np.maximum(r, l * (self.kx[1] if self.kx.size > 1 else self.kx_max))
+        with np.errstate(divide="ignore"):
+            return self.static_singular / math.pi * k0(r)
 
     def singular_transfer(self, speed, omegas, distances):
         """(1/2 pi) int S(kx, w - kx c) e^{i kx d} dkx in closed form, (n_w, n_d) [m/N].
@@ -482,7 +485,8 @@ class ReceptanceTable:
         if self.static_singular == 0.0:
             return a
         K, W = np.meshgrid(self.kx, self.omega, indexing="ij")
-        r = a - self.singular(K, W)
+        with np.errstate(invalid="ignore"):
+            r = a - self.singular(K, W, floor=False)   # the exact S, as its transform
         if r.shape[1] > 1:
             r[0, 0] = r[0, 1]
         return r
