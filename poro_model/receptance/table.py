@@ -51,7 +51,9 @@ origin value at the table's edges). Its moving-frame transform has a closed form
 (:meth:`ReceptanceTable.singular_transfer`), so the kernels never sample the logarithm. The
 origin node itself (kx = Omega = 0+, where A6 is infinite) takes the remainder of its Omega
 neighbour. C is stored in ``grid.static_singular``; a table without it (or on a rigid base,
-C = 0) has S = 0.
+C = 0) has S = 0. Limitation: on a Biot half-space base C is the drained one (Omega = 0),
+while along a moving path near the origin (Omega / kx^2 -> infinity) the base is undrained,
+so there a smaller logarithm (the difference of the two C) stays in the remainder.
 
 Interpolation: Catmull-Rom cubic in the mapped coordinates (u, v), with mirrored ghost nodes
 (the maps are odd; T even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the
