@@ -81,8 +81,9 @@ class MovingLoadResponse:
 
     @property
     def u_max(self) -> float:
-        """max over x of |u_z(x, 0)| [m] (line path: located to ~1e-9 in x over the window,
-        so its accuracy is that of the quadrature; fft2: the largest grid value)."""
+        """max over x of |u_z(x, 0)| [m]: line path without given x, located over the window
+        (its accuracy is that of the quadrature); with given x, the largest of those points;
+        fft2: the largest grid value."""
         return self._max("u_z")
 
     @property
@@ -376,10 +377,15 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
             xo = xs
         grid = {"method": "line", **{k: (float(v) if isinstance(v, (np.floating,)) else v)
                                      for k, v in res.info.items()}}
-        names = ("u_z",) + (TRACK_LINES if track is not None else ())
-        default_grid = xs is None and res.x.size == MAX_SAMPLES
-        samples = np.stack([res.u] + [res.lines[n] for n in names[1:]]) if default_grid else None
-        maxima = dict(zip(names, locate_maxima(res.evaluate, float(res.info["window"]), samples)))
+        # located maxima on the automatic window (x not given: response, sweep); with given
+        # x the maxima are those of the given points (locating them would cost a window's
+        # worth of direct sums, large for point-like loads)
+        maxima = {}
+        if xs is None:
+            names = ("u_z",) + (TRACK_LINES if track is not None else ())
+            samples = np.stack([res.u] + [res.lines[n] for n in names[1:]]) \
+                if res.x.size == MAX_SAMPLES else None
+            maxima = dict(zip(names, locate_maxima(res.evaluate, float(res.info["window"]), samples)))
     else:
         window = T.default_window(ground, load)
         if "nk" in num or "kmax" in num:

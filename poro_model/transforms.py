@@ -712,8 +712,9 @@ class LineResult:
         window [-info['window'], info['window']])."""
         xs = np.atleast_1d(np.asarray(x, float))
         out = np.zeros((self.weights.shape[0], xs.size), complex)
-        for s in range(0, xs.size, 256):
-            out[:, s:s + 256] = (np.exp(1j * np.outer(xs[s:s + 256], self.nodes)) @ self.weights.T).T
+        step = max(1, min(256, int(2e6 // max(self.nodes.size, 1))))   # <= 2e6 phases (32 MB) a block
+        for s in range(0, xs.size, step):
+            out[:, s:s + step] = (np.exp(1j * np.outer(xs[s:s + step], self.nodes)) @ self.weights.T).T
         return out
 
 
