@@ -34,8 +34,8 @@ def table():
 def _direct(f, x=(0.0,)):
     # point-like rail load (a = 1 cm) to compare with the table's unit point force
     load = replace(CASE.load, frequency=f, speed=SPEED, half_length=0.01)
-    return moving_load_response(CASE.ground, load, track=CASE.track, x=list(x),
-                                numerics={"tolerance": 1e-5}).rail
+    # (default tolerance 1e-4: it differs from 1e-6 by 1.6e-6 here)
+    return moving_load_response(CASE.ground, load, track=CASE.track, x=list(x)).rail
 
 
 def test_static_singular_coefficient_is_the_base_boussinesq_constant():
