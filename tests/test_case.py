@@ -372,3 +372,59 @@ def test_invalid_toml(tmp_path):
 
 def test_directory(tmp_path):
     assert "directory" in _error(tmp_path)
+
+
+# --- damping laws -----------------------------------------------------------------------------
+
+def test_damping_keys_of_track_and_layers():
+    doc = _doc()
+    doc["track"].update(damping="constant-loss", damping_band=[2, 200.0], damping_frequency=30.0)
+    doc["layers"][0].update(loss_factor=0.03, damping="constant-loss", damping_band=[1.0, 150.0],
+                            damping_frequency=20)
+    case = load_case(doc)
+    assert (case.track.damping, case.track.damping_band, case.track.damping_frequency) == \
+        ("constant-loss", (2.0, 200.0), 30.0)
+    med = case.ground.layers[0].medium
+    assert (med.damping, med.damping_band, med.damping_frequency) == ("constant-loss", (1.0, 150.0), 20.0)
+    # defaults: the seed's hysteretic law everywhere, band [1, 100] Hz, reference 64 Hz
+    plain = load_case(_doc())
+    assert plain.track.damping == "hysteretic" and plain.ground.base.damping == "hysteretic"
+    assert plain.track.damping_band == (1.0, 100.0) and plain.ground.layers[0].medium.damping_frequency == 64.0
+
+
+@pytest.mark.parametrize("table, changes, start, text", [
+    ("track", {"damping": "coulomb"}, "track.damping", "'constant-loss'"),
+    ("track", {"damping_band": [100.0, 1.0]}, "track.damping_band", "0 < f_min < f_max"),
+    ("track", {"damping_band": [1.0]}, "track.damping_band", "two numbers"),
+    ("track", {"damping_band": "1-100"}, "track.damping_band", "string"),
+    ("track", {"damping": "constant-loss", "damping_frequency": 500.0}, "track.damping_frequency",
+     "must lie in damping_band [1, 100]"),
+    ("track", {"damping": "constant-loss", "ballast_loss": 2.5}, "track.ballast_loss", "[0, 2]"),
+    ("track", {"damping": "constant-loss", "ballast_loss": 2.0, "damping_band": [0.001, 1000.0],
+               "damping_frequency": 10.0}, "track.ballast_loss", "static stiffness"),
+    ("layers", {"damping": "viscous"}, "layers[0].damping", "'hysteretic', 'constant-loss'"),
+    ("layers", {"damping": "constant-loss", "damping_frequency": 0.5}, "layers[0].damping_frequency",
+     "must lie in damping_band"),
+    ("base", {"damping_band": [0.0, 50.0]}, "base.damping_band", "0 < f_min"),
+    ("base", {"damping_frequency": "high"}, "base.damping_frequency", "must be a number"),
+])
+def test_bad_damping_keys_are_named(table, changes, start, text):
+    doc = _doc()
+    (doc["layers"][0] if table == "layers" else doc[table]).update(changes)
+    msg = _error(doc)
+    assert msg.startswith(start) and text in msg, msg
+
+
+def test_constant_loss_example_keeps_the_seed_losses():
+    # examples/cases/constant_loss_track.toml: at its 30 Hz reference the springs and the
+    # soil's moduli are the hysteretic X (1 + i eta) to the fit's error in eta (< 0.5 %)
+    from poro_model.track import track_springs
+
+    case = load_case(CASES_DIR / "constant_loss_track.toml")
+    w = 2 * math.pi * 30.0
+    kp, kb = track_springs(case.track, w)
+    assert kp / case.track.pad_stiffness == pytest.approx(1 + 0.2j, rel=5e-3)
+    assert kb / case.track.ballast_stiffness == pytest.approx(1 + 1.0j, rel=5e-3)
+    mu = case.ground.layers[0].medium.moduli(w)[1]
+    assert mu / 1.0e8 == pytest.approx(1 + 0.03j, rel=5e-3)
+    assert case.ground.base.damping == "hysteretic" and case.ground.base.loss_factor == 0.0
