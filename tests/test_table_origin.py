@@ -49,7 +49,8 @@ def test_static_singular_coefficient_is_the_base_boussinesq_constant():
 def test_singular_transfer_closed_form(table):
     # (1/2 pi) int S(kx, w - kx c) e^{i kx d} dkx: closed form against adaptive quadrature of
     # S itself (a log singularity at kx = 0 for w = 0, split there); quad to 1e-10
-    S = table.singular
+    def S(k, om):
+        return table.singular(k, om, floor=False)   # the exact S, as the transform
     for w, d in ((0.0, 0.0), (0.0, 2.5), (2 * math.pi * 10, 0.0), (2 * math.pi * 10, -3.0)):
         def re(k, w=w, d=d):
             return (S(k, w - k * SPEED) * np.cos(k * d)).real
