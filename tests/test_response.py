@@ -26,9 +26,12 @@ def test_result_fields_and_properties():
     assert isinstance(r, MovingLoadResponse)
     assert r.method == "line" and r.speed == 100.0 and r.frequency == 64.0
     assert r.omega == pytest.approx(2 * np.pi * 64.0)
-    assert r.u_max == pytest.approx(np.abs(r.u_z).max())
-    assert abs(r.u_z[np.argmax(np.abs(r.u_z))]) == r.u_max
-    assert r.x_at_max == r.x[np.argmax(np.abs(r.u_z))]
+    # the maxima are located between the window's samples (tests/test_maxima.py): never below
+    # the largest sample, within one sample spacing of it, and the peak's curvature over that
+    # spacing bounds the gain (here 3.6e-5)
+    j = np.argmax(np.abs(r.u_z))
+    assert np.abs(r.u_z[j]) <= r.u_max <= np.abs(r.u_z[j]) * (1 + 1e-3)
+    assert abs(r.x_at_max - r.x[j]) <= r.x[1] - r.x[0]
     assert np.isfinite(r.u_origin) and r.grid["evaluations"] > 0
 
 
