@@ -183,8 +183,8 @@ def fake_solvers(monkeypatch):
                                   u_origin=complex(1e-9, 2e-10), **lines)
 
     def sweep(ground, load, speeds, *, method="auto", numerics=None, track=None, workers=None,
-              progress=None):
-        rec.calls.append(("sweep", load, method, list(speeds), numerics))
+              progress=None, normalize="zero"):
+        rec.calls.append(("sweep", load, method, list(speeds), numerics, normalize))
         speeds = np.asarray(speeds, dtype=float)
         u = 2e-9 * (1 + speeds / 100.0)
         return SweepResult(speed=speeds, u_max=u, u_max_normalized=u / 2e-9, frequency=load.frequency,
@@ -263,6 +263,12 @@ def test_sweep_normalises_by_zero_speed(fake_solvers, capsys):
     assert fake_solvers.calls[-1][3] == [0.0, 100.0]
     code, out, _ = _run(capsys, "sweep", SEED, "--speeds", "0:100:2")
     assert code == 0 and "u_max/u_max(c=0)" in out
+    assert fake_solvers.calls[-1][5] == "zero"
+    code, out, _ = _run(capsys, "sweep", SEED, "--speeds", "0:100:2", "--normalize", "limit", "--json")
+    data = json.loads(out)
+    assert fake_solvers.calls[-1][5] == "limit"
+    # no sign jump reported by the solver (u_max_at_zero_speed_limit None): normalised by c = 0
+    assert data["normalized_by"] == "c=0" and data["note"] is None
 
 
 def test_waves(fake_solvers, capsys):
