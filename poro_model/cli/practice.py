@@ -49,7 +49,9 @@ def surface_map(case, path: str) -> str:
         n = int(case.numerics["nk"])
     if "kmax" in case.numerics:
         kmax = float(case.numerics["kmax"])
-    gx, gy, u2, _ = T.fft2_surface_field(case.ground, case.load, n, kmax, track=case.track, tolerance=tol)
+    from ..response import fft2_response
+
+    gx, gy, u2, _ = fft2_response(case.ground, case.load, n, kmax, track=case.track, tolerance=tol)
     window = T.default_window(case.ground, case.load)
     ix = abs(gx) <= window
     iy = abs(gy) <= window
