@@ -722,10 +722,23 @@ class LineResult:
     u: np.ndarray
     info: dict
     lines: dict = None
+    nodes: np.ndarray = None     # kx nodes [rad/m] of the direct sum (both signs)
+    weights: np.ndarray = None   # (n_out, n_nodes) weights times integrands
 
     @property
     def track_lines(self):
         return self.lines
+
+    def evaluate(self, x) -> np.ndarray:
+        """Every output (n_out, len(x)) at any points x [m] of the line, by the same direct
+        kx sum as ``u`` (no new G evaluation; the accuracy of the quadrature holds on the
+        window [-info['window'], info['window']])."""
+        xs = np.atleast_1d(np.asarray(x, float))
+        out = np.zeros((self.weights.shape[0], xs.size), complex)
+        step = max(1, min(256, int(2e6 // max(self.nodes.size, 1))))   # <= 2e6 phases (32 MB) a block
+        for s in range(0, xs.size, step):
+            out[:, s:s + step] = (np.exp(1j * np.outer(xs[s:s + step], self.nodes)) @ self.weights.T).T
+        return out
 
 
 def _doppler_points(ground, load):
@@ -934,9 +947,8 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         kn = np.concatenate([kn, -kn])
         wI = np.concatenate([wI, wI if p.mirror == "even" else np.conj(wI)], axis=1)
     xs = p.xs
-    u = np.zeros((n_out, xs.size), complex)
-    for s in range(0, xs.size, 256):
-        u[:, s:s + 256] = (np.exp(1j * np.outer(xs[s:s + 256], kn)) @ wI.T).T
+    res = LineResult(xs, None, {}, None, kn, wI)
+    u = res.evaluate(xs)
     solved = flexibility.evaluations if isinstance(flexibility, FlexibilityStore) else flex.count
     info = {"evaluations": solved, "lookups": flex.count if solved != flex.count else 0,
             "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
@@ -945,7 +957,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
             "kx_mirror": p.mirror or "none",
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
     names = tuple(names) if names is not None else tuple(f"out{i}" for i in range(1, n_out))
-    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)})
+    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)}, kn, wI)
 
 
 # ----------------------------------------------------------------------------------------

@@ -116,10 +116,13 @@ def cmd_sweep(args) -> str:
     speeds = list(args.speeds)
     check_plot_paths(args)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
-                track=case.track, workers=args.workers, progress=progress("sweep: speeds", args))
+                track=case.track, workers=args.workers, progress=progress("sweep: speeds", args),
+                normalize=args.normalize)
     u0 = float(res.u_max_at_zero_speed)
+    uref = float(res.u_max_reference)
     u_max = [float(u) for u in res.u_max]
-    norm = [u / u0 if u0 and math.isfinite(u0) else None for u in u_max]
+    norm = [u / uref if uref and math.isfinite(uref) else None for u in u_max]
+    label = "c->0+" if res.normalize == "limit" and res.u_max_at_zero_speed_limit is not None else "c=0"
     out = {
         "case": case.source,
         "frequency": real(case.load.frequency),
@@ -127,19 +130,28 @@ def cmd_sweep(args) -> str:
         "speed": [real(c) for c in speeds],
         "u_max": [real(u) for u in u_max],
         "u_max_normalized": [real(v) for v in norm],
+        "normalized_by": label,
         "u_max_at_zero_speed": real(u0),
+        "u_max_at_zero_speed_limit": (real(res.u_max_at_zero_speed_limit)
+                                      if res.u_max_at_zero_speed_limit is not None else None),
+        "note": res.note,
     }
     if args.plot:
         from ..plots import plot_sweep
         plot_sweep(args.plot, speeds, u_max, title=f"sweep: {case.source}, f = {case.load.frequency:g} Hz")
     if args.json:
         return dumps(out)
-    head = key_values([("case", str(case.source)),
-                        ("frequency", f"{case.load.frequency:g} Hz"),
-                        ("method", str(out["method"])),
-                        ("u_max(c=0)", f"{u0:.6e} m")])
+    pairs = [("case", str(case.source)),
+             ("frequency", f"{case.load.frequency:g} Hz"),
+             ("method", str(out["method"])),
+             ("u_max(c=0)", f"{u0:.6e} m")]
+    if res.u_max_at_zero_speed_limit is not None:
+        pairs.append(("u_max(c->0+)", f"{res.u_max_at_zero_speed_limit:.6e} m"))
+    if res.note:
+        pairs.append(("note", res.note))
+    head = key_values(pairs)
     rows = [[f"{c:g}", fmt(u), fmt(v, "10.4f")] for c, u, v in zip(speeds, u_max, norm)]
-    return head + "\n\n" + text_table(["speed [m/s]", "u_max [m]", "u_max/u_max(c=0)"], rows)
+    return head + "\n\n" + text_table(["speed [m/s]", "u_max [m]", f"u_max/u_max({label})"], rows)
 
 
 
@@ -153,12 +165,21 @@ def _wave_cell(entry) -> tuple[str, str]:
 
 
 
+#: the Rayleigh speeds above are each medium's as a half-space; a layered ground's
+#: critical speed is its slowest surface-wave (mode) phase speed instead
+WAVES_LAYERED_NOTE = ("each Rayleigh speed is that medium's as a half-space; none of them is a "
+                      "layered profile's critical speed (its slowest surface-wave phase speed): "
+                      "see `poro-model dispersion CASE` and `poro-model critical-speed CASE`")
+
+
 def cmd_waves(args) -> str:
     case = load_case_with_overrides(args)
     from ..ground.waves import media_waves
 
     media = media_waves(case.ground, case.load.frequency)
     out = {"case": case.source, "frequency": real(case.load.frequency), "media": jsonable(media)}
+    if len(case.ground.layers) > 0:
+        out["note"] = WAVES_LAYERED_NOTE
     if args.json:
         return dumps(out)
     n_layers = len(case.ground.layers)
@@ -177,7 +198,10 @@ def cmd_waves(args) -> str:
             # an elastic medium has one P wave (the JSON keeps the key P_fast of the interface)
             label = "P" if w == "P_fast" and "P_slow" not in med else w
             rows.append([name if j == 0 else "", model if j == 0 else "", label, sp, at])
-    return f"frequency  {case.load.frequency:g} Hz\n\n" + text_table(header, rows, left=3)
+    text = f"frequency  {case.load.frequency:g} Hz\n\n" + text_table(header, rows, left=3)
+    if "note" in out:
+        text += "\n\nnote: " + WAVES_LAYERED_NOTE
+    return text
 
 
 def add_parsers(sub) -> None:
@@ -211,6 +235,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--method", choices=NUMERICS_METHODS,
                    help="inverse transform: line, fft2 or auto (default; overrides [numerics] method)")
     add_run_options(p)
+    p.add_argument("--normalize", choices=("zero", "limit"), default="zero",
+                   help="normalise u_max by its value at c = 0 (zero, default, the seed's figures) or "
+                        "by its limit c -> 0+ (limit). They differ for a constant load with hysteretic "
+                        "damping: at c = 0 the static load sees no loss, at any c > 0 every kx != 0 "
+                        "sees the full loss factor")
     p.add_argument("--plot", metavar="PNG", help="write u_max against speed to this PNG")
     p.set_defaults(func=cmd_sweep)
 
