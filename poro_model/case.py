@@ -18,7 +18,11 @@ Tables:
 ``[track]`` (optional)
     ``E``, ``I``, ``rail_mass``, ``pad_stiffness``, ``sleeper_mass``, ``ballast_mass``,
     ``ballast_stiffness``, ``ballast_half_width``; optional ``pad_loss``, ``ballast_loss``
-    (default 0).
+    (default 0), ``damping``, ``damping_frequency``, ``rails`` (1 or 2, default 1). With
+    ``rails = 2`` (the whole track: rail and pad keys per rail, sleeper and ballast keys for
+    the whole track) ``rail_spacing`` [m] (required, 0 < s < 2L) and optional
+    ``sleeper_roll_inertia`` [kg m2/m] (default sleeper_mass L^2/3); without it these two
+    keys are an error.
 ``[numerics]`` (optional)
     ``kmax`` [rad/m] (> 0), ``nk`` (integer >= 2), ``method`` (``"auto"``, ``"line"``,
     ``"fft2"``), ``ky_nodes`` (integer >= 1), ``tolerance`` (> 0). Defaults are the solver's.
@@ -72,6 +76,7 @@ _TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ball
                    "ballast_stiffness", "ballast_half_width")
 _TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0, "damping": "hysteretic",
                    "damping_frequency": 64.0}
+_TRACK_TWO_RAIL = ("rails", "rail_spacing", "sleeper_roll_inertia")
 _TRACK_DAMPING = ("hysteretic", "viscous")
 # (lower bound, open?) of each track parameter
 _TRACK_RANGES = {
@@ -245,8 +250,9 @@ def _parse_base(raw: Any):
 def _parse_track(raw: Any) -> Track:
     where = "track"
     table = _table(raw, "[track]")
-    _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
-    track = {k: _number(table, k, where) for k in table if k != "damping"}
+    _check_keys(table, "[track]", _TRACK_REQUIRED, tuple(_TRACK_OPTIONAL) + _TRACK_TWO_RAIL)
+    two = _parse_two_rail(table)
+    track = {k: _number(table, k, where) for k in table if k != "damping" and k not in two}
     if "damping" in table:
         damping = table["damping"]
         if damping not in _TRACK_DAMPING:
@@ -264,9 +270,28 @@ def _parse_track(raw: Any) -> Track:
     except ParameterError as exc:
         raise _wrap(exc, where, _TRACK_RANGES) from None
     try:
-        return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)})
+        return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)}, **two)
     except ParameterError as exc:
-        raise _wrap(exc, where, _TRACK_RANGES) from None
+        raise _wrap(exc, where, tuple(_TRACK_RANGES) + _TRACK_TWO_RAIL) from None
+
+
+def _parse_two_rail(table: Mapping) -> dict:
+    """rails (1 | 2), and with rails = 2 rail_spacing and sleeper_roll_inertia (validated by Track)."""
+    out = {}
+    if "rails" in table:
+        rails = table["rails"]
+        if isinstance(rails, bool) or rails not in (1, 2):
+            raise CaseError(f"track.rails = {rails!r} must be 1 or 2")
+        out["rails"] = int(rails)
+    for key in _TRACK_TWO_RAIL[1:]:
+        if key in table:
+            if out.get("rails", 1) != 2:
+                raise CaseError(f"track.{key} needs rails = 2 (a two-rail track)")
+            out[key] = _number(table, key, "track")
+    if out.get("rails", 1) == 2 and "rail_spacing" not in out:
+        raise CaseError("track.rail_spacing is required with rails = 2 (distance between the "
+                        "rail centres [m], 0 < rail_spacing < 2 ballast_half_width)")
+    return out
 
 
 def _parse_numerics(raw: Any) -> dict:

@@ -256,6 +256,9 @@ def track_response(track: Track, kx, omega, a6):
     dict with 'force' (F/q: force on the ground per rail load, downward), 'rail', 'sleeper',
     'ballast' (w/q [m per N/m]).
     """
+    if track.rails != 1:
+        raise ValueError("track_response is the single-rail model; a two-rail track "
+                         "(rails = 2) has two_rail_modes")
     A1, A3, A4, A5, kp = track_coefficients(track, kx, omega)
     a6 = np.asarray(a6, complex)
     one = 1.0 - A5 * a6
