@@ -22,7 +22,8 @@ import numpy as np
 
 from . import transforms as T
 from .parallel import parallel_map
-from .track import track_response
+from .footprint import roll_flexibility, roll_line_flexibility
+from .track import track_response, two_rail_modes, two_rail_sides
 from .transforms import ResolutionWarning
 
 __all__ = ["MovingLoadResponse", "SweepResult", "moving_load_response", "sweep", "ResolutionWarning",
@@ -51,25 +52,37 @@ class MovingLoadResponse:
     rail: np.ndarray | None = None
     sleeper: np.ndarray | None = None
     ballast: np.ndarray | None = None
+    sides: dict | None = None
+    rails: str | None = None
 
     @property
     def has_track(self) -> bool:
-        return self.rail is not None
+        return self.rail is not None or self.sides is not None
+
+    def _max(self, name):
+        if self.sides is not None:
+            return max(self.side_max(name + "_left"), self.side_max(name + "_right"))
+        v = getattr(self, name)
+        return None if v is None else float(np.max(np.abs(v)))
+
+    def side_max(self, key: str) -> float:
+        """max over x of |line| [m] of a two-rail side line ('rail_left', ..., 'ballast_right')."""
+        return float(np.max(np.abs(self.sides[key])))
 
     @property
     def rail_max(self) -> float | None:
-        """max over x of |w_R| [m] (track cases; None without a track)."""
-        return None if self.rail is None else float(np.max(np.abs(self.rail)))
+        """max over x of |w_R| [m] (track cases; two rails: of both; None without a track)."""
+        return self._max("rail")
 
     @property
     def sleeper_max(self) -> float | None:
-        """max over x of |w_S| [m] (track cases)."""
-        return None if self.sleeper is None else float(np.max(np.abs(self.sleeper)))
+        """max over x of |w_S| [m] (track cases; two rails: of the sleeper under both rails)."""
+        return self._max("sleeper")
 
     @property
     def ballast_max(self) -> float | None:
-        """max over x of |w_B| [m] (track cases)."""
-        return None if self.ballast is None else float(np.max(np.abs(self.ballast)))
+        """max over x of |w_B| [m] (track cases; two rails: of the ballast base under both rails)."""
+        return self._max("ballast")
 
     @property
     def u_max(self) -> float:
@@ -159,30 +172,88 @@ def _track_integrand(track, load):
     return integrand
 
 
-def line_response(ground, load, x=None, y=0.0, *, track=None, **numerics) -> T.LineResult:
+RAIL_SIDES = {"both": (1.0, 1.0), "left": (1.0, 0.0), "right": (0.0, 1.0)}
+SIDE_LINES = tuple(f"{n}_{s}" for n in TRACK_LINES for s in ("left", "right"))
+
+
+def _rail_loads(rails: str):
+    if rails not in RAIL_SIDES:
+        raise ValueError(f"rails = {rails!r} is not one of {', '.join(map(repr, RAIL_SIDES))}")
+    return RAIL_SIDES[rails]
+
+
+def _two_rail_integrand(ground, track, load, rails, y, tolerance, counter):
+    """The kx-integrands of the two-rail coupling: soil on the line y, then SIDE_LINES.
+
+    Rail loads q_L, q_R = (1, 1), (1, 0) or (0, 1) times q(kx) (``rails``); the ground sees
+    the force F and moment M of the ballast's footprint pressure: u(kx, y) = F K0(y) + M K1(y)
+    with K0 = 2 pi J / Q0, A6 = 2 pi J0 / Q0 (the ky integrals of the line path) and the roll
+    kernels A_R, K1 (poro_model.footprint), computed only when the load has a roll part.
+    """
+    omega, c, L = load.omega, load.speed, track.ballast_half_width
+    qL, qR = _rail_loads(rails)
+    roll = qL != qR
+    kw = {"tolerance": tolerance, "flexibility": counter}
+
+    def aux(kx):
+        """(A_R, K1(y)) at kx: smooth in kx like J, so interpolated like J (0 without roll)."""
+        out = np.zeros((2, np.size(kx)), complex)
+        if roll:
+            om = omega - kx * c
+            out[0] = roll_flexibility(ground, kx, om, L, **kw)[0]
+            if y != 0.0:
+                out[1] = roll_line_flexibility(ground, kx, om, L, y, **kw)[0]
+        return out
+
+    def integrand(kx, J, J0, X):
+        s = load.spectrum(kx, 0.0) / load.spectrum(0.0, 0.0)
+        m = two_rail_modes(track, kx, omega - kx * c, 2.0 * math.pi * J0 / load.amplitude, X[0])
+        q = load.amplitude * s / (2.0 * math.pi)
+        sd = two_rail_sides(track, m, qL * q, qR * q)
+        soil = sd["force"] * 2.0 * math.pi * J / load.amplitude + sd["moment"] * X[1]
+        return np.stack([soil] + [sd[k] for k in SIDE_LINES])
+    return integrand, aux
+
+
+def line_response(ground, load, x=None, y=0.0, *, track=None, rails: str = "both",
+                  **numerics) -> T.LineResult:
     """u_z(x, y0) by the line path (:func:`poro_model.transforms.line_response`), through a track.
 
     With a ``track`` (poro_model.track.Track) the load is a rail line load over |x| < a; the
     ground is loaded by the ballast over |y| < L with the force F(kx) = (F/q) q(kx) of the
     track equations; the rail, sleeper and ballast deflections along x come out of the same kx
     nodes (``lines``). ``numerics``: flexibility, kmax, tolerance, window, nx, ky_max.
+
+    A two-rail ``track`` (rails = 2) takes the load on the rails given by ``rails``
+    ('both', 'left', 'right'; the load on each loaded rail), the soil on the line y
+    (y > 0 on the left rail's side), and the lines of each side (SIDE_LINES: 'rail_left',
+    'rail_right', 'sleeper_left', ... , 'ballast_right').
     """
     if track is None:
         return T.line_response(ground, load, x, y, **numerics)
     load = replace(load, half_width=track.ballast_half_width)
+    if track.rails == 2:
+        tol = numerics.get("tolerance", T.DEFAULT_TOLERANCE)
+        counter = T.CountingFlexibility(numerics.get("flexibility") or T.surface_flexibility)
+        integ, aux = _two_rail_integrand(ground, track, load, rails, y, tol, counter)
+        res = T.line_response(ground, load, x, y, integrand=integ, n_out=1 + len(SIDE_LINES),
+                              needs_y0=True, names=SIDE_LINES, aux=aux, **numerics)
+        res.info["evaluations"] += counter.count
+        return res
     return T.line_response(ground, load, x, y, integrand=_track_integrand(track, load), n_out=4,
                            needs_y0=True, names=TRACK_LINES, **numerics)
 
 
 def fft2_response(ground, load, n, kmax, *, flexibility=None, track=None,
-                  tolerance: float = T.DEFAULT_TOLERANCE):
+                  tolerance: float = T.DEFAULT_TOLERANCE, rails: str = "both"):
     """The 2-D FFT field (:func:`poro_model.transforms.fft2_surface_field`), through a track.
 
     With a ``track`` the track equations need A6(kx, Omega) on every kx of the grid, taken
     from the adaptive ky quadrature (:func:`poro_model.transforms.line_flexibility`, as the
     seed does with Gauss-Legendre); the soil field is that of the ballast force, and the rail,
     sleeper and ballast lines come from 1-D inverse FFTs on the same kx grid
-    (info['track_lines']).
+    (info['track_lines']). A two-rail track takes symmetric loads only here (rails =
+    'both': the soil field is the heave's, exactly); its lines are SIDE_LINES.
     """
     if track is None:
         return T.fft2_surface_field(ground, load, n, kmax, flexibility=flexibility)
@@ -191,17 +262,25 @@ def fft2_response(ground, load, n, kmax, *, flexibility=None, track=None,
     om = load.omega - k * load.speed
     a6, a6_info = T.line_flexibility(ground, k, om, load.half_width, 0.0, tolerance=tolerance,
                                      ky_max=kmax, flexibility=flexibility)
-    tr = track_response(track, k, om, a6)
+    if track.rails == 2:
+        if _rail_loads(rails) != RAIL_SIDES["both"]:
+            raise ValueError(f"method 'fft2' takes a two-rail track's load on both rails only "
+                             f"(rails = {rails!r}); use method 'line'")
+        tr = two_rail_sides(track, two_rail_modes(track, k, om, a6, 0.0), 1.0, 1.0)
+        names = SIDE_LINES
+    else:
+        tr = track_response(track, k, om, a6)
+        names = TRACK_LINES
     x, y, u, info = T.fft2_surface_field(ground, load, n, kmax, flexibility=flexibility,
                                          kx_factor=tr["force"])
     q = load.amplitude * load.spectrum(k, 0.0) / load.spectrum(0.0, 0.0) / (2.0 * math.pi)
-    info["track_lines"] = {name: T.fft1_line(k, tr[name] * q) for name in TRACK_LINES}
+    info["track_lines"] = {name: T.fft1_line(k, tr[name] * q) for name in names}
     info["evaluations"] += a6_info["evaluations"]
     return x, y, u, info
 
 
 def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics=None,
-                         flexibility=None, track=None) -> MovingLoadResponse:
+                         flexibility=None, track=None, rails: str = "both") -> MovingLoadResponse:
     """u_z(x, y = 0) of the ground surface under the moving harmonic rectangular load.
 
     Parameters
@@ -216,9 +295,14 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
     track : poro_model.track.Track or None
         With a track the load is a rail line load over |x| < a (its half_width unused), the
         ground is loaded through the ballast (width 2L), and the result also carries the
-        rail, sleeper and ballast deflections along x.
+        rail, sleeper and ballast deflections along x. A two-rail track (rails = 2) gives
+        ``sides`` {'rail_left', 'rail_right', 'sleeper_left', ..., 'ballast_right'} instead.
+    rails : 'both' | 'left' | 'right'
+        Two-rail track: the rails that carry the load (each loaded rail the whole load).
     """
     num = _numerics(numerics)
+    _rail_loads(rails)
+    two = track is not None and track.rails == 2
     if method == "auto":
         method = num.get("method", "auto")
     if method == "auto":
@@ -236,12 +320,12 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
         if pts is not None and not np.any(pts == 0.0):
             pts = np.concatenate([pts, [0.0]])
         res = line_response(ground, load, x=pts, y=0.0, kmax=kmax, tolerance=tol,
-                            flexibility=flexibility, track=track)
+                            flexibility=flexibility, track=track, rails=rails)
         xo, uo = res.x, res.u
         lines = dict(res.lines or {})
         u_origin = complex(uo[np.argmin(np.abs(xo))]) if np.any(xo == 0.0) else complex(
             line_response(ground, load, x=[0.0], kmax=kmax, tolerance=tol, flexibility=flexibility,
-                          track=track).u[0])
+                          track=track, rails=rails).u[0])
         if xs is not None:
             uo = uo[:xs.size]
             lines = {k: v[:xs.size] for k, v in lines.items()}
@@ -258,7 +342,7 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
         else:
             n, kmax = T.auto_fft2_grid(ground, load, tol)
         gx, gy, u2, info = fft2_response(ground, load, n, kmax, flexibility=flexibility,
-                                         track=track, tolerance=tol)
+                                         track=track, tolerance=tol, rails=rails)
         j = n // 2
         line = u2[:, j]
         u_origin = complex(u2[j, j])
@@ -274,19 +358,21 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
                               frequency=float(load.frequency), omega=float(load.omega),
                               method=method, grid=grid, u_origin=u_origin,
                               rail=lines.get("rail"), sleeper=lines.get("sleeper"),
-                              ballast=lines.get("ballast"))
+                              ballast=lines.get("ballast"),
+                              sides={k: lines[k] for k in SIDE_LINES} if two else None,
+                              rails=rails if two else None)
 
 
 def _sweep_one(args):
     """Worker: u_max (and the G evaluation count) at one speed (module-level for pickling)."""
-    ground, load, c, method, numerics, track, flexibility = args
+    ground, load, c, method, numerics, track, rails, flexibility = args
     res = moving_load_response(ground, replace(load, speed=float(c)), method=method,
-                               numerics=numerics, track=track, flexibility=flexibility)
+                               numerics=numerics, track=track, flexibility=flexibility, rails=rails)
     return res.u_max, int(res.grid.get("evaluations", 0)), res.method
 
 
 def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility=None,
-          track=None, workers: int | None = None, progress=None) -> SweepResult:
+          track=None, workers: int | None = None, progress=None, rails: str = "both") -> SweepResult:
     """u_max at each speed, normalised by u_max at c = 0 (computed even if 0 is not listed).
 
     Parameters
@@ -303,7 +389,7 @@ def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility
     todo = sorted(set([0.0] + [float(c) for c in speeds]))
     if workers is None:
         workers = min(os.cpu_count() or 1, len(todo))
-    jobs = [(ground, load, c, method, numerics, track) for c in todo]
+    jobs = [(ground, load, c, method, numerics, track, rails) for c in todo]
     if flexibility is not None:   # a user's flexibility function: evaluated in this process
         workers = 1
     results = {}

@@ -799,14 +799,17 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePla
 def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
                   tolerance: float = DEFAULT_TOLERANCE, window: float | None = None,
                   nx: int = 801, ky_max=None, integrand=None, n_out: int = 1,
-                  needs_y0: bool = False, names=None):
+                  needs_y0: bool = False, names=None, aux=None):
     """u_z(x, y0) along a line y = y0 by ky quadrature and a direct kx sum (see module doc).
 
     By default the kx integrand is the soil's, I(kx) = J(kx) sinc(kx a). A coupling (the
     track, :func:`poro_model.response.line_response`) passes ``integrand``(kx, J, J0) ->
     (n_out, len(kx)) kx-integrands built from J (the ky integral on y0) and J0 (on y = 0,
     computed only with ``needs_y0``); the first is returned as ``u``, the others as
-    ``lines`` by ``names``.
+    ``lines`` by ``names``. ``aux``(kx) -> (n_aux, len(kx)), optional: further kx-smooth
+    quantities of the coupling (e.g. other ky integrals), evaluated where J is and
+    interpolated like J on the smooth kx range; the integrand is then called as
+    ``integrand``(kx, J, J0, X) with X = aux's values.
 
     Parameters
     ----------
@@ -833,11 +836,14 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         def integrand(kx, J, J0):
             return (J * load.spectrum(kx, 0.0) / load.spectrum(0.0, 0.0))[None]
 
+    def call(kx, J, J0, X):
+        return integrand(kx, J, J0) if aux is None else integrand(kx, J, J0, X)
+
     def kx_integrand(kxs):
         """The kx-integrands (n_out, L) at kx nodes: the ky integral(s), then ``integrand``."""
         J = _ky_integrals(flex, ground, load, kxs, y, tol, p.ky_lim, stats)
         J0 = J if (not needs_y0 or y == 0.0) else _ky_integrals(flex, ground, load, kxs, 0.0, tol, p.ky_lim, stats)
-        return integrand(kxs, J, J0)
+        return call(kxs, J, J0, None if aux is None else aux(kxs))
 
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
     fine_k, fine_w = np.zeros(0), np.zeros((n_out, 0), complex)
@@ -847,17 +853,21 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         ck = np.concatenate([s * cnodes.ravel() for s in p.signs])
         J = _ky_integrals(flex, ground, load, ck, y, tol, p.ky_lim, stats)
         J0 = J if (not needs_y0 or y == 0.0) else _ky_integrals(flex, ground, load, ck, 0.0, tol, p.ky_lim, stats)
+        X = None if aux is None else np.asarray(aux(ck)).reshape(-1, len(p.signs), p.cmid.size, _NC)
         J = J.reshape(len(p.signs), p.cmid.size, _NC)
         J0 = J0.reshape(len(p.signs), p.cmid.size, _NC)
-        fk, fJ, fJ0, fw = [], [], [], []
+        fk, fJ, fJ0, fX, fw = [], [], [], [], []
         for sel, kf, w, M in _fine_groups(p.cmid, p.chalf, p.oscx):
             for si, s in enumerate(p.signs):
                 fk.append((s * kf).ravel())
                 fJ.append((J[si, sel] @ M.T).ravel())
                 fJ0.append((J0[si, sel] @ M.T).ravel())
+                if X is not None:
+                    fX.append((X[:, si, sel] @ M.T).reshape(X.shape[0], -1))
                 fw.append(w.ravel())
         fine_k = np.concatenate(fk)
-        fine_w = np.concatenate(fw)[None] * integrand(fine_k, np.concatenate(fJ), np.concatenate(fJ0))
+        fine_X = None if X is None else np.concatenate(fX, axis=1)
+        fine_w = np.concatenate(fw)[None] * call(fine_k, np.concatenate(fJ), np.concatenate(fJ0), fine_X)
         n_tail_lines = ck.size
 
     # --- dynamic kx range: adaptive G7-K15 on u at check points ---------------------------
