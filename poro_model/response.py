@@ -21,8 +21,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import transforms as T
-from .parallel import parallel_map
 from .footprint import roll_flexibility, roll_line_flexibility
+from .parallel import parallel_map
 from .track import track_response, two_rail_modes, two_rail_sides
 from .transforms import ResolutionWarning
 

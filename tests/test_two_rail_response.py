@@ -1,8 +1,9 @@
 """Two-rail track responses (line path): the symmetric load is the whole-track single beam, one-side
 loads mirror, superposition of one-side loads, the soil field's mirror symmetry.
 
-The example case examples/cases/two_rail_default.toml at 20 Hz, at rest (c = 0: the kx integrand is even, half the work); tolerance 1e-3 keeps each
-solve to a few seconds (the checks below are exact or relative to that tolerance).
+The example case examples/cases/two_rail_default.toml at 20 Hz, at rest (c = 0: the kx integrand
+is even, half the work); tolerance 1e-3 keeps each solve to a few seconds (the checks below are
+exact or relative to that tolerance).
 """
 
 from dataclasses import replace
