@@ -6,7 +6,9 @@ Tables:
 ``[load]``
     ``amplitude`` Q0 [N] (> 0, downward), ``half_length`` a [m] (> 0, along x),
     ``half_width`` b [m] (> 0, across), ``frequency`` f [Hz] (>= 0, default 0),
-    ``speed`` c [m/s] (>= 0, default 0).
+    ``speed`` c [m/s] (>= 0, default 0), ``rails`` (two-rail tracks only: ``"both"``,
+    the default, ``"left"`` or ``"right"``: the rails that carry the load, each the whole
+    amplitude).
 ``[[layers]]``
     Zero or more layers, top first. ``model = "biot"``: ``thickness``, ``lambda0``, ``mu``,
     ``rho_s``, ``rho_f``, ``porosity``, ``beta``, ``m``, ``tortuosity``, ``permeability``,
@@ -47,7 +49,7 @@ from .ground.materials import BiotMedium, ElasticMedium, ParameterError, _check
 from .loads import RectangularLoad
 from .track import Track
 
-__all__ = ["Case", "CaseError", "load_case", "NUMERICS_METHODS"]
+__all__ = ["Case", "CaseError", "load_case", "NUMERICS_METHODS", "LOAD_RAILS"]
 
 
 class CaseError(ValueError):
@@ -55,6 +57,7 @@ class CaseError(ValueError):
 
 
 NUMERICS_METHODS = ("auto", "line", "fft2")
+LOAD_RAILS = ("both", "left", "right")
 
 _TOP_KEYS = ("load", "layers", "base", "track", "numerics")
 
@@ -104,6 +107,8 @@ class Case:
         the ground surface.
     numerics : dict
         The ``[numerics]`` keys that were given (possibly empty); the solver supplies defaults.
+    load_rails : {'both', 'left', 'right'}
+        The rails of a two-rail track that carry the load (``[load] rails``; 'both' otherwise).
     source : str or None
         The file the case was read from, if any.
     """
@@ -113,6 +118,7 @@ class Case:
     track: Track | None = None
     numerics: dict = field(default_factory=dict)
     source: str | None = None
+    load_rails: str = "both"
 
     def with_load(self, **changes) -> "Case":
         """A copy with load fields replaced (validated; raises CaseError on bad values)."""
@@ -331,10 +337,17 @@ def parse_case(data: Mapping, source: str | None = None) -> Case:
     """Validate a case given as a dictionary (the parsed TOML document)."""
     data = _table(data, "the case")
     _check_keys(data, "the case file", ("load", "base"), _TOP_KEYS)
-    load = _parse_load(data["load"])
+    load_table = dict(_table(data["load"], "[load]"))
+    rails = load_table.pop("rails", None)
+    load = _parse_load(load_table)
     layers = _parse_layers(data.get("layers", []))
     base = _parse_base(data["base"])
     track = _parse_track(data["track"]) if "track" in data else None
+    if rails is not None:
+        if track is None or track.rails != 2:
+            raise CaseError("load.rails needs a two-rail track ([track] rails = 2)")
+        if rails not in LOAD_RAILS:
+            raise CaseError(f"load.rails = {rails!r} is not one of: {', '.join(map(repr, LOAD_RAILS))}")
     numerics = _parse_numerics(data["numerics"]) if "numerics" in data else {}
     if not layers and isinstance(base, Rigid) and track is None:
         raise CaseError("a rigid base with no layers needs a [track] (there is no ground to load)")
@@ -342,7 +355,8 @@ def parse_case(data: Mapping, source: str | None = None) -> Case:
         ground = Ground(layers, base)
     except ParameterError as exc:
         raise CaseError(f"ground: {exc}") from None
-    return Case(ground=ground, load=load, track=track, numerics=numerics, source=source)
+    return Case(ground=ground, load=load, track=track, numerics=numerics, source=source,
+                load_rails=rails or "both")
 
 
 def load_case(path_or_dict: str | os.PathLike | Mapping) -> Case:

@@ -176,6 +176,14 @@ def test_case_keys():
     c = load_case(_case({"rails": 2, "rail_spacing": 1.5, "sleeper_roll_inertia": 250.0}))
     assert c.track.rails == 2 and c.track.rail_spacing == 1.5 and c.track.roll_inertia == 250.0
     assert load_case(_case({})).track.rails == 1
+    two = _case({"rails": 2, "rail_spacing": 1.5})
+    assert load_case(two).load_rails == "both"
+    assert load_case({**two, "load": {**two["load"], "rails": "right"}}).load_rails == "right"
+    with pytest.raises(CaseError, match="load.rails = 'middle' is not one of"):
+        load_case({**two, "load": {**two["load"], "rails": "middle"}})
+    one = _case({})
+    with pytest.raises(CaseError, match=r"load.rails needs a two-rail track"):
+        load_case({**one, "load": {**one["load"], "rails": "left"}})
     for extra, msg in (({"rail_spacing": 1.5}, "track.rail_spacing needs rails = 2"),
                        ({"rails": 2}, "track.rail_spacing is required"),
                        ({"rails": 3}, "track.rails = 3 must be 1 or 2"),

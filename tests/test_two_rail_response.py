@@ -67,3 +67,31 @@ def test_superposition_and_soil_mirror_symmetry(left2):
         v = left2.lines[key] + right.lines[key]
         assert np.max(np.abs(v - both.lines[key])) < 3 * TOL * np.max(np.abs(both.lines[key])), key
     assert np.max(np.abs(left2.u - right.u)) > 0.05 * np.max(np.abs(left2.u))
+
+
+def _case_file(tmp_path, load_extra=""):
+    text = open("examples/cases/two_rail_default.toml").read()
+    text = text.replace("speed = 30.0", "speed = 0.0" + load_extra)
+    text += "\n[numerics]\ntolerance = 1e-3\n"
+    p = tmp_path / "case.toml"
+    p.write_text(text)
+    return p
+
+
+def test_cli_response_two_rail_keys(tmp_path, capsys):
+    import json
+
+    from poro_model import cli
+    code = cli.main(["response", str(_case_file(tmp_path, '\nrails = "left"')), "--x=0,2", "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0
+    data = json.loads(out)
+    assert data["rails"] == "left"
+    for key in ("rail_left_max", "rail_right_max", "sleeper_left_max", "ballast_right_max", "rail_max"):
+        assert key in data
+    assert data["rail_left_max"] > 3 * data["rail_right_max"]
+    assert data["rail_max"] == data["rail_left_max"]
+    assert set(data["line"]) >= {"x", "u_z", "rail_left", "rail_right", "ballast_left", "ballast_right"}
+    code = cli.main(["response", str(_case_file(tmp_path, '\nrails = "left"')), "--method", "fft2"])
+    out, err = capsys.readouterr()
+    assert code == 2 and err.count("\n") == 1 and "fft2" in err

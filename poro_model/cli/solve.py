@@ -6,6 +6,7 @@ import math
 
 from ..case import NUMERICS_METHODS
 from .common import (
+    UsageError,
     add_case_options,
     cplx,
     dumps,
@@ -32,8 +33,12 @@ def cmd_response(args) -> str:
     case = load_case_with_overrides(args)
     from ..response import moving_load_response
 
+    two = case.track is not None and case.track.rails == 2
+    if two and case.load_rails != "both" and method_of(args, case) == "fft2":
+        raise UsageError(f"method 'fft2' takes a two-rail track's load on both rails only "
+                         f"(load.rails = {case.load_rails!r}); use --method line")
     res = moving_load_response(case.ground, case.load, method=method_of(args, case), x=args.x,
-                               numerics=case.numerics, track=case.track)
+                               numerics=case.numerics, track=case.track, rails=case.load_rails)
     out = {
         "case": case.source,
         "speed": real(res.speed),
@@ -46,9 +51,16 @@ def cmd_response(args) -> str:
     if case.track is not None:
         for key in _TRACK_MAXIMA:
             out[key] = real(getattr(res, key))
+    if two:
+        out["rails"] = case.load_rails
+        for key in res.sides:
+            out[key + "_max"] = real(res.side_max(key))
     if args.x is not None:
         line = {"x": [real(v) for v in res.x], "u_z": [cplx(v) for v in res.u_z]}
-        if case.track is not None:
+        if two:
+            for key, v in res.sides.items():
+                line[key] = [cplx(z) for z in v]
+        elif case.track is not None:
             for key in _TRACK_LINES:
                 line[key] = [cplx(v) for v in getattr(res, key)]
         out["line"] = line
@@ -64,7 +76,9 @@ def cmd_response(args) -> str:
              ("u_max", f"{float(res.u_max):.6e} m"),
              ("x_at_max", f"{float(res.x_at_max):.4g} m"),
              ("u_origin", f"{uo.real:.6e} {uo.imag:+.6e}i m  (|u| = {abs(uo):.6e} m)")]
-    for key in _TRACK_MAXIMA:
+    if two:
+        pairs.append(("rails loaded", case.load_rails))
+    for key in _TRACK_MAXIMA + tuple(f"{k}_max" for k in (res.sides or {})):
         if key in out:
             pairs.append((key, f"{out[key]:.6e} m"))
     text = key_values(pairs)
@@ -83,7 +97,8 @@ def cmd_sweep(args) -> str:
 
     speeds = list(args.speeds)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
-                track=case.track, workers=args.workers, progress=progress("sweep: speeds"))
+                track=case.track, workers=args.workers, progress=progress("sweep: speeds"),
+                rails=case.load_rails)
     u0 = float(res.u_max_at_zero_speed)
     u_max = [float(u) for u in res.u_max]
     norm = [u / u0 if u0 and math.isfinite(u0) else None for u in u_max]

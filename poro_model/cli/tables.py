@@ -75,13 +75,23 @@ def cmd_receptance(args) -> str:
 
     w = 2 * math.pi * np.asarray(freqs, float)
     out = {"table": args.table, "speed": args.speed, "offset": args.offset, "frequency": freqs}
-    for q in ("rail", "sleeper", "ballast"):
-        out[q] = [cplx(v) for v in moving_receptance(table, args.speed, w, args.offset, q)]
+    names = ("rail", "sleeper", "ballast")
+    for q in names:
+        h = moving_receptance(table, args.speed, w, args.offset, q)
+        if table.track.rails == 2:
+            # a unit force on the left rail: (heave + roll)/2 on its side, (heave - roll)/2 across
+            r = moving_receptance(table, args.speed, w, args.offset, q + "_roll")
+            out[q + "_same_side"] = [cplx(v) for v in 0.5 * (h + r)]
+            out[q + "_other_side"] = [cplx(v) for v in 0.5 * (h - r)]
+        else:
+            out[q] = [cplx(v) for v in h]
+    if table.track.rails == 2:
+        names = tuple(f"{q}_{s}" for q in names for s in ("same_side", "other_side"))
     if args.json:
         return dumps(out)
-    rows = [[f"{f:g}"] + [f"{out[q][i][0]:.4e} {out[q][i][1]:+.4e}i" for q in ("rail", "sleeper", "ballast")]
+    rows = [[f"{f:g}"] + [f"{out[q][i][0]:.4e} {out[q][i][1]:+.4e}i" for q in names]
             for i, f in enumerate(freqs)]
-    return text_table(["f [Hz]", "rail [m/N]", "sleeper [m/N]", "ballast [m/N]"], rows)
+    return text_table(["f [Hz]"] + [f"{q} [m/N]" for q in names], rows)
 
 
 def add_parsers(sub) -> None:

@@ -90,6 +90,18 @@ def render_slave_source(class_name: str) -> str:
     return source
 
 
+def _variable_table(kernels):
+    """The variables of a kernel file's layout; two rails: its contacts must be the left wheels
+    then the right wheels (the naming of poro_model.fmu.variables)."""
+    if kernels.rails == 1:
+        return fmu_variables(kernels.nw, kernels.no)
+    n = kernels.nw // 2
+    if kernels.nw % 2 or list(kernels.contact_side) != [0] * n + [1] * n:
+        raise ValueError("a two-rail kernel file must list the left wheels' contacts then the "
+                         "right wheels' (contact_side = 0 ... 0 1 ... 1, as many of each)")
+    return fmu_variables(n, kernels.no, rails=2)
+
+
 def build_fmu(kernels_npz_path, out_fmu_path, *, model_name=None, extra_resources=()):
     """Build the FMU; return the path of the written ``.fmu`` file.
 
@@ -124,7 +136,7 @@ def build_fmu(kernels_npz_path, out_fmu_path, *, model_name=None, extra_resource
         kernel_copy = tmp / KERNEL_FILE_NAME
         shutil.copyfile(kernels_npz_path, kernel_copy)
         variables = tmp / VARIABLES_FILE_NAME
-        table = [v.as_dict() for v in fmu_variables(kernels.nw, kernels.no)]
+        table = [v.as_dict() for v in _variable_table(kernels)]
         variables.write_text(json.dumps({"variables": table}, indent=1), encoding="utf-8")
         if any(p.name == script.name for p in extras):
             raise ValueError(f"an extra resource is named like the slave module {script.name}")
@@ -180,6 +192,9 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
             log(f"table: {t.kx.size} x {t.omega.size} nodes in {t.meta['seconds']:.1f} s")
         else:
             t = ReceptanceTable.load(table)
+            if t.track.rails != case.track.rails:
+                raise ValueError(f"table {table} is of a {t.track.rails}-rail track, the case's "
+                                 f"track has {case.track.rails} rail(s)")
         arrays, info = make_kernels(t, float(speed), dt, wheels, obs, memory)
         kpath = Path(tmp) / KERNEL_FILE_NAME
         write_kernel_file(kpath, arrays)

@@ -9,6 +9,14 @@ the vehicle example and the tests address variables by these names.
 Conventions: SI units; forces and displacements downward positive; positions along the track
 x (the wheels move towards +x), y across it. Indices i, k of wheels and j of observers start
 at 1.
+
+Two-rail layout (``rails = 2``, ``nw`` wheels on each rail): every per-wheel group has the
+left wheels then the right wheels, named ``<group>_left_<i>`` and ``<group>_right_<i>``
+(e.g. ``wheel_force_left_1``), and the compliances between every pair of the 2 nw contacts
+are ``rail_compliance_<side><i>_<side><k>`` (e.g. ``rail_compliance_left1_right2``: the left
+rail at wheel 1 per unit force of the right wheel 2), row-major over the contacts in that
+order. Observers' y is measured from the track centre line, y > 0 on the left rail's side.
+The runtimes see 2 nw contacts in this order (value reference = position, as for one rail).
 """
 
 from __future__ import annotations
@@ -55,9 +63,18 @@ class Variable:
         return asdict(self)
 
 
-def rail_compliance_name(i: int, k: int) -> str:
-    """Name of the compliance of wheel i's rail displacement to wheel k's force (1-based)."""
+def rail_compliance_name(i, k) -> str:
+    """Name of the compliance of wheel i's rail displacement to wheel k's force (1-based; two
+    rails: contact labels such as 'left1', 'right2')."""
     return f"rail_compliance_{i}_{k}"
+
+
+def _contacts(nw: int, rails: int):
+    """(label for names, {'i', 'side'} for descriptions) of each contact in layout order."""
+    if rails == 1:
+        return [(str(i), {"i": i, "side": ""}) for i in range(1, nw + 1)]
+    return [(f"{side}{i}", {"i": i, "side": side + " "}) for side in ("left", "right")
+            for i in range(1, nw + 1)]
 
 
 #: (group, causality, unit) in layout order; a group has 1, nw, no or nw*nw variables
@@ -76,47 +93,54 @@ GROUPS = (
 
 _DESCRIPTIONS = {
     "speed": "train speed [m/s]; the wheels move towards +x; must equal the build value",
-    "wheel_position": "position of wheel {i} along the track at t = 0 [m]",
+    "wheel_position": "position of {side}wheel {i} along the track at t = 0 [m]",
     "observer_x": "x of ground-surface observer {j} (fixed point) [m]",
     "observer_y": "y (distance across the track) of ground-surface observer {j} [m]",
-    "wheel_force": "force of wheel {i} on the rail [N], downward positive, held over the step",
-    "rail_displacement": "rail displacement at wheel {i} at the end of the step [m], downward positive",
-    "ballast_displacement": "ballast displacement under wheel {i} at the end of the step [m], "
+    "wheel_force": "force of {side}wheel {i} on the rail [N], downward positive, held over the step",
+    "rail_displacement": "rail displacement at {side}wheel {i} at the end of the step [m], "
+                         "downward positive",
+    "ballast_displacement": "ballast displacement under {side}wheel {i} at the end of the step [m], "
                             "downward positive",
     "soil_displacement": "ground-surface displacement at observer {j} at the end of the step [m], "
                          "downward positive",
-    "rail_free_displacement": "rail displacement at wheel {i} at the end of the next step if all "
-                              "wheel forces are zero over it [m], downward positive",
-    "rail_compliance": "end-of-step rail displacement at wheel {i} per unit force at wheel {k} held "
-                       "over one step [m/N]; rail_displacement = rail_free_displacement + sum_k "
-                       "rail_compliance_i_k * wheel_force_k",
+    "rail_free_displacement": "rail displacement at {side}wheel {i} at the end of the next step if "
+                              "all wheel forces are zero over it [m], downward positive",
+    "rail_compliance": "end-of-step rail displacement at {side}wheel {i} per unit force at "
+                       "{kside}wheel {k} held over one step [m/N]; rail_displacement = "
+                       "rail_free_displacement + sum_k rail_compliance_i_k * wheel_force_k",
 }
 
 
-def _names(group: str, nw: int, no: int):
+def _names(group: str, nw: int, no: int, rails: int = 1):
     if group == "speed":
         return [("speed", {})]
+    contacts = _contacts(nw, rails)
     if group == "rail_compliance":
-        return [(rail_compliance_name(i, k), {"i": i, "k": k})
-                for i in range(1, nw + 1) for k in range(1, nw + 1)]
+        return [(rail_compliance_name(a, b), {**ia, "k": ib["i"], "kside": ib["side"]})
+                for a, ia in contacts for b, ib in contacts]
     if group.startswith(("observer", "soil")):
         return [(f"{group}_{j}", {"j": j}) for j in range(1, no + 1)]
-    return [(f"{group}_{i}", {"i": i}) for i in range(1, nw + 1)]
+    if rails == 1:
+        return [(f"{group}_{i}", idx) for i, idx in contacts]
+    return [(f"{group}_{idx['side'].strip()}_{idx['i']}", idx) for _, idx in contacts]
 
 
-def fmu_variables(nw: int, no: int) -> list[Variable]:
-    """The variable table for ``nw`` >= 1 wheels and ``no`` >= 0 observers."""
+def fmu_variables(nw: int, no: int, rails: int = 1) -> list[Variable]:
+    """The variable table for ``nw`` >= 1 wheels (on each rail) and ``no`` >= 0 observers;
+    ``rails`` = 2: the two-rail layout (module doc)."""
     if int(nw) < 1 or int(no) < 0:
         raise ValueError(f"an FMU needs nw >= 1 wheels and no >= 0 observers, got {nw}, {no}")
+    if rails not in (1, 2):
+        raise ValueError(f"rails = {rails!r} must be 1 or 2")
     out: list[Variable] = []
     for group, causality, unit in GROUPS:
-        for name, idx in _names(group, int(nw), int(no)):
+        for name, idx in _names(group, int(nw), int(no), rails):
             out.append(Variable(name, len(out), causality,
                                 "fixed" if causality == "parameter" else "continuous", unit,
                                 _DESCRIPTIONS[group].format(**idx), group))
     return out
 
 
-def value_references(nw: int, no: int) -> dict[str, int]:
+def value_references(nw: int, no: int, rails: int = 1) -> dict[str, int]:
     """name -> value reference."""
-    return {v.name: v.value_reference for v in fmu_variables(nw, no)}
+    return {v.name: v.value_reference for v in fmu_variables(nw, no, rails)}

@@ -55,6 +55,20 @@ File format (NumPy ``.npz``, no pickled objects), version 1
   force [m/N];
 * ``offsets``, (n_offsets,) float: y of the soil rows [m].
 
+Two-rail tables (track rails = 2; meta ``quantities`` lists them): the track's heave and
+roll modes separately (poro_model.track.two_rail_modes), so that any left/right transfer is
+(heave +- roll)/2:
+
+* ``d_rail``, ``d_sleeper``, ``d_ballast``: heave per unit load on each rail (q_L = q_R = 1):
+  w_h, w_S, w_B, as T - T_rigid;
+* ``d_rail_roll``, ``d_sleeper_roll``, ``d_ballast_roll``: roll per unit antisymmetric load
+  (q_L = -q_R = 1) at the left rail's position: w_a, theta d, psi d, as T - T_rigid;
+* ``soil``, (2 n_offsets, n_kx, n_omega): rows 0..n-1 the heave F K0(y), rows n..2n-1 the
+  roll M K1(y) at y = +offset (the left rail's side; K1 is odd in y).
+
+A unit force on the left rail then gives (heave + roll)/2 on the left side and
+(heave - roll)/2 on the right side; soil at y: (heave(|y|) + sgn(y) roll(|y|))/2.
+
 References
 ----------
 Sheng, X., Jones, C. J. C., Thompson, D. J. (2004). A theoretical model for ground vibration
@@ -75,14 +89,34 @@ import numpy as np
 from ..ground.layers import Ground, Rigid
 from ..ground.materials import BiotMedium, ElasticMedium
 from ..parallel import parallel_map
-from ..track import Track, track_response
+from ..track import Track, track_response, two_rail_modes
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "TableFormatError", "Envelope",
-           "ReceptanceTable", "table_grid"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "ROLL_QUANTITIES", "TableFormatError",
+           "Envelope", "ReceptanceTable", "table_grid", "track_quantities", "track_transfer"]
+
+
+def track_quantities(track: Track) -> tuple:
+    """The stored track quantities of a table of this track (single rail: rail, sleeper,
+    ballast; two rails: those (heave) and their roll counterparts)."""
+    return TRACK_QUANTITIES + (ROLL_QUANTITIES if track.rails == 2 else ())
+
+
+def track_transfer(track: Track, kx, omega, a6, a_roll=0.0) -> dict:
+    """The table's track quantities at (kx, Omega) for given ground flexibilities; with two
+    rails the heave (per q_L = q_R = 1) and the roll at the left rail (per q_L = -q_R = 1),
+    and 'force' (F) and 'moment' (M) of the ground loads."""
+    if track.rails != 2:
+        return track_response(track, kx, omega, a6)
+    m = two_rail_modes(track, kx, omega, a6, a_roll)
+    d = 0.5 * track.rail_spacing
+    return {"rail": m["rail"], "sleeper": m["sleeper"], "ballast": m["ballast"], "force": m["force"],
+            "rail_roll": m["rail_roll"], "sleeper_roll": m["sleeper_roll"] * d,
+            "ballast_roll": m["ballast_roll"] * d, "moment": m["moment"]}
 
 FORMAT = "poro-model receptance table"
 FORMAT_VERSION = 1
 TRACK_QUANTITIES = ("rail", "sleeper", "ballast")
+ROLL_QUANTITIES = ("rail_roll", "sleeper_roll", "ballast_roll")
 TAPER = 0.15
 #: (a, s) of the axis maps u = x/d + a asinh(x/s): ~9 nodes per decade of kx below 0.1 rad/m
 #: and ~9 per decade of Omega below dW, down to 1e-2 rad/m and 1e-3 rad/s
@@ -209,16 +243,26 @@ def _padded(a):
 
 
 def _a6_chunk(args):
-    """Worker: A6 at y = 0 and at each offset for a chunk of (kx, Omega) nodes."""
+    """Worker: A6 at y = 0 and at each offset for a chunk of (kx, Omega) nodes; with
+    ``roll`` also A_R and K1 at each offset (rows 1 + n .. 2 + 2n)."""
+    from ..footprint import roll_flexibility, roll_line_flexibility
     from ..transforms import line_flexibility
 
-    ground, kx, om, L, offsets, tol = args
+    ground, kx, om, L, offsets, tol, roll = args
     out = []
     evals = 0
     for y in (0.0,) + tuple(offsets):
         v, info = line_flexibility(ground, kx, om, L, y, tolerance=tol)
         out.append(v)
         evals += info["evaluations"]
+    if roll:
+        v, info = roll_flexibility(ground, kx, om, L, tolerance=tol)
+        out.append(v)
+        evals += info["evaluations"]
+        for y in offsets:
+            v, info = roll_line_flexibility(ground, kx, om, L, y, tolerance=tol)
+            out.append(v)
+            evals += info["evaluations"]
     return np.array(out), evals
 
 
@@ -236,17 +280,22 @@ class ReceptanceTable:
         self.kx = np.asarray(kx, float)
         self.omega = np.asarray(omega, float)
         self.offsets = np.asarray(offsets, float)
-        self.delta = {q: np.asarray(delta[q]) for q in TRACK_QUANTITIES}
+        try:
+            self.track = Track(**meta["track"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise TableFormatError(f"table meta is incomplete or invalid ({exc})") from None
+        self.quantities = track_quantities(self.track)
+        self.delta = {q: np.asarray(delta[q]) for q in self.quantities}
         self.soil = np.asarray(soil)
         shape = (self.kx.size, self.omega.size)
         for q, a in self.delta.items():
             if a.shape != shape:
                 raise TableFormatError(f"table d_{q} has shape {a.shape}, expected {shape}")
-        if self.soil.shape != (self.offsets.size,) + shape:
+        rows = self.offsets.size * self.track.rails
+        if self.soil.shape != (rows,) + shape:
             raise TableFormatError(f"table soil has shape {self.soil.shape}, expected "
-                                   f"{(self.offsets.size,) + shape}")
+                                   f"{(rows,) + shape}")
         try:
-            self.track = Track(**meta["track"])
             self.envelope = Envelope(**meta["envelope"])
             g = meta["grid"]
             self.dk = float(g["dk"])
@@ -256,7 +305,7 @@ class ReceptanceTable:
         except (KeyError, TypeError, ValueError) as exc:
             raise TableFormatError(f"table meta is incomplete or invalid ({exc})") from None
         taper = _taper(self.kx.size)[:, None] * _taper(self.omega.size)[None, :]
-        self._pad = {q: _padded(self.delta[q] * taper) for q in TRACK_QUANTITIES}
+        self._pad = {q: _padded(self.delta[q] * taper) for q in self.quantities}
         self._pad_soil = [_padded(s * taper) for s in self.soil]
 
     # ---- computing -----------------------------------------------------------------------
@@ -284,24 +333,29 @@ class ReceptanceTable:
         K, W = np.meshgrid(kx, om, indexing="ij")
         kf, wf = K.ravel(), W.ravel()
         offsets = env.offsets
-        a6 = np.zeros((1 + len(offsets), kf.size), complex)
+        roll = track.rails == 2
+        a6 = np.zeros(((1 + len(offsets)) * (2 if roll else 1), kf.size), complex)
         evals = 0
         if not (isinstance(ground.base, Rigid) and not ground.layers):
             n_chunks = max(1, min(4 * (workers or os.cpu_count() or 1), kf.size // 256))
             # interleave so that chunks have similar cost (high Omega costs more)
             parts = [np.arange(kf.size)[i::n_chunks] for i in range(n_chunks)]
-            jobs = [(ground, kf[p], wf[p], track.ballast_half_width, offsets, tolerance) for p in parts]
+            jobs = [(ground, kf[p], wf[p], track.ballast_half_width, offsets, tolerance, roll)
+                    for p in parts]
             for done, (i, (vals, ev)) in enumerate(parallel_map(_a6_chunk, jobs, workers), 1):
                 a6[:, parts[i]] = vals
                 evals += ev
                 if progress:
                     progress(done, len(parts))
-        full = track_response(track, kf, wf, a6[0])
-        rigid = track_response(track, kf, wf, 0.0)
+        n_off = len(offsets)
+        full = track_transfer(track, kf, wf, a6[0], a6[1 + n_off] if roll else 0.0)
+        rigid = track_transfer(track, kf, wf, 0.0, 0.0)
         shape = K.shape
-        delta = {q: (full[q] - rigid[q]).reshape(shape) for q in TRACK_QUANTITIES}
-        soil = np.stack([(full["force"] * a6[1 + j]).reshape(shape) for j in range(len(offsets))]) \
-            if offsets else np.zeros((0,) + shape, complex)
+        delta = {q: (full[q] - rigid[q]).reshape(shape) for q in track_quantities(track)}
+        rows = [(full["force"] * a6[1 + j]).reshape(shape) for j in range(n_off)]
+        if roll:
+            rows += [(full["moment"] * a6[2 + n_off + j]).reshape(shape) for j in range(n_off)]
+        soil = np.stack(rows) if rows else np.zeros((0,) + shape, complex)
         meta = {
             "format": FORMAT, "format_version": FORMAT_VERSION, "package_version": __version__,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -311,7 +365,14 @@ class ReceptanceTable:
                      "omega_max": float(om[-1]), "taper": TAPER, "tolerance": tolerance},
             "quantities": {"rail": "w_R per unit rail point force [m/N], stored as T - T_rigid",
                            "sleeper": "w_S, same", "ballast": "w_B, same",
-                           "soil": "soil surface u_z at offsets y per unit rail force [m/N]"},
+                           "soil": "soil surface u_z at offsets y per unit rail force [m/N]"}
+            if not roll else {
+                "rail": "heave w_h per unit force on each rail [m/N], stored as T - T_rigid",
+                "sleeper": "heave w_S, same", "ballast": "heave w_B, same",
+                "rail_roll": "roll w_a per unit antisymmetric force (q_L = -q_R = 1) [m/N], "
+                             "T - T_rigid", "sleeper_roll": "roll theta d, same",
+                "ballast_roll": "roll psi d, same",
+                "soil": "rows 0..n-1: heave F K0(y); rows n..2n-1: roll M K1(y) at y = +offset [m/N]"},
             "seconds": time.perf_counter() - t0, "evaluations": int(evals),
         }
         return cls(meta, kx, om, delta, soil, np.asarray(offsets, float))
@@ -323,7 +384,7 @@ class ReceptanceTable:
         tmp = path + ".part.npz"
         arrays = {"meta": np.array(json.dumps(self.meta)), "kx": self.kx, "omega": self.omega,
                   "soil": self.soil, "offsets": self.offsets}
-        for q in TRACK_QUANTITIES:
+        for q in self.quantities:
             arrays["d_" + q] = self.delta[q]
         try:
             with open(tmp, "wb") as fh:
@@ -351,7 +412,11 @@ class ReceptanceTable:
                 if meta.get("format_version") != FORMAT_VERSION:
                     raise TableFormatError(f"{path}: format_version {meta.get('format_version')!r} "
                                            f"is not supported (this reader: {FORMAT_VERSION})")
-                names = ["kx", "omega", "soil", "offsets"] + ["d_" + q for q in TRACK_QUANTITIES]
+                try:
+                    quantities = track_quantities(Track(**meta["track"]))
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise TableFormatError(f"{path}: table meta is incomplete or invalid ({exc})") from None
+                names = ["kx", "omega", "soil", "offsets"] + ["d_" + q for q in quantities]
                 missing = [n for n in names if n not in z.files]
                 if missing:
                     raise TableFormatError(f"{path}: missing entries {', '.join(missing)}")
@@ -363,7 +428,7 @@ class ReceptanceTable:
         for n, a in arrays.items():
             if a.dtype.kind not in "fc" or not np.all(np.isfinite(a)):
                 raise TableFormatError(f"{path}: entry {n!r} must hold finite numbers")
-        delta = {q: arrays["d_" + q] for q in TRACK_QUANTITIES}
+        delta = {q: arrays["d_" + q] for q in quantities}
         try:
             return cls(meta, arrays["kx"], arrays["omega"], delta, arrays["soil"], arrays["offsets"])
         except TableFormatError as exc:
@@ -418,11 +483,17 @@ class ReceptanceTable:
         return np.where(neg, np.conj(out), out)
 
     def rigid(self, q, kx, omega):
-        """T_rigid: the track on rigid ground (closed form) for q in rail, sleeper, ballast."""
-        return track_response(self.track, kx, omega, 0.0)[q]
+        """T_rigid: the track on rigid ground (closed form) for q in the table's quantities."""
+        return track_transfer(self.track, kx, omega, 0.0, 0.0)[q]
+
+    def soil_row(self, j: int, roll: bool = False) -> int:
+        """Soil row of offset index j: the heave row, or (two rails, ``roll``) the roll row."""
+        if roll and self.track.rails != 2:
+            raise ValueError("a single-rail table has no roll rows")
+        return int(j) + (self.offsets.size if roll else 0)
 
     def __call__(self, q, kx, omega):
-        """T(kx, Omega) of quantity q: 'rail', 'sleeper', 'ballast' or an offset index (int)."""
+        """T(kx, Omega) of quantity q: one of ``quantities`` or a soil row (int)."""
         if isinstance(q, (int, np.integer)):
             return self.interp(q, kx, omega)
         return self.rigid(q, kx, omega) + self.interp(q, kx, omega)

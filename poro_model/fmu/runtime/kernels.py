@@ -25,8 +25,18 @@ Format v1 (all arrays float64 unless told; SI units)::
                                              at x_observer - soil_xi[k]; zero outside the xi range,
                                              linear interpolation in xi inside it
 
-Displacements and forces are downward positive. ``no`` may be 0 (no observers). Extra keys are
-allowed and ignored (room for later formats' data).
+Optional, for a two-rail track (wheel contacts on two rails; absent = one rail)::
+
+    rails           ()                 int, = 2
+    contact_side    (nw,)              int, 0 (left rail) or 1 (right rail) of each contact; the
+                                             builder writes the left wheels then the right wheels
+    soil_right      (no, n_xi, n_mem)  [m/N] the observers' kernels for contacts with side 1
+                                             (``soil`` is then the kernel of side-0 contacts)
+
+Here nw counts contacts (2 per wheelset); rail and ballast are (n_mem, nw, nw) over them as
+before, so the stepping is the single-rail one; only the soil picks its kernel set by the
+contact's side. Displacements and forces are downward positive. ``no`` may be 0 (no
+observers). Extra keys are allowed and ignored (room for later formats' data).
 """
 
 import numpy as np
@@ -149,6 +159,7 @@ class Kernels:
                 f"{path}: 'soil' must have shape (no, n_xi, n_mem) = {(no, n_xi, n_mem)}, got "
                 f"{self.soil.shape}")
         self.n_xi = n_xi
+        self.rails, self.contact_side, soil_sets = self._two_rail(data, path, no, nw, n_xi, n_mem)
 
         # Derived arrays for the runtime.
         # Rail and ballast side by side, (n_mem, 2 nw, nw), split at the block length B into a head
@@ -172,9 +183,10 @@ class Kernels:
         # range onto a zero row, so "zero outside the xi range" needs no mask at run time (within
         # the margin, 1e-6 of the smallest grid step, the response ramps continuously to zero).
         # (two zero rows at the end, so that rows k and k + 1 exist for any k = floor(index))
-        padded = np.zeros((no, n_xi + 3, n_mem))
-        padded[:, 1:-2, :] = self.soil
-        self.soil_rows_padded = padded.reshape(no * (n_xi + 3), n_mem)
+        # rows of kernel set s (0: ``soil``, 1: ``soil_right``) follow those of set s - 1
+        padded = np.zeros((len(soil_sets) * no, n_xi + 3, n_mem))
+        padded[:, 1:-2, :] = np.concatenate(soil_sets, axis=0)
+        self.soil_rows_padded = padded.reshape(len(soil_sets) * no * (n_xi + 3), n_mem)
         margin = 1e-6 * float(np.min(np.diff(self.soil_xi)))
         xi_pad = np.concatenate([[self.soil_xi[0] - margin], self.soil_xi, [self.soil_xi[-1] + margin]])
         if not np.all(np.diff(xi_pad) > 0.0):  # margin lost to rounding far from the origin
@@ -186,10 +198,36 @@ class Kernels:
         self.compliance = self.rail[0].copy()  # [i, k]
         for a in (self.wheel_position, self.observer_x, self.observer_y, self.rail, self.ballast,
                   self.soil_xi, self.soil, self.head_kernel_t, self.soil_rows_padded,
-                  self.soil_xi_padded, self.soil_index_padded, self.compliance):
+                  self.soil_xi_padded, self.soil_index_padded, self.compliance, self.contact_side):
             a.setflags(write=False)
         if self.tail_spectrum is not None:
             self.tail_spectrum.setflags(write=False)
+
+
+    @staticmethod
+    def _two_rail(data, path, no, nw, n_xi, n_mem):
+        """(rails, contact_side (nw,) int, soil kernel sets) of the optional two-rail keys."""
+        if "rails" not in data:
+            for key in ("contact_side", "soil_right"):
+                if key in data:
+                    raise KernelFileError(f"{path}: '{key}' needs 'rails' = 2")
+            return 1, np.zeros(nw, dtype=np.intp), [np.asarray(data["soil"], np.float64)]
+        rails = _scalar(data, "rails", path)
+        if isinstance(rails, float) and rails.is_integer():
+            rails = int(rails)
+        if rails != 2:
+            raise KernelFileError(f"{path}: rails must be 2 when given, got {rails!r}")
+        for key in ("contact_side", "soil_right"):
+            if key not in data:
+                raise KernelFileError(f"{path}: a two-rail kernel file needs '{key}'")
+        side = _float_array(data, "contact_side", path, 1)
+        if side.shape != (nw,) or not np.all((side == 0) | (side == 1)):
+            raise KernelFileError(f"{path}: contact_side must hold nw = {nw} values 0 or 1")
+        right = _float_array(data, "soil_right", path, 3)
+        if right.shape != (no, n_xi, n_mem):
+            raise KernelFileError(f"{path}: 'soil_right' must have shape (no, n_xi, n_mem) = "
+                                  f"{(no, n_xi, n_mem)}, got {right.shape}")
+        return 2, side.astype(np.intp), [np.asarray(data["soil"], np.float64), right]
 
 
 def load_kernels(path):

@@ -175,8 +175,10 @@ class PoroTrackSlave(Fmi2Slave):
         # xi at time t (mid-step): (xo - x0) - speed * t_mid
         self._xi_base = xo[:, None] - x0[None, :]
         self._xi = np.empty((no, nw))
-        # padded row index of (observer j, grid point k) is j (n_xi + 3) + k; rows k and k+1
-        self._row_offsets = (np.arange(no) * (K.n_xi + 3))[:, None, None] + np.array([0, 1])
+        # padded row index of (observer j, grid point k) is (j + no s) (n_xi + 3) + k, s the
+        # kernel set of the contact (0; two rails: its rail side); rows k and k+1
+        sets = np.arange(no)[:, None] + no * K.contact_side[None, :]          # (no, nw)
+        self._row_offsets = (sets * (K.n_xi + 3))[:, :, None] + np.array([0, 1])
         self._coef = np.empty((no, nw, 2))
         # time window in which some wheel is within some observer's xi range (outside it the soil
         # kernels are zero and the step adds nothing to the soil accumulator)

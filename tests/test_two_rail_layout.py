@@ -1,0 +1,112 @@
+"""Two-rail FMU layout: the variable table, the kernel file's two-rail keys, and the runtime's
+routing of each contact to its side's soil kernels (synthetic kernels against a direct
+convolution; the physics of real two-rail kernels is in test_two_rail_fmu.py, slow)."""
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from poro_model.fmu.build import build_fmu
+from poro_model.fmu.kernel_file import KernelFileError, write_kernel_file
+from poro_model.fmu.variables import fmu_variables
+
+N, NO, N_MEM, DT, SPEED = 2, 2, 40, 1e-3, 25.0
+
+
+def test_variable_table_two_rail_layout():
+    names = [v.name for v in fmu_variables(N, 1, rails=2)]
+    assert names[:5] == ["speed", "wheel_position_left_1", "wheel_position_left_2",
+                         "wheel_position_right_1", "wheel_position_right_2"]
+    assert names[7:11] == ["wheel_force_left_1", "wheel_force_left_2", "wheel_force_right_1",
+                           "wheel_force_right_2"]
+    comp = [n for n in names if n.startswith("rail_compliance")]
+    assert comp[:4] == ["rail_compliance_left1_left1", "rail_compliance_left1_left2",
+                        "rail_compliance_left1_right1", "rail_compliance_left1_right2"]
+    assert len(comp) == (2 * N) ** 2 and comp[-1] == "rail_compliance_right2_right2"
+    # the single-rail table keeps its names
+    one = [v.name for v in fmu_variables(2, 0)]
+    assert "wheel_force_2" in one and "rail_compliance_1_2" in one and len(one) == 1 + 2 * 5 + 4   # speed, 5 per-wheel groups, compliances
+
+
+def _arrays(**override):
+    rng = np.random.default_rng(0)
+    nw = 2 * N
+    lag = np.arange(N_MEM)
+    A = rng.normal(size=(nw, nw))
+    C = (A @ A.T + nw * np.eye(nw)) * 1e-9
+    xi = np.linspace(-2.0, 2.0, 41)
+    shape = np.exp(-(xi[:, None] / 0.8) ** 2) * np.exp(-lag / 10.0)[None, :]
+    data = dict(format_version=1, dt=DT, speed=SPEED, n_mem=N_MEM,
+                wheel_position=np.array([-0.5, 0.3, -0.5, 0.3]), observer_x=np.array([0.0, 0.4]),
+                observer_y=np.array([3.0, -3.0]), rail=C[None] * np.exp(-lag / 8.0)[:, None, None],
+                ballast=0.4 * C[None] * np.exp(-lag / 9.0)[:, None, None], soil_xi=xi,
+                soil=np.stack([1e-10 * shape, 2e-10 * shape]), rails=2,
+                contact_side=np.array([0, 0, 1, 1]),
+                soil_right=np.stack([-3e-10 * shape, 0.5e-10 * shape]))
+    data.update(override)
+    return data
+
+
+@pytest.mark.parametrize("change, msg", [
+    ({"soil_right": None}, "needs 'soil_right'"),
+    ({"contact_side": np.array([0, 2, 1, 1])}, "contact_side must hold"),
+    ({"rails": 3}, "rails must be 2"),
+])
+def test_kernel_file_two_rail_keys_are_checked(tmp_path, change, msg):
+    data = {k: v for k, v in _arrays(**change).items() if v is not None}
+    with pytest.raises(KernelFileError, match=msg):
+        write_kernel_file(tmp_path / "k.npz", data)
+    one = {k: v for k, v in _arrays().items() if k not in ("rails", "soil_right")}
+    with pytest.raises(KernelFileError, match="needs 'rails' = 2"):
+        write_kernel_file(tmp_path / "k.npz", one)
+
+
+def _reference(k, forces):
+    """Direct convolution with the soil kernel set of each contact's side."""
+    n_steps, nw = forces.shape
+    rail, soil = np.zeros((n_steps, nw)), np.zeros((n_steps, NO))
+    sets = (k["soil"], k["soil_right"])
+    for n in range(n_steps):
+        m = np.arange(max(0, n - N_MEM + 1), n + 1)
+        lag = n - m
+        rail[n] = np.einsum("lji,li->j", k["rail"][lag], forces[m])
+        xw = k["wheel_position"][None, :] + SPEED * (m[:, None] + 0.5) * DT
+        for j in range(NO):
+            for i in range(nw):
+                S = sets[k["contact_side"][i]][j]
+                xi = k["observer_x"][j] - xw[:, i]
+                g = [np.interp(x, k["soil_xi"], S[:, L], left=0.0, right=0.0) for x, L in zip(xi, lag)]
+                soil[n, j] += np.sum(np.array(g) * forces[m, i])
+    return rail, soil
+
+
+def test_runtime_routes_each_contact_to_its_side(tmp_path):
+    k = _arrays()
+    path = build_fmu(write_kernel_file(tmp_path / "kernels.npz", k), tmp_path / "two.fmu",
+                     model_name="TwoRailLayout")
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="t")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    names_in = [f"wheel_force_{s}_{i}" for s in ("left", "right") for i in (1, 2)]
+    names_out = [f"rail_displacement_{s}_{i}" for s in ("left", "right") for i in (1, 2)] + \
+        ["soil_displacement_1", "soil_displacement_2"]
+    forces = np.random.default_rng(2).normal(size=(120, 4)) * 1e3
+    out, t = [], 0.0
+    for f in forces:
+        fmu.setReal([vr[n] for n in names_in], list(f))
+        fmu.doStep(t, DT)
+        t += DT
+        out.append(fmu.getReal([vr[n] for n in names_out]))
+    fmu.terminate()
+    fmu.freeInstance()
+    out = np.array(out)
+    rail, soil = _reference(k, forces)
+    np.testing.assert_allclose(out[:, :4], rail, rtol=1e-9, atol=1e-9 * np.abs(rail).max())
+    np.testing.assert_allclose(out[:, 4:], soil, rtol=1e-9, atol=1e-9 * np.abs(soil).max())
+    assert np.abs(soil).max() > 0
