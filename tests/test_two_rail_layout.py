@@ -111,3 +111,27 @@ def test_runtime_routes_each_contact_to_its_side(tmp_path):
     np.testing.assert_allclose(out[:, :4], rail, rtol=1e-9, atol=1e-9 * np.abs(rail).max())
     np.testing.assert_allclose(out[:, 4:], soil, rtol=1e-9, atol=1e-9 * np.abs(soil).max())
     assert np.abs(soil).max() > 0
+
+
+def test_two_rail_table_file_round_trip(tmp_path):
+    # on rigid ground the table needs no ky quadrature (fast): the stored roll quantities and
+    # soil rows survive save/load, and T_rigid of the roll is the closed form's
+    from poro_model.ground.layers import Ground, Rigid
+    from poro_model.receptance import Envelope, ReceptanceTable
+    from poro_model.track import Track, two_rail_modes
+
+    track = Track(E=2.11e11, I=3.055e-5, rail_mass=60.34, pad_stiffness=6e7, pad_loss=0.2,
+                  sleeper_mass=382.0, ballast_mass=2400.0, ballast_stiffness=6.3e8, ballast_loss=1.0,
+                  ballast_half_width=1.5, rails=2, rail_spacing=1.5)
+    tab = ReceptanceTable.compute(Ground((), Rigid()), track, Envelope(30.0, 10.0, 5.0, (5.0,)), workers=1)
+    assert tab.quantities[3:] == ("rail_roll", "sleeper_roll", "ballast_roll")
+    assert tab.soil.shape[0] == 2
+    path = tab.save(tmp_path / "two.npz")
+    back = ReceptanceTable.load(path)
+    assert back.track == track and back.quantities == tab.quantities
+    for q in tab.quantities:
+        np.testing.assert_array_equal(back.delta[q], tab.delta[q])
+    m = two_rail_modes(track, 0.7, 40.0, 0.0, 0.0)
+    assert back.rigid("rail_roll", 0.7, 40.0) == m["rail_roll"]
+    assert back.rigid("sleeper_roll", 0.7, 40.0) == m["sleeper_roll"] * 0.75
+    assert back.soil_row(0, roll=True) == 1
