@@ -21,8 +21,10 @@ from poro_model.fmu.build import (
 )
 from poro_model.fmu.kernel_file import make_kernels, write_kernel_file  # noqa: E402
 from poro_model.receptance import ReceptanceTable  # noqa: E402
-from poro_model.response import moving_load_response  # noqa: E402
-from poro_model.response import line_response  # noqa: E402
+from poro_model.response import (
+    line_response,  # noqa: E402
+    moving_load_response,  # noqa: E402
+)
 
 CASE = load_case(DEFAULT_CASE)
 SPEED, DT = 20.0, 1e-3
