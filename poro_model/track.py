@@ -143,19 +143,6 @@ class Track:
     sleeper_roll_inertia: float | None = None
 
     def __post_init__(self) -> None:
-        if self.rails not in (1, 2):
-            raise ParameterError(f"rails = {self.rails!r} must be 1 or 2")
-        if self.rails == 1:
-            for key in ("rail_spacing", "sleeper_roll_inertia"):
-                if getattr(self, key) is not None:
-                    raise ParameterError(f"{key} is for a two-rail track (rails = 2) only")
-        else:
-            if self.rail_spacing is None:
-                raise ParameterError("rail_spacing is required with rails = 2")
-            _check("rail_spacing", self.rail_spacing, 0.0, 2.0 * self.ballast_half_width,
-                   lo_open=True, hi_open=True)
-            if self.sleeper_roll_inertia is not None:
-                _check("sleeper_roll_inertia", self.sleeper_roll_inertia, 0.0, None)
         if self.damping not in ("hysteretic", "viscous"):
             raise ParameterError(f"damping = {self.damping!r} must be 'hysteretic' or 'viscous'")
         _check("damping_frequency", self.damping_frequency, 0.0, None, lo_open=True)
@@ -169,6 +156,22 @@ class Track:
         _check("ballast_stiffness", self.ballast_stiffness, 0.0, None, lo_open=True)
         _check("ballast_loss", self.ballast_loss, 0.0, 10.0)
         _check("ballast_half_width", self.ballast_half_width, 0.0, None, lo_open=True)
+        self._check_two_rail()
+
+    def _check_two_rail(self) -> None:
+        if self.rails not in (1, 2):
+            raise ParameterError(f"rails = {self.rails!r} must be 1 or 2")
+        if self.rails == 1:
+            for key in ("rail_spacing", "sleeper_roll_inertia"):
+                if getattr(self, key) is not None:
+                    raise ParameterError(f"{key} is for a two-rail track (rails = 2) only")
+        else:
+            if self.rail_spacing is None:
+                raise ParameterError("rail_spacing is required with rails = 2")
+            _check("rail_spacing", self.rail_spacing, 0.0, 2.0 * self.ballast_half_width,
+                   lo_open=True, hi_open=True)
+            if self.sleeper_roll_inertia is not None:
+                _check("sleeper_roll_inertia", self.sleeper_roll_inertia, 0.0, None)
 
     def as_dict(self) -> dict:
         """Plain dict of the parameters (JSON-able; what tables and the FMU carry).
