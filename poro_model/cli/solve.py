@@ -37,8 +37,9 @@ def cmd_response(args) -> str:
     if two and case.load_rails != "both" and method_of(args, case) == "fft2":
         raise UsageError(f"method 'fft2' takes a two-rail track's load on both rails only "
                          f"(load.rails = {case.load_rails!r}); use --method line")
+    side = {"rails": case.load_rails} if two else {}   # the single-rail call is as it was
     res = moving_load_response(case.ground, case.load, method=method_of(args, case), x=args.x,
-                               numerics=case.numerics, track=case.track, rails=case.load_rails)
+                               numerics=case.numerics, track=case.track, **side)
     out = {
         "case": case.source,
         "speed": real(res.speed),
@@ -98,7 +99,7 @@ def cmd_sweep(args) -> str:
     speeds = list(args.speeds)
     res = sweep(case.ground, case.load, speeds, method=method_of(args, case), numerics=case.numerics,
                 track=case.track, workers=args.workers, progress=progress("sweep: speeds"),
-                rails=case.load_rails)
+                **({"rails": case.load_rails} if case.track is not None and case.track.rails == 2 else {}))
     u0 = float(res.u_max_at_zero_speed)
     u_max = [float(u) for u in res.u_max]
     norm = [u / u0 if u0 and math.isfinite(u0) else None for u in u_max]
