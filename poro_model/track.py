@@ -78,7 +78,7 @@ from typing import Literal
 import numpy as np
 
 from .ground.damping import DEFAULT_BAND, check_law, modulus_factor
-from .ground.materials import _check
+from .ground.materials import ParameterError, _check
 
 __all__ = ["Track", "track_springs", "track_coefficients", "track_response", "whole_track",
            "two_rail_modes", "two_rail_sides"]
