@@ -139,6 +139,9 @@ def greens_grid(table: ReceptanceTable, dt: float, memory: float, speed_range, s
                 soil_xi: float = DEFAULT_SOIL_XI, order: int = 2) -> GreensGrid:
     """The grid rule of the module docstring for a step ``dt`` [s], ``memory`` [s], speeds
     ``speed_range`` = (c_min, c_max) [m/s] and the largest wheel spacing ``spacing`` [m]."""
+    if table.track.rails != 1:
+        raise ValueError("the variable-speed Green's function is of a single-rail table; "
+                         "a two-rail table (rails = 2) is not supported by it yet")
     c_min, c_max = (float(v) for v in speed_range)
     if not (0 <= c_min <= c_max):
         raise ValueError(f"speed range {c_min:g}:{c_max:g} m/s must satisfy 0 <= MIN <= MAX")
