@@ -157,10 +157,11 @@ def test_default_roll_inertia_and_validation():
     one = {k: v for k, v in TWO.items() if k not in ("rails", "rail_spacing")}
     with pytest.raises(ParameterError, match="rails = 2"):
         Track(**one, rail_spacing=1.5)
-    assert set(Track(**one).as_dict()) == {"E", "I", "rail_mass", "pad_stiffness", "pad_loss",
-                                           "sleeper_mass", "ballast_mass", "ballast_stiffness",
-                                           "ballast_loss", "ballast_half_width", "damping",
-                                           "damping_frequency"}
+    # a single-rail track's dict (what tables and FMUs carry) has no two-rail keys
+    from dataclasses import fields
+    two_keys = {"rails", "rail_spacing", "sleeper_roll_inertia"}
+    assert set(Track(**one).as_dict()) == {f.name for f in fields(Track)} - two_keys
+    assert two_keys <= set(t.as_dict())
     with pytest.raises(ValueError, match="two_rail_modes"):
         track_response(t, 0.0, 0.0, 0.0)
 
