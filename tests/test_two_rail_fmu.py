@@ -29,7 +29,8 @@ def fmu_path(tmp_path_factory):
     tab = ReceptanceTable.compute(CASE.ground, CASE.track, Envelope(60.0, 30.0, 10.0, (5.0,)), workers=1)
     arrays, _ = make_kernels(tab, SPEED, DT, WHEELS, OBS, memory=MEMORY, xi_range=40.0)
     d = tmp_path_factory.mktemp("fmu2")
-    return build_fmu(write_kernel_file(d / "kernels.npz", arrays), d / "two.fmu", model_name="TwoRailTest")
+    return build_fmu(write_kernel_file(d / "kernels.bin", arrays), d / "two.fmu", model_name="TwoRailTest",
+                     runtime="native", platforms=["x86_64-linux"])
 
 
 def _run(path, force_name, name):

@@ -2,6 +2,9 @@
 routing of each contact to its side's soil kernels (synthetic kernels against a direct
 convolution; the physics of real two-rail kernels is in test_two_rail_fmu.py, slow)."""
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
@@ -9,6 +12,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from poro_model.fmu.build import build_fmu
 from poro_model.fmu.kernel_file import KernelFileError, write_kernel_file
+from poro_model.fmu.runtime.kernels import decode_kernels
 from poro_model.fmu.variables import fmu_variables
 
 N, NO, N_MEM, DT, SPEED = 2, 2, 40, 1e-3, 25.0
@@ -38,7 +42,7 @@ def _arrays(**override):
     C = (A @ A.T + nw * np.eye(nw)) * 1e-9
     xi = np.linspace(-2.0, 2.0, 41)
     shape = np.exp(-(xi[:, None] / 0.8) ** 2) * np.exp(-lag / 10.0)[None, :]
-    data = dict(format_version=1, dt=DT, speed=SPEED, n_mem=N_MEM,
+    data = dict(dt=DT, speed=SPEED, n_mem=N_MEM,
                 wheel_position=np.array([-0.5, 0.3, -0.5, 0.3]), observer_x=np.array([0.0, 0.4]),
                 observer_y=np.array([3.0, -3.0]), rail=C[None] * np.exp(-lag / 8.0)[:, None, None],
                 ballast=0.4 * C[None] * np.exp(-lag / 9.0)[:, None, None], soil_xi=xi,
@@ -57,10 +61,10 @@ def _arrays(**override):
 def test_kernel_file_two_rail_keys_are_checked(tmp_path, change, msg):
     data = {k: v for k, v in _arrays(**change).items() if v is not None}
     with pytest.raises(KernelFileError, match=msg):
-        write_kernel_file(tmp_path / "k.npz", data)
+        write_kernel_file(tmp_path / "k.bin", data)
     one = {k: v for k, v in _arrays().items() if k not in ("rails", "soil_right")}
     with pytest.raises(KernelFileError, match="needs 'rails' = 2"):
-        write_kernel_file(tmp_path / "k.npz", one)
+        write_kernel_file(tmp_path / "k.bin", one)
 
 
 def _reference(k, forces):
@@ -82,13 +86,12 @@ def _reference(k, forces):
     return rail, soil
 
 
-def test_runtime_routes_each_contact_to_its_side(tmp_path):
-    k = _arrays()
-    path = build_fmu(write_kernel_file(tmp_path / "kernels.npz", k), tmp_path / "two.fmu",
-                     model_name="TwoRailLayout")
+def _run(path, forces):
+    """rail (4) and soil (2) outputs of an FMU over ``forces`` (n_steps, 4 contacts)."""
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+    unzip = extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="t")
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
@@ -97,20 +100,76 @@ def test_runtime_routes_each_contact_to_its_side(tmp_path):
     names_in = [f"wheel_force_{s}_{i}" for s in ("left", "right") for i in (1, 2)]
     names_out = [f"rail_displacement_{s}_{i}" for s in ("left", "right") for i in (1, 2)] + \
         ["soil_displacement_1", "soil_displacement_2"]
-    forces = np.random.default_rng(2).normal(size=(120, 4)) * 1e3
     out, t = [], 0.0
-    for f in forces:
-        fmu.setReal([vr[n] for n in names_in], list(f))
-        fmu.doStep(t, DT)
-        t += DT
-        out.append(fmu.getReal([vr[n] for n in names_out]))
-    fmu.terminate()
-    fmu.freeInstance()
-    out = np.array(out)
+    try:
+        for f in forces:
+            fmu.setReal([vr[n] for n in names_in], list(f))
+            fmu.doStep(t, DT)
+            t += DT
+            out.append(fmu.getReal([vr[n] for n in names_out]))
+    finally:
+        fmu.terminate()
+        fmu.freeInstance()
+        shutil.rmtree(unzip, ignore_errors=True)
+    return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def two_rail_fmus(tmp_path_factory):
+    d = tmp_path_factory.mktemp("two_rail")
+    kpath = write_kernel_file(d / "kernels.bin", _arrays())
+    return kpath, {rt: build_fmu(kpath, d / f"two_{rt}.fmu", model_name="TwoRailLayout", runtime=rt,
+                                 platforms=["x86_64-linux"]) for rt in ("python", "native")}
+
+
+def test_two_rail_kernel_file_layout(two_rail_fmus, tmp_path):
+    # the two-rail extension: header size 72 with rails = 2, both soil sets read back (float32);
+    # a one-rail file keeps the 64-byte header
+    kpath, _ = two_rail_fmus
+    buf = Path(kpath).read_bytes()
+    assert np.frombuffer(buf, "<u4", count=4, offset=8).tolist()[:2] == [2, 72]
+    assert np.frombuffer(buf, "<u4", count=2, offset=64).tolist() == [2, 0]
+    back, ref = decode_kernels(buf), _arrays()
+    assert back["rails"] == 2 and back["contact_side"].tolist() == [0, 0, 1, 1]
+    for key in ("rail", "soil", "soil_right"):
+        np.testing.assert_allclose(back[key], ref[key], rtol=1e-6, atol=1e-5 * np.abs(ref[key]).max())
+    one = {k: v for k, v in ref.items() if k not in ("rails", "contact_side", "soil_right")}
+    one_buf = Path(write_kernel_file(tmp_path / "one.bin", one)).read_bytes()
+    assert np.frombuffer(one_buf, "<u4", count=2, offset=8).tolist() == [2, 64]
+    assert "rails" not in decode_kernels(one_buf)
+
+
+@pytest.mark.parametrize("runtime", ["python", "native"])
+def test_runtime_routes_each_contact_to_its_side(two_rail_fmus, runtime):
+    kpath, fmus = two_rail_fmus
+    k = decode_kernels(Path(kpath).read_bytes())   # the stored (float32, trimmed) kernels
+    forces = np.random.default_rng(2).normal(size=(120, 4)) * 1e3
+    out = _run(fmus[runtime], forces)
     rail, soil = _reference(k, forces)
     np.testing.assert_allclose(out[:, :4], rail, rtol=1e-9, atol=1e-9 * np.abs(rail).max())
     np.testing.assert_allclose(out[:, 4:], soil, rtol=1e-9, atol=1e-9 * np.abs(soil).max())
     assert np.abs(soil).max() > 0
+
+
+def test_two_rail_native_equals_python(two_rail_fmus):
+    # both runtimes over the same forces, each output to 1e-12 of its maximum (summation order)
+    _, fmus = two_rail_fmus
+    forces = 1e4 + np.random.default_rng(3).normal(size=(150, 4)) * 1e3
+    a, b = _run(fmus["native"], forces), _run(fmus["python"], forces)
+    for col in range(a.shape[1]):
+        scale = np.abs(b[:, col]).max()
+        assert scale > 0
+        assert np.abs(a[:, col] - b[:, col]).max() <= 1e-12 * scale, col
+
+
+def test_two_rail_model_description_names(two_rail_fmus):
+    _, fmus = two_rail_fmus
+    md = read_model_description(str(fmus["native"]))
+    names = [v.name for v in md.modelVariables]
+    assert names == [v.name for v in fmu_variables(2, NO, rails=2)]
+    start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
+    k = _arrays()
+    assert start["wheel_position_right_2"] == k["wheel_position"][3]
 
 
 def test_two_rail_table_file_round_trip(tmp_path):
