@@ -289,7 +289,8 @@ def test_c_runtime_refuses_a_bad_kernel_file(host, fmus, tmp_path):
     so, res, token = unpack(fmus["native", 2], tmp_path)
     data = (res / "kernels.bin").read_bytes()
     for bad, needle in ((data[:-4], "does not match its header"), (b"PK" + data[2:], "not a poro-model kernel"),
-                        (data[:8] + b"\x07" + data[9:], "format_version 7")):
+                        (data[:8] + b"\x07" + data[9:], "format_version 7"),
+                        (data[:12] + b"\x44" + data[13:], "header size 68 is not supported")):
         (res / "kernels.bin").write_bytes(bad)
         r = subprocess.run(["env", "-i", str(host), "2", str(so), f"{res}/", token, str(NW), str(NO), "run", "1"],
                            capture_output=True, text=True, timeout=60)
@@ -379,7 +380,8 @@ def test_kernel_file_refusals(tmp_path):
     synthetic(tmp_path / "k.bin")
     raw = (tmp_path / "k.bin").read_bytes()
     cases = {"npz": None, "does not match its header": raw[:-1], "not a poro-model kernel file": b"X" + raw[1:],
-             "format_version 1 is not supported": raw[:8] + b"\x01" + raw[9:]}
+             "format_version 1 is not supported": raw[:8] + b"\x01" + raw[9:],
+             "header size 68 is not supported": raw[:12] + b"\x44" + raw[13:]}
     np.savez(tmp_path / "bad.npz", dt=1e-3)
     for needle, content in cases.items():
         path = tmp_path / "bad.npz" if content is None else tmp_path / "bad.bin"

@@ -194,3 +194,23 @@ def test_two_rail_table_file_round_trip(tmp_path):
     assert back.rigid("rail_roll", 0.7, 40.0) == m["rail_roll"]
     assert back.rigid("sleeper_roll", 0.7, 40.0) == m["sleeper_roll"] * 0.75
     assert back.soil_row(0, roll=True) == 1
+
+
+def test_contacts_must_be_left_then_right(two_rail_fmus, tmp_path, capsys):
+    # the variable layout needs the left wheels then the right wheels: the builder refuses other
+    # orders, and so does the C runtime on a kernel file changed inside a built FMU
+    kpath, fmus = two_rail_fmus
+    mixed = write_kernel_file(tmp_path / "mixed.bin", _arrays(contact_side=np.array([0, 1, 0, 1])))
+    with pytest.raises(ValueError, match="left wheels' contacts then the right wheels'"):
+        build_fmu(mixed, tmp_path / "mixed.fmu", runtime="python")
+    md = read_model_description(str(fmus["native"]))
+    unzip = extract(str(fmus["native"]))
+    try:
+        (Path(unzip) / "resources" / "kernels.bin").write_bytes(Path(mixed).read_bytes())
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="mixed")
+        with pytest.raises(Exception, match="Failed to instantiate"):
+            fmu.instantiate()
+        assert "contact_side must be the left wheels then" in capsys.readouterr().out
+    finally:
+        shutil.rmtree(unzip, ignore_errors=True)
