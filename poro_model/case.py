@@ -6,7 +6,9 @@ Tables:
 ``[load]``
     ``amplitude`` Q0 [N] (> 0, downward), ``half_length`` a [m] (> 0, along x),
     ``half_width`` b [m] (> 0, across), ``frequency`` f [Hz] (>= 0, default 0),
-    ``speed`` c [m/s] (>= 0, default 0).
+    ``speed`` c [m/s] (>= 0, default 0), ``rails`` (two-rail tracks only: ``"both"``,
+    the default, ``"left"`` or ``"right"``: the rails that carry the load, each the whole
+    amplitude).
 ``[[layers]]``
     Zero or more layers, top first. ``model = "biot"``: ``thickness``, ``lambda0``, ``mu``,
     ``rho_s``, ``rho_f``, ``porosity``, ``beta``, ``m``, ``tortuosity``, ``permeability``,
@@ -22,7 +24,11 @@ Tables:
     ``ballast_stiffness``, ``ballast_half_width``; optional ``pad_loss``, ``ballast_loss``
     (default 0), ``damping`` (``"hysteretic"``, default, ``"viscous"`` or
     ``"constant-loss"``), ``damping_frequency`` [Hz] (default 64), ``damping_band``
-    ([f_min, f_max] [Hz], default [1, 100]).
+    ([f_min, f_max] [Hz], default [1, 100]), ``rails`` (1 or 2, default 1). With
+    ``rails = 2`` (the whole track: rail and pad keys per rail, sleeper and ballast keys for
+    the whole track) ``rail_spacing`` [m] (required, 0 < s < 2L) and optional
+    ``sleeper_roll_inertia`` [kg m2/m] (default sleeper_mass L^2/3); without it these two
+    keys are an error.
 ``[numerics]`` (optional)
     ``kmax`` [rad/m] (> 0), ``nk`` (integer >= 2), ``method`` (``"auto"``, ``"line"``,
     ``"fft2"``), ``ky_nodes`` (integer >= 1), ``tolerance`` (> 0). Defaults are the solver's.
@@ -54,7 +60,7 @@ from .ground.materials import BiotMedium, ElasticMedium, ParameterError
 from .loads import RectangularLoad
 from .track import Track
 
-__all__ = ["Case", "CaseError", "load_case", "NUMERICS_METHODS"]
+__all__ = ["Case", "CaseError", "load_case", "NUMERICS_METHODS", "LOAD_RAILS"]
 
 
 class CaseError(ValueError):
@@ -62,6 +68,7 @@ class CaseError(ValueError):
 
 
 NUMERICS_METHODS = ("auto", "line", "fft2")
+LOAD_RAILS = ("both", "left", "right")
 
 _TOP_KEYS = ("load", "layers", "base", "track", "numerics")
 
@@ -84,6 +91,7 @@ _TRACK_REQUIRED = ("E", "I", "rail_mass", "pad_stiffness", "sleeper_mass", "ball
                    "ballast_stiffness", "ballast_half_width")
 _TRACK_OPTIONAL = {"pad_loss": 0.0, "ballast_loss": 0.0, "damping": "hysteretic",
                    "damping_frequency": DEFAULT_REFERENCE, "damping_band": DEFAULT_BAND}
+_TRACK_TWO_RAIL = ("rails", "rail_spacing", "sleeper_roll_inertia")
 
 _NUMERICS_KEYS = ("kmax", "nk", "method", "ky_nodes", "tolerance")
 
@@ -113,6 +121,8 @@ class Case:
         the ground surface.
     numerics : dict
         The ``[numerics]`` keys that were given (possibly empty); the solver supplies defaults.
+    load_rails : {'both', 'left', 'right'}
+        The rails of a two-rail track that carry the load (``[load] rails``; 'both' otherwise).
     source : str or None
         The file the case was read from, if any.
     """
@@ -122,6 +132,7 @@ class Case:
     track: Track | None = None
     numerics: dict = field(default_factory=dict)
     source: str | None = None
+    load_rails: str = "both"
 
     def with_load(self, **changes) -> "Case":
         """A copy with load fields replaced (validated; raises CaseError on bad values)."""
@@ -287,16 +298,36 @@ def _parse_base(raw: Any):
 def _parse_track(raw: Any) -> Track:
     where = "track"
     table = _table(raw, "[track]")
-    _check_keys(table, "[track]", _TRACK_REQUIRED, _TRACK_OPTIONAL)
+    _check_keys(table, "[track]", _TRACK_REQUIRED, tuple(_TRACK_OPTIONAL) + _TRACK_TWO_RAIL)
+    two = _parse_two_rail(table)
     law = _damping(table, where)
-    track = {k: _number(table, k, where) for k in table if k not in law}
+    track = {k: _number(table, k, where) for k in table if k not in law and k not in two}
     track.update(law)
     for k, v in _TRACK_OPTIONAL.items():
         track.setdefault(k, v)
     try:   # the ranges are the Track's (stated once, in Track.__post_init__)
-        return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)})
+        return Track(**{k: track[k] for k in _TRACK_REQUIRED + tuple(_TRACK_OPTIONAL)}, **two)
     except ParameterError as exc:
-        raise _wrap(exc, where, set(_TRACK_REQUIRED) | set(_TRACK_OPTIONAL)) from None
+        raise _wrap(exc, where, set(_TRACK_REQUIRED) | set(_TRACK_OPTIONAL) | set(_TRACK_TWO_RAIL)) from None
+
+
+def _parse_two_rail(table: Mapping) -> dict:
+    """rails (1 | 2), and with rails = 2 rail_spacing and sleeper_roll_inertia (validated by Track)."""
+    out = {}
+    if "rails" in table:
+        rails = table["rails"]
+        if isinstance(rails, bool) or rails not in (1, 2):
+            raise CaseError(f"track.rails = {rails!r} must be 1 or 2")
+        out["rails"] = int(rails)
+    for key in _TRACK_TWO_RAIL[1:]:
+        if key in table:
+            if out.get("rails", 1) != 2:
+                raise CaseError(f"track.{key} needs rails = 2 (a two-rail track)")
+            out[key] = _number(table, key, "track")
+    if out.get("rails", 1) == 2 and "rail_spacing" not in out:
+        raise CaseError("track.rail_spacing is required with rails = 2 (distance between the "
+                        "rail centres [m], 0 < rail_spacing < 2 ballast_half_width)")
+    return out
 
 
 def _parse_numerics(raw: Any) -> dict:
@@ -391,10 +422,17 @@ def parse_case(data: Mapping, source: str | None = None) -> Case:
     """Validate a case given as a dictionary (the parsed TOML document)."""
     data = _table(data, "the case")
     _check_keys(data, "the case file", ("load", "base"), _TOP_KEYS)
-    load = _parse_load(data["load"])
+    load_table = dict(_table(data["load"], "[load]"))
+    rails = load_table.pop("rails", None)
+    load = _parse_load(load_table)
     layers = _parse_layers(data.get("layers", []))
     base = _parse_base(data["base"])
     track = _parse_track(data["track"]) if "track" in data else None
+    if rails is not None:
+        if track is None or track.rails != 2:
+            raise CaseError("load.rails needs a two-rail track ([track] rails = 2)")
+        if rails not in LOAD_RAILS:
+            raise CaseError(f"load.rails = {rails!r} is not one of: {', '.join(map(repr, LOAD_RAILS))}")
     numerics = _parse_numerics(data["numerics"]) if "numerics" in data else {}
     if not layers and isinstance(base, Rigid) and track is None:
         raise CaseError("a rigid base with no layers needs a [track] (there is no ground to load)")
@@ -402,7 +440,8 @@ def parse_case(data: Mapping, source: str | None = None) -> Case:
         ground = Ground(layers, base)
     except ParameterError as exc:
         raise CaseError(f"ground: {exc}") from None
-    return Case(ground=ground, load=load, track=track, numerics=numerics, source=source)
+    return Case(ground=ground, load=load, track=track, numerics=numerics, source=source,
+                load_rails=rails or "both")
 
 
 def load_case(path_or_dict: str | os.PathLike | Mapping) -> Case:

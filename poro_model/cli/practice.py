@@ -49,6 +49,10 @@ def surface_map(case, path: str) -> str:
         n = int(case.numerics["nk"])
     if "kmax" in case.numerics:
         kmax = float(case.numerics["kmax"])
+    two = case.track is not None and case.track.rails == 2
+    if two and case.load_rails != "both":
+        raise UsageError(f"--map takes a two-rail track's load on both rails only (load.rails = "
+                         f"{case.load_rails!r}): the map is the 2-D FFT's")
     gx, gy, u2, _ = fft2_response(case.ground, case.load, n, kmax, track=case.track, tolerance=tol)
     window = T.default_window(case.ground, case.load)
     ix = abs(gx) <= window
@@ -71,9 +75,16 @@ def receptance_plot(args, table, omega, out) -> None:
     from ..plots import plot_receptance
     from ..receptance import moving_receptance
 
-    curves = {q: [complex(*v) for v in out[q]] for q in ("rail", "sleeper", "ballast")}
+    curves = {q: [complex(*v) for v in out[q]] for q in out
+              if q.startswith(("rail", "sleeper", "ballast"))}
     for j, y in enumerate(table.envelope.offsets):
-        curves[f"soil, y = {y:g} m"] = moving_receptance(table, args.speed, omega, args.offset, j)
+        h = moving_receptance(table, args.speed, omega, args.offset, j)
+        if table.track.rails == 2:   # a force on the left rail: (heave +- roll)/2 at y = +-offset
+            r = moving_receptance(table, args.speed, omega, args.offset, table.soil_row(j, roll=True))
+            curves[f"soil, y = {y:g} m (loaded side)"] = 0.5 * (h + r)
+            curves[f"soil, y = {-y:g} m"] = 0.5 * (h - r)
+        else:
+            curves[f"soil, y = {y:g} m"] = h
     plot_receptance(args.plot, out["frequency"], curves,
                     title=f"moving receptance, c = {args.speed:g} m/s, d = {args.offset:g} m")
 
@@ -83,7 +94,9 @@ def response_plots(args, case, res) -> None:
     if args.plot:
         from ..plots import plot_profile
         lines = {"u_z (soil)": res.u_z}
-        if case.track is not None:
+        if res.sides is not None:
+            lines.update(res.sides)
+        elif case.track is not None:
             lines.update({k: getattr(res, k) for k in ("rail", "sleeper", "ballast")})
         plot_profile(args.plot, res.x, lines, title=f"c = {res.speed:g} m/s, f = {res.frequency:g} Hz")
     if args.map:

@@ -39,7 +39,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from .kernel_file import KERNEL_FILE_NAME, load_kernels, make_kernels, write_kernel_file
-from .variables import UNITS, fmu_variables, rail_compliance_name
+from .variables import UNITS, fmu_variables
 
 __all__ = ["DEFAULT_CASE", "DEFAULT_WHEELS", "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
            "build_fmu", "build_case_fmu", "runtime_source", "model_description", "fmu_identity",
@@ -110,6 +110,18 @@ def render_slave_source(class_name: str) -> str:
     return source
 
 
+def _variable_table(kernels):
+    """The variables of a kernel file's layout; two rails: its contacts must be the left wheels
+    then the right wheels (the naming of poro_model.fmu.variables)."""
+    if kernels.rails == 1:
+        return fmu_variables(kernels.nw, kernels.no)
+    n = kernels.nw // 2
+    if kernels.nw % 2 or list(kernels.contact_side) != [0] * n + [1] * n:
+        raise ValueError("a two-rail kernel file must list the left wheels' contacts then the "
+                         "right wheels' (contact_side = 0 ... 0 1 ... 1, as many of each)")
+    return fmu_variables(n, kernels.no, rails=2)
+
+
 def _xml_attrs(attrs: dict) -> str:
     return " ".join(f'{k}="{escape(str(v), {chr(34): "&quot;"})}"' for k, v in attrs.items() if v is not None)
 
@@ -130,15 +142,16 @@ def _stop_time(k) -> float:
 
 
 def _start_values(k) -> dict:
-    """name -> start value of the variables that have one (parameters, outputs, inputs)."""
-    out = {"speed": k.speed}
-    for i in range(k.nw):
-        out[f"wheel_position_{i + 1}"] = k.wheel_position[i]
-        for kk in range(k.nw):
-            out[rail_compliance_name(i + 1, kk + 1)] = k.compliance[i, kk]
-    for j in range(k.no):
-        out[f"observer_x_{j + 1}"] = k.observer_x[j]
-        out[f"observer_y_{j + 1}"] = k.observer_y[j]
+    """name -> start value of the variables that have one (parameters, outputs, inputs); the
+    n-th variable of a group takes the n-th value (contacts in the file's order)."""
+    values = {"speed": [k.speed], "wheel_position": k.wheel_position, "observer_x": k.observer_x,
+              "observer_y": k.observer_y, "rail_compliance": k.compliance.ravel()}
+    out, seen = {}, {}
+    for v in _variable_table(k):
+        if v.group in values:
+            n = seen.get(v.group, 0)
+            seen[v.group] = n + 1
+            out[v.name] = float(values[v.group][n])
     return out
 
 
@@ -152,9 +165,10 @@ def model_description(k, *, fmi: int, model_identifier: str, token: str, runtime
     (value reference = the table's length, after the table).
     """
     from .. import __version__
-    table = fmu_variables(k.nw, k.no)
+    table = _variable_table(k)
     start = _start_values(k)
-    desc = (f"Railway track-ground system, {k.nw} wheel(s), {k.no} ground observer(s); precomputed step "
+    wheels = f"{k.nw} wheel(s)" if k.rails == 1 else f"two rails, {k.nw // 2} wheel(s) on each"
+    desc = (f"Railway track-ground system, {wheels}, {k.no} ground observer(s); precomputed step "
             f"responses: dt = {k.dt:.6g} s (fixed communication step; integer multiples are sub-stepped"
             f"{'' if runtime == 'native' else ' by the native runtime only'}), speed = {k.speed:.6g} m/s, "
             f"memory {k.n_mem} steps. Forces and displacements downward positive, SI units.")
@@ -348,7 +362,7 @@ def build_fmu(kernel_file_path, out_fmu_path, *, model_name=None, extra_resource
         raise FileNotFoundError(f"the folder of the FMU does not exist: {out_fmu_path.parent}")
     kernel_bytes = kernel_file_path.read_bytes()
     ident, token = fmu_identity(kernel_bytes, kernels.nw, kernels.no, runtime, fmi, model_name)
-    table = json.dumps({"variables": [v.as_dict() for v in fmu_variables(kernels.nw, kernels.no)]}, indent=1)
+    table = json.dumps({"variables": [v.as_dict() for v in _variable_table(kernels)]}, indent=1)
     xml = model_description(kernels, fmi=fmi, model_identifier=ident, token=token, runtime=runtime,
                             license=license)
     if runtime == "python":
@@ -460,6 +474,9 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
             log(f"table: {t.kx.size} x {t.omega.size} nodes in {t.meta['seconds']:.1f} s")
         else:
             t = ReceptanceTable.load(table)
+            if t.track.rails != case.track.rails:
+                raise ValueError(f"table {table} is of a {t.track.rails}-rail track, the case's "
+                                 f"track has {case.track.rails} rail(s)")
         arrays, info = make_kernels(t, float(speed), dt, wheels, obs, memory)
         kpath = Path(tmp) / KERNEL_FILE_NAME
         write_kernel_file(kpath, arrays, **({} if tolerance is None else {"tolerance": tolerance}))

@@ -25,6 +25,7 @@ from ..receptance import ReceptanceTable, observer_kernels, zoh_kernels
 from .runtime.kernels import (
     _HEADER,
     HEADER_SIZE,
+    HEADER_SIZE_RAILS,
     KERNEL_FILE_NAME,
     KERNEL_FORMAT_VERSION,
     KERNEL_MAGIC,
@@ -63,7 +64,15 @@ def make_kernels(table: ReceptanceTable, speed: float, dt: float, wheels, observ
         Fixed ground-surface observers [m]; |y| must be one of the table's offsets.
     memory : float
         Kernel memory [s], >= dt.
+
+    A two-rail table (track rails = 2) gives 2 nw contacts, the left wheels then the right
+    wheels at the same positions (``rails`` = 2, ``contact_side`` = 0 left / 1 right):
+    rail[l, j, i] over the 2 nw contacts is (heave + roll)/2 between contacts on the same
+    side and (heave - roll)/2 across; ``soil`` is the observers' kernel for left contacts and
+    ``soil_right`` for right contacts: (heave(|y|) +- sgn(y) roll(|y|))/2 (y > 0 on the left).
     """
+    if table.track.rails == 2:
+        return _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range, xi_step)
     wheels = np.asarray(wheels, float)
     d = wheels[:, None] - wheels[None, :]                     # d[j, i] = x_j - x_i
     obs = np.asarray(observers, float).reshape(-1, 2)
@@ -116,9 +125,12 @@ def encode_kernels(arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> bytes:
         a = np.abs(f32[q])
         keep |= (a > tolerance * a.max()).any(axis=(1, 2))
     n_track = int(np.flatnonzero(keep)[-1]) + 1 if keep.any() else 1
-    soil = f32["soil"]
-    ranges = np.zeros((no, K.n_xi, 2), np.int64)
-    for j in range(no):
+    # soil rows (s, j, k): kernel set s (two rails: the contact's side), observer j, xi point k
+    soil = f32["soil"] if K.rails == 1 else np.concatenate([f32["soil"], K.soil_right.astype("<f4")])
+    if not np.all(np.isfinite(soil)):
+        raise KernelFileError("'soil_right' has values beyond the float32 range")
+    ranges = np.zeros((soil.shape[0], K.n_xi, 2), np.int64)
+    for j in range(soil.shape[0]):
         threshold = tolerance * float(np.abs(soil[j]).max())
         for k in range(K.n_xi):
             ranges[j, k] = _row_range(soil[j, k], threshold)
@@ -127,19 +139,22 @@ def encode_kernels(arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> bytes:
     k1 = max(k1, k0 + 1)
     ranges = ranges[:, k0:k1 + 1]
     xi = K.soil_xi[k0:k1 + 1]
-    rows = [soil[j, k0 + k, s0:s0 + c] for j in range(no) for k, (s0, c) in enumerate(ranges[j])]
+    rows = [soil[j, k0 + k, s0:s0 + c] for j in range(soil.shape[0]) for k, (s0, c) in enumerate(ranges[j])]
     values = np.concatenate([f32["rail"][:n_track].ravel(), f32["ballast"][:n_track].ravel(), *rows])
     header = np.zeros((), _HEADER)
     header["magic"] = KERNEL_MAGIC
-    for key, value in (("format_version", KERNEL_FORMAT_VERSION), ("header_size", HEADER_SIZE), ("nw", nw),
+    header_size = HEADER_SIZE if K.rails == 1 else HEADER_SIZE_RAILS
+    for key, value in (("format_version", KERNEL_FORMAT_VERSION), ("header_size", header_size), ("nw", nw),
                        ("no", no), ("n_mem", n_mem), ("n_track", n_track), ("n_xi", xi.size),
                        ("n_soil", int(ranges[:, :, 1].sum())), ("dt", K.dt), ("speed", K.speed),
                        ("tolerance", tolerance)):
         header[key] = value
     planes = values.astype("<f4").view("u1").reshape(-1, 4).T
-    parts = [header.tobytes(), *(np.asarray(a, "<f8").tobytes() for a in
-                                 (K.wheel_position, K.observer_x, K.observer_y, xi)),
-             ranges[:, :, 0].astype("<i4").tobytes(), ranges[:, :, 1].astype("<i4").tobytes(),
+    rails = [] if K.rails == 1 else [np.array([K.rails, 0], "<u4").tobytes()]
+    side = [] if K.rails == 1 else [K.contact_side.astype("<i4").tobytes()]
+    parts = [header.tobytes(), *rails, *(np.asarray(a, "<f8").tobytes() for a in
+                                         (K.wheel_position, K.observer_x, K.observer_y, xi)),
+             *side, ranges[:, :, 0].astype("<i4").tobytes(), ranges[:, :, 1].astype("<i4").tobytes(),
              np.ascontiguousarray(planes).tobytes()]
     return b"".join(parts)
 
@@ -157,3 +172,54 @@ def write_kernel_file(path, arrays: dict, tolerance: float = DEFAULT_TOLERANCE) 
         fh.write(data)
     os.replace(tmp, path)
     return path
+
+
+def _side_blocks(heave, roll):
+    """(n_mem, 2n, 2n) contact kernels from heave and roll (n_mem, n, n): left then right."""
+    same, cross = 0.5 * (heave + roll), 0.5 * (heave - roll)
+    top = np.concatenate([same, cross], axis=2)
+    return np.concatenate([top, np.concatenate([cross, same], axis=2)], axis=1)
+
+
+def _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range, xi_step):
+    wheels = np.asarray(wheels, float)
+    nw = wheels.size
+    d = wheels[:, None] - wheels[None, :]
+    obs = np.asarray(observers, float).reshape(-1, 2)
+    table.check_envelope(speed=speed, spacing=float(np.max(np.abs(d))), offsets=obs[:, 1])
+    n_mem = int(round(memory / dt))
+    if n_mem < 1:
+        raise ValueError(f"memory = {memory:g} s must be at least one step dt = {dt:g} s")
+    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
+    arrays = {"format_version": np.array(KERNEL_FORMAT_VERSION), "dt": np.array(float(dt)),
+              "speed": np.array(float(speed)), "n_mem": np.array(n_mem),
+              "wheel_position": np.concatenate([wheels, wheels]), "rails": np.array(2),
+              "contact_side": np.repeat(np.array([0, 1]), nw)}
+    info = {}
+    for q in ("rail", "ballast"):
+        parts = {}
+        for mode in (q, q + "_roll"):
+            r, inf = zoh_kernels(table, speed, dt, uniq, n_mem, quantity=mode)
+            parts[mode] = r[:, inv.reshape(d.shape)]          # (n_mem, nw, nw)
+            info[mode] = {"precursor": inf["precursor"], "residual": inf["residual"],
+                          "hf_tail": inf.get("hf_tail"), "distances": uniq.tolist()}
+        arrays[q] = _side_blocks(parts[q], parts[q + "_roll"])
+    arrays["observer_x"] = obs[:, 0].copy()
+    arrays["observer_y"] = obs[:, 1].copy()
+    xi = np.arange(-xi_range, xi_range + xi_step / 2, xi_step)
+    arrays["soil_xi"] = xi
+    left = np.zeros((obs.shape[0], xi.size, n_mem))
+    right = np.zeros_like(left)
+    done = {}
+    for o, (_, y) in enumerate(obs):
+        j = table.offset_index(y)
+        if j not in done:
+            done[j] = (observer_kernels(table, speed, dt, table.soil_row(j), xi, n_mem),
+                       observer_kernels(table, speed, dt, table.soil_row(j, roll=True), xi, n_mem))
+        heave, roll = done[j]
+        sgn = float(np.sign(y))
+        left[o] = 0.5 * (heave + sgn * roll)
+        right[o] = 0.5 * (heave - sgn * roll)
+    arrays["soil"] = left
+    arrays["soil_right"] = right
+    return arrays, info

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .table import ReceptanceTable
+from .table import TRACK_QUANTITIES, ReceptanceTable
 
 __all__ = ["moving_receptance", "zoh_kernels", "observer_kernels"]
 
@@ -101,7 +101,7 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
                 kc = k[np.arange(w.size), np.maximum(idx, 0)]
                 vals = _at_crossing(vals, idx, table.interp_regular(q, kc, np.zeros(w.size)).real)
             acc = acc + (vals @ Ed) * np.exp(1j * sh[:, None] * d[None, :])
-            if not soil:
+            if not soil and q in TRACK_QUANTITIES:   # the heave quantities carry S
                 acc = acc + 2 * math.pi * table.singular_transfer(speed, w, d)
         if "rigid" in parts and not soil:
             k, sh, idx = _crossing_rule(kr, wr[0], w, speed)

@@ -51,6 +51,28 @@ Values are stored as float32 and accumulated in float64 by both runtimes; the wr
 below its tolerance to zero where that shortens a row (leading and trailing lags) or the xi grid.
 In memory (``Kernels``, the writer's input) the kernels are full float64 arrays: rail, ballast
 (n_mem, nw, nw) and soil (no, n_xi, n_mem).
+
+Two-rail extension (still format v2: a reader tells it by ``header_size`` = 72). A two-rail track
+has 2 nw' "contacts" (nw = 2 nw' in the header), the left wheels then the right wheels; rail and
+ballast are (nw x nw) over the contacts as for one rail, so the stepping is the single-rail one and
+only the soil kernel depends on a contact's side::
+
+    offset  type        name            meaning
+    64      uint32      rails           1 or 2 (the number of soil kernel sets n_set = rails)
+    68      uint32      reserved        = 0
+    72      float64     wheel_position[nw], observer_x[no], observer_y[no], soil_xi[n_xi] as above
+            int32       contact_side[nw]     0 (left rail) or 1 (right rail) of each contact
+            int32       soil_start[n_set*no*n_xi], soil_count[n_set*no*n_xi]
+                                             rows (s, j, k), row-major: soil row index
+                                             (s no + j) n_xi + k, s = contact_side[i] of the
+                                             contact i that loads it
+            float32 x 4 byte planes          as above, the soil rows in (s, j, k) order
+
+Its size is 72 + 8 (nw + 2 no + n_xi) + 4 nw + 8 n_set no n_xi + 4 n_f bytes. One-rail files are
+always written with the 64-byte header (unchanged); the two-rail in-memory arrays add ``rails``
+(= 2), ``contact_side`` (nw,) and ``soil_right`` (no, n_xi, n_mem), the soil kernel of side-1
+contacts (``soil`` is then that of side-0 contacts).
+
 """
 
 import numpy as np
@@ -59,6 +81,8 @@ KERNEL_FORMAT_VERSION = 2
 KERNEL_FILE_NAME = "kernels.bin"
 KERNEL_MAGIC = b"POROKRN\0"
 HEADER_SIZE = 64
+#: header size of a file with the two-rail extension (``rails`` and a reserved field)
+HEADER_SIZE_RAILS = 72
 _HEADER = np.dtype([("magic", "S8"), ("format_version", "<u4"), ("header_size", "<u4"),
                     ("nw", "<u4"), ("no", "<u4"), ("n_mem", "<u4"), ("n_track", "<u4"),
                     ("n_xi", "<u4"), ("n_soil", "<u4"), ("dt", "<f8"), ("speed", "<f8"),
@@ -182,6 +206,8 @@ class Kernels:
                 f"{path}: 'soil' must have shape (no, n_xi, n_mem) = {(no, n_xi, n_mem)}, got "
                 f"{self.soil.shape}")
         self.n_xi = n_xi
+        self.rails, self.contact_side, soil_sets = self._two_rail(data, path, no, nw, n_xi, n_mem)
+        self.soil_right = soil_sets[1] if self.rails == 2 else None   # side-1 contacts' soil kernel
         self.n_track = int(data["n_track"]) if "n_track" in data else n_mem
         self.tolerance = float(data["tolerance"]) if "tolerance" in data else 0.0
 
@@ -207,9 +233,10 @@ class Kernels:
         # range onto a zero row, so "zero outside the xi range" needs no mask at run time (within
         # the margin, 1e-6 of the smallest grid step, the response ramps continuously to zero).
         # (two zero rows at the end, so that rows k and k + 1 exist for any k = floor(index))
-        padded = np.zeros((no, n_xi + 3, n_mem))
-        padded[:, 1:-2, :] = self.soil
-        self.soil_rows_padded = padded.reshape(no * (n_xi + 3), n_mem)
+        # rows of kernel set s (0: ``soil``, 1: ``soil_right``) follow those of set s - 1
+        padded = np.zeros((len(soil_sets) * no, n_xi + 3, n_mem))
+        padded[:, 1:-2, :] = np.concatenate(soil_sets, axis=0)
+        self.soil_rows_padded = padded.reshape(len(soil_sets) * no * (n_xi + 3), n_mem)
         margin = 1e-6 * float(np.min(np.diff(self.soil_xi)))
         xi_pad = np.concatenate([[self.soil_xi[0] - margin], self.soil_xi, [self.soil_xi[-1] + margin]])
         if not np.all(np.diff(xi_pad) > 0.0):  # margin lost to rounding far from the origin
@@ -221,11 +248,37 @@ class Kernels:
         self.compliance = self.rail[0].copy()  # [i, k]
         for a in (self.wheel_position, self.observer_x, self.observer_y, self.rail, self.ballast,
                   self.soil_xi, self.soil, self.head_kernel_t, self.soil_rows_padded,
-                  self.soil_xi_padded, self.soil_index_padded, self.compliance):
+                  self.soil_xi_padded, self.soil_index_padded, self.compliance, self.contact_side):
             a.setflags(write=False)
-        if self.tail_spectrum is not None:
-            self.tail_spectrum.setflags(write=False)
+        for a in (self.tail_spectrum, self.soil_right):
+            if a is not None:
+                a.setflags(write=False)
 
+
+    @staticmethod
+    def _two_rail(data, path, no, nw, n_xi, n_mem):
+        """(rails, contact_side (nw,) int, soil kernel sets) of the optional two-rail keys."""
+        if "rails" not in data:
+            for key in ("contact_side", "soil_right"):
+                if key in data:
+                    raise KernelFileError(f"{path}: '{key}' needs 'rails' = 2")
+            return 1, np.zeros(nw, dtype=np.intp), [np.asarray(data["soil"], np.float64)]
+        rails = _scalar(data, "rails", path)
+        if isinstance(rails, float) and rails.is_integer():
+            rails = int(rails)
+        if rails != 2:
+            raise KernelFileError(f"{path}: rails must be 2 when given, got {rails!r}")
+        for key in ("contact_side", "soil_right"):
+            if key not in data:
+                raise KernelFileError(f"{path}: a two-rail kernel file needs '{key}'")
+        side = _float_array(data, "contact_side", path, 1)
+        if side.shape != (nw,) or not np.all((side == 0) | (side == 1)):
+            raise KernelFileError(f"{path}: contact_side must hold nw = {nw} values 0 or 1")
+        right = _float_array(data, "soil_right", path, 3)
+        if right.shape != (no, n_xi, n_mem):
+            raise KernelFileError(f"{path}: 'soil_right' must have shape (no, n_xi, n_mem) = "
+                                  f"{(no, n_xi, n_mem)}, got {right.shape}")
+        return 2, side.astype(np.intp), [np.asarray(data["soil"], np.float64), right]
 
 def _plane_floats(planes, n):
     """n float32 values from their 4 byte planes (see the format)."""
@@ -243,10 +296,21 @@ def decode_kernels(buf, path="kernels"):
     if len(buf) < HEADER_SIZE or bytes(buf[:8]) != KERNEL_MAGIC:
         raise KernelFileError(f"{path}: not a poro-model kernel file (no {KERNEL_MAGIC[:7].decode()} header)")
     h = np.frombuffer(buf, _HEADER, count=1)[0]
-    if int(h["format_version"]) != KERNEL_FORMAT_VERSION or int(h["header_size"]) != HEADER_SIZE:
+    header_size = int(h["header_size"])
+    if int(h["format_version"]) != KERNEL_FORMAT_VERSION:
         raise KernelFileError(
             f"{path}: format_version {int(h['format_version'])} is not supported (this runtime reads "
             f"{KERNEL_FORMAT_VERSION})")
+    if header_size not in (HEADER_SIZE, HEADER_SIZE_RAILS):
+        raise KernelFileError(f"{path}: header size {header_size} is not supported (this runtime reads "
+                              f"{HEADER_SIZE}, or {HEADER_SIZE_RAILS} with the two-rail extension)")
+    rails = 1
+    if header_size == HEADER_SIZE_RAILS:
+        if len(buf) < HEADER_SIZE_RAILS:
+            raise KernelFileError(f"{path}: file shorter than its header")
+        rails, reserved = (int(v) for v in np.frombuffer(buf, "<u4", count=2, offset=HEADER_SIZE))
+        if rails not in (1, 2) or reserved != 0:
+            raise KernelFileError(f"{path}: rails = {rails} must be 1 or 2 (reserved field {reserved} must be 0)")
     nw, no, n_mem, n_track, n_xi, n_soil = (int(h[k]) for k in
                                             ("nw", "no", "n_mem", "n_track", "n_xi", "n_soil"))
     if max(nw, no, n_mem, n_xi, n_soil) > MAX_COUNT or not (nw >= 1 and n_mem >= 1 and n_xi >= 2
@@ -254,10 +318,11 @@ def decode_kernels(buf, path="kernels"):
         raise KernelFileError(f"{path}: header sizes out of range (nw {nw}, no {no}, n_mem {n_mem}, "
                               f"n_track {n_track}, n_xi {n_xi}, n_soil {n_soil})")
     n_f = 2 * n_track * nw * nw + n_soil
-    size = HEADER_SIZE + 8 * (nw + 2 * no + n_xi) + 8 * no * n_xi + 4 * n_f
+    n_side = nw if header_size == HEADER_SIZE_RAILS else 0
+    size = header_size + 8 * (nw + 2 * no + n_xi) + 4 * n_side + 8 * rails * no * n_xi + 4 * n_f
     if len(buf) != size:
         raise KernelFileError(f"{path}: file size {len(buf)} bytes does not match its header ({size} bytes)")
-    o = HEADER_SIZE
+    o = header_size
 
     def take(dtype, n):
         nonlocal o
@@ -266,8 +331,9 @@ def decode_kernels(buf, path="kernels"):
         return a
 
     wheel, obs_x, obs_y, xi = (take("<f8", n).astype(np.float64) for n in (nw, no, no, n_xi))
-    start = take("<i4", no * n_xi).astype(np.int64)
-    count = take("<i4", no * n_xi).astype(np.int64)
+    side = take("<i4", n_side).astype(np.int64)
+    start = take("<i4", rails * no * n_xi).astype(np.int64)
+    count = take("<i4", rails * no * n_xi).astype(np.int64)
     values = _plane_floats(take("u1", 4 * n_f), n_f).astype(np.float64)
     if np.any(start < 0) or np.any(count < 0) or np.any(start + count > n_mem) or count.sum() != n_soil:
         raise KernelFileError(f"{path}: soil row ranges out of range (start, count, n_mem {n_mem})")
@@ -276,15 +342,20 @@ def decode_kernels(buf, path="kernels"):
     ballast = np.zeros((n_mem, nw, nw))
     rail[:n_track] = values[:m].reshape(n_track, nw, nw)
     ballast[:n_track] = values[m:2 * m].reshape(n_track, nw, nw)
-    soil = np.zeros((no, n_xi, n_mem))
-    flat = soil.reshape(no * n_xi, n_mem)
+    soil = np.zeros((rails, no, n_xi, n_mem))
+    flat = soil.reshape(rails * no * n_xi, n_mem)
     row_values = np.split(values[2 * m:], np.cumsum(count)[:-1]) if count.size else []
     for r, (s0, v) in enumerate(zip(start, row_values)):
         flat[r, s0:s0 + v.size] = v
-    return {"format_version": KERNEL_FORMAT_VERSION, "dt": float(h["dt"]), "speed": float(h["speed"]),
-            "n_mem": n_mem, "n_track": n_track, "tolerance": float(h["tolerance"]),
-            "wheel_position": wheel, "observer_x": obs_x, "observer_y": obs_y,
-            "rail": rail, "ballast": ballast, "soil_xi": xi, "soil": soil}
+    out = {"format_version": KERNEL_FORMAT_VERSION, "dt": float(h["dt"]), "speed": float(h["speed"]),
+           "n_mem": n_mem, "n_track": n_track, "tolerance": float(h["tolerance"]),
+           "wheel_position": wheel, "observer_x": obs_x, "observer_y": obs_y,
+           "rail": rail, "ballast": ballast, "soil_xi": xi, "soil": soil[0]}
+    if rails == 2:
+        out.update(rails=2, contact_side=side, soil_right=soil[1])
+    elif n_side and np.any(side != 0):
+        raise KernelFileError(f"{path}: a one-rail file's contact_side must be all 0")
+    return out
 
 
 def load_kernels(path):

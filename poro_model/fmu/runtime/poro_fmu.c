@@ -23,7 +23,10 @@
  * Float64): speed, wheel_position[nw], observer_x[no], observer_y[no], wheel_force[nw],
  * rail_displacement[nw], ballast_displacement[nw], soil_displacement[no],
  * rail_free_displacement[nw], rail_compliance[nw*nw]; FMI 3.0 adds time (the independent
- * variable) after them.
+ * variable) after them. Two rails (header size 72, rails = 2; the format's two-rail extension):
+ * nw counts the contacts, the left wheels then the right wheels (contact_side 0 ... 0 1 ... 1,
+ * as many of each): the same groups over the contacts, named <group>_left_<i> / _right_<i> and
+ * rail_compliance_<side><i>_<side><k>; a contact's soil rows are those of its side's kernel set.
  *
  * Refusals (wrong call order, a step that is not an integer multiple of dt, a non-finite input,
  * a parameter different from the build value, an unknown value reference) return fmi2Error /
@@ -41,6 +44,7 @@
 #define KERNEL_MAGIC "POROKRN"
 #define KERNEL_FORMAT_VERSION 2u
 #define HEADER_SIZE 64u
+#define HEADER_SIZE_RAILS 72u /* the two-rail extension: rails, reserved */
 #define MAX_COUNT (1u << 28)
 #define MAX_FORCE 1e9 /* [N] largest |wheel force| accepted (a wheel load is ~1e5 N), as the Python runtime */
 #define STATE_MAGIC 0x504f524fu /* "PORO" */
@@ -57,6 +61,8 @@ typedef enum { MODE_INSTANTIATED, MODE_INIT, MODE_STEP, MODE_TERMINATED } Mode;
 /* ----------------------------------------------------------------------------- kernels */
 typedef struct {
     int nw, no, n_mem, n_track, n_xi;
+    int rails;                        /* 1, or 2: contacts are the left wheels then the right wheels */
+    int *side;                        /* [nw] kernel set of each contact (its rail side) */
     double dt, speed;
     double *wheel0, *obs_x0, *obs_y0; /* build values */
     double *xp;                       /* padded xi grid, n_xi + 2 points */
@@ -164,6 +170,7 @@ static int load_kernels(Instance *c, const char *path)
     FILE *fh = fopen(path, "rb");
     unsigned char *buf = NULL, *b;
     long size;
+    uint32_t hsize, rails = 1;
     int ok = 0;
     if (!fh) { logf_(c, 1, "cannot open the kernel file %s", path); return 0; }
     if (fseek(fh, 0, SEEK_END) != 0 || (size = ftell(fh)) < (long)HEADER_SIZE || fseek(fh, 0, SEEK_SET) != 0) {
@@ -180,30 +187,46 @@ static int load_kernels(Instance *c, const char *path)
         logf_(c, 1, "kernel file %s: not a poro-model kernel file (format v%u)", path, KERNEL_FORMAT_VERSION);
         goto done;
     }
-    if (rd_u32(buf + 8) != KERNEL_FORMAT_VERSION || rd_u32(buf + 12) != HEADER_SIZE) {
+    hsize = rd_u32(buf + 12);
+    if (rd_u32(buf + 8) != KERNEL_FORMAT_VERSION) {
         logf_(c, 1, "kernel file %s: format_version %u is not supported (this runtime reads %u)", path,
               rd_u32(buf + 8), KERNEL_FORMAT_VERSION);
         goto done;
     }
+    if (hsize != HEADER_SIZE && hsize != HEADER_SIZE_RAILS) {
+        logf_(c, 1, "kernel file %s: header size %u is not supported (this runtime reads %u, or %u with the "
+              "two-rail extension)", path, hsize, HEADER_SIZE, HEADER_SIZE_RAILS);
+        goto done;
+    }
+    if (hsize == HEADER_SIZE_RAILS) {
+        if (size < (long)HEADER_SIZE_RAILS) { logf_(c, 1, "kernel file %s: too short", path); goto done; }
+        rails = rd_u32(buf + 64);
+        if ((rails != 1 && rails != 2) || rd_u32(buf + 68) != 0) {
+            logf_(c, 1, "kernel file %s: rails = %u must be 1 or 2 (reserved field 0)", path, rails);
+            goto done;
+        }
+    }
     {
         uint32_t nw = rd_u32(buf + 16), no = rd_u32(buf + 20), n_mem = rd_u32(buf + 24), n_track = rd_u32(buf + 28);
         uint32_t n_xi = rd_u32(buf + 32), n_soil = rd_u32(buf + 36);
-        size_t n_f, expect, nr, m, total = 0;
+        size_t n_f, expect, nr, m, total = 0, n_side = 0;
         if (nw < 1 || nw > 4096 || no > 4096 || n_mem < 1 || n_mem > MAX_COUNT || n_track < 1 || n_track > n_mem
             || n_xi < 2 || n_xi > MAX_COUNT || n_soil > MAX_COUNT) {
             logf_(c, 1, "kernel file %s: header sizes out of range", path);
             goto done;
         }
-        nr = (size_t)no * n_xi;
+        n_side = hsize == HEADER_SIZE_RAILS ? nw : 0;
+        nr = (size_t)rails * no * n_xi;
         m = (size_t)n_track * nw * nw;
         n_f = 2 * m + n_soil;
-        expect = HEADER_SIZE + 8 * ((size_t)nw + 2 * (size_t)no + n_xi) + 8 * nr + 4 * n_f;
+        expect = hsize + 8 * ((size_t)nw + 2 * (size_t)no + n_xi) + 4 * n_side + 8 * nr + 4 * n_f;
         if ((size_t)size != expect) {
             logf_(c, 1, "kernel file %s: size %ld bytes does not match its header (%lu bytes)", path, size,
                   (unsigned long)expect);
             goto done;
         }
         K->nw = (int)nw; K->no = (int)no; K->n_mem = (int)n_mem; K->n_track = (int)n_track; K->n_xi = (int)n_xi;
+        K->rails = (int)rails;
         K->dt = rd_f64(buf + 40);
         K->speed = rd_f64(buf + 48);
         if (!(isfinite(K->dt) && K->dt > 0.0 && isfinite(K->speed) && K->speed >= 0.0)) {
@@ -220,16 +243,28 @@ static int load_kernels(Instance *c, const char *path)
         K->row_start = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
         K->row_count = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
         K->row_offset = (size_t *)mem_alloc(c, sizeof(size_t) * (nr + 1));
-        if (!K->wheel0 || !K->obs_x0 || !K->obs_y0 || !K->xp || !K->track || !K->compliance || !K->soil
+        K->side = (int *)mem_alloc(c, sizeof(int) * nw);
+        if (!K->side || !K->wheel0 || !K->obs_x0 || !K->obs_y0 || !K->xp || !K->track || !K->compliance || !K->soil
             || !K->row_start || !K->row_count || !K->row_offset) {
             logf_(c, 1, "kernel file %s: out of memory", path);
             goto done;
         }
-        b = buf + HEADER_SIZE;
+        b = buf + hsize;
         for (size_t i = 0; i < nw; i++, b += 8) K->wheel0[i] = rd_f64(b);
         for (size_t j = 0; j < no; j++, b += 8) K->obs_x0[j] = rd_f64(b);
         for (size_t j = 0; j < no; j++, b += 8) K->obs_y0[j] = rd_f64(b);
         for (size_t k = 0; k < n_xi; k++, b += 8) K->xp[k + 1] = rd_f64(b);
+        for (size_t i = 0; i < nw; i++) K->side[i] = 0;
+        for (size_t i = 0; i < n_side; i++, b += 4) K->side[i] = (int)rd_u32(b);
+        for (size_t i = 0; i < nw; i++) {
+            /* the variable layout: one rail, or the left wheels then as many right wheels */
+            int want = rails == 2 ? (nw % 2 == 0 && i >= nw / 2) : 0;
+            if (K->side[i] != want || (rails == 2 && nw % 2)) {
+                logf_(c, 1, "kernel file %s: contact_side must be %s", path,
+                      rails == 2 ? "the left wheels then as many right wheels (0 ... 0 1 ... 1)" : "all 0");
+                goto done;
+            }
+        }
         for (size_t r = 0; r < nr; r++, b += 4) K->row_start[r] = (int)rd_u32(b);
         for (size_t r = 0; r < nr; r++, b += 4) K->row_count[r] = (int)rd_u32(b);
         for (size_t r = 0; r < nr; r++) {
@@ -342,7 +377,7 @@ static void free_kernels(Instance *c)
     Kernels *K = &c->K;
     mem_free(c, K->wheel0); mem_free(c, K->obs_x0); mem_free(c, K->obs_y0); mem_free(c, K->xp);
     mem_free(c, K->track); mem_free(c, K->compliance); mem_free(c, K->soil);
-    mem_free(c, K->row_start); mem_free(c, K->row_count); mem_free(c, K->row_offset);
+    mem_free(c, K->row_start); mem_free(c, K->row_count); mem_free(c, K->row_offset); mem_free(c, K->side);
     mem_free(c, K->tail_spec); mem_free(c, K->twiddle); mem_free(c, K->bitrev);
 }
 
@@ -498,7 +533,7 @@ static void setup_geometry(Instance *c)
             c->xi_base[j * c->K.nw + i] = c->values[c->off_ox + j] - c->values[c->off_wheel + i];
 }
 
-/* acc[l] += a * row_r[l] for the lags l in [lo, hi) of soil row r (r = j n_xi + k) */
+/* acc[l] += a * row_r[l] for the lags l in [lo, hi) of soil row r (r = (s no + j) n_xi + k) */
 static void add_soil_range(const Kernels *K, double *acc, int r, double a, int lo, int hi)
 {
     const float *row = K->soil + K->row_offset[r] - K->row_start[r];
@@ -591,7 +626,8 @@ static void kernel_step(Instance *c, double t)
                 }
                 w = (xi - K->xp[a]) / (K->xp[a + 1] - K->xp[a]);
                 /* padded row a is data row a - 1 (rows 0 and n_xi + 1 are zero) */
-                add_soil_pair(K, sacc, j * K->n_xi + a - 1, a >= 1 && a <= K->n_xi, a + 1 <= K->n_xi,
+                /* row (s, j, k) of kernel set s = the contact's side: (s no + j) n_xi + k */
+                add_soil_pair(K, sacc, (K->side[i] * no + j) * K->n_xi + a - 1, a >= 1 && a <= K->n_xi, a + 1 <= K->n_xi,
                               F[i] * (1.0 - w), F[i] * w);
             }
         }
@@ -703,14 +739,27 @@ static void var_name(Instance *c, uint32_t v, char *out, size_t n)
                                    "ballast_displacement", "soil_displacement", "rail_free_displacement"};
     const int off[] = {c->off_wheel, c->off_ox, c->off_oy, c->off_force, c->off_rail, c->off_ballast, c->off_soil,
                        c->off_free, c->off_comp};
+    const int half = c->K.nw / 2;
     if (v == 0) { snprintf(out, n, "speed"); return; }
     if (v >= (uint32_t)c->off_comp) {
-        int r = (int)v - c->off_comp;
-        snprintf(out, n, "rail_compliance_%d_%d", r / c->K.nw + 1, r % c->K.nw + 1);
+        int r = (int)v - c->off_comp, i = r / c->K.nw, k = r % c->K.nw;
+        if (c->K.rails == 2)   /* rail_compliance_<side><i>_<side><k> */
+            snprintf(out, n, "rail_compliance_%s%d_%s%d", i < half ? "left" : "right", i % half + 1,
+                     k < half ? "left" : "right", k % half + 1);
+        else
+            snprintf(out, n, "rail_compliance_%d_%d", i + 1, k + 1);
         return;
     }
     for (int g = 7; g >= 0; g--)
-        if ((int)v >= off[g]) { snprintf(out, n, "%s_%d", groups[g], (int)v - off[g] + 1); return; }
+        if ((int)v >= off[g]) {
+            int i = (int)v - off[g];
+            int per_contact = g == 0 || (g >= 3 && g != 6);   /* not observer_x / _y / soil */
+            if (c->K.rails == 2 && per_contact)
+                snprintf(out, n, "%s_%s_%d", groups[g], i < half ? "left" : "right", i % half + 1);
+            else
+                snprintf(out, n, "%s_%d", groups[g], i + 1);
+            return;
+        }
 }
 
 static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double value[])
