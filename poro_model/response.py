@@ -64,7 +64,7 @@ class MovingLoadResponse:
     rails: str | None = None
 
     def _max(self, name):
-        if self.sides is not None:
+        if self.sides is not None and name in ("rail", "sleeper", "ballast"):
             return max(self.side_max(name + "_left"), self.side_max(name + "_right"))
         if name in self.maxima:
             return float(self.maxima[name][0])
