@@ -42,6 +42,20 @@ __all__ = ["make_kernels", "write_kernel_file", "encode_kernels", "load_kernels"
 DEFAULT_TOLERANCE = 1e-5
 
 
+def _layout(table, speed, dt, wheels, observers, memory):
+    """The checked layout of a build: wheel positions, their distances d[j, i] = x_j - x_i, the
+    observers (x, y), the memory in steps and the distinct distances (with the inverse map)."""
+    wheels = np.asarray(wheels, float)
+    d = wheels[:, None] - wheels[None, :]
+    obs = np.asarray(observers, float).reshape(-1, 2)
+    table.check_envelope(speed=speed, spacing=float(np.max(np.abs(d))), offsets=obs[:, 1])
+    n_mem = int(round(memory / dt))
+    if n_mem < 1:
+        raise ValueError(f"memory = {memory:g} s must be at least one step dt = {dt:g} s")
+    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
+    return wheels, d, obs, n_mem, uniq, inv
+
+
 def make_kernels(table: ReceptanceTable, speed: float, dt: float, wheels, observers, memory: float,
                  xi_range: float = 60.0, xi_step: float = 0.1) -> tuple[dict, dict]:
     """The kernel file's in-memory arrays (full float64) from a table; returns (arrays, info).
@@ -73,14 +87,7 @@ def make_kernels(table: ReceptanceTable, speed: float, dt: float, wheels, observ
     """
     if table.track.rails == 2:
         return _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range, xi_step)
-    wheels = np.asarray(wheels, float)
-    d = wheels[:, None] - wheels[None, :]                     # d[j, i] = x_j - x_i
-    obs = np.asarray(observers, float).reshape(-1, 2)
-    table.check_envelope(speed=speed, spacing=float(np.max(np.abs(d))), offsets=obs[:, 1])
-    n_mem = int(round(memory / dt))
-    if n_mem < 1:
-        raise ValueError(f"memory = {memory:g} s must be at least one step dt = {dt:g} s")
-    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
+    wheels, d, obs, n_mem, uniq, inv = _layout(table, speed, dt, wheels, observers, memory)
     arrays = {"format_version": np.array(KERNEL_FORMAT_VERSION), "dt": np.array(float(dt)),
               "speed": np.array(float(speed)), "n_mem": np.array(n_mem), "wheel_position": wheels}
     info = {}
@@ -182,15 +189,8 @@ def _side_blocks(heave, roll):
 
 
 def _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range, xi_step):
-    wheels = np.asarray(wheels, float)
+    wheels, d, obs, n_mem, uniq, inv = _layout(table, speed, dt, wheels, observers, memory)
     nw = wheels.size
-    d = wheels[:, None] - wheels[None, :]
-    obs = np.asarray(observers, float).reshape(-1, 2)
-    table.check_envelope(speed=speed, spacing=float(np.max(np.abs(d))), offsets=obs[:, 1])
-    n_mem = int(round(memory / dt))
-    if n_mem < 1:
-        raise ValueError(f"memory = {memory:g} s must be at least one step dt = {dt:g} s")
-    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
     arrays = {"format_version": np.array(KERNEL_FORMAT_VERSION), "dt": np.array(float(dt)),
               "speed": np.array(float(speed)), "n_mem": np.array(n_mem),
               "wheel_position": np.concatenate([wheels, wheels]), "rails": np.array(2),
