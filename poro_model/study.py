@@ -110,17 +110,22 @@ def _set(data: dict, key: str, value) -> dict:
     return out
 
 
+def _read_toml(path: str, what: str) -> dict:
+    """The TOML document at ``path``; StudyError naming ``what`` if it is missing or unreadable."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise StudyError(f"{what} '{path}' does not exist") from None
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise StudyError(f"cannot read {what} '{path}': {exc}") from None
+
+
 def load_study(path: str) -> Study:
     """Read and validate a study file (every grid point's case is validated)."""
     from .case import CaseError, parse_case
 
-    try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except FileNotFoundError:
-        raise StudyError(f"study file '{path}' does not exist") from None
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise StudyError(f"cannot read study file '{path}': {exc}") from None
+    raw = _read_toml(path, "study file")
     allowed = ("case", "command", "options", "grid")
     for key in raw:
         if key not in allowed:
@@ -146,13 +151,7 @@ def load_study(path: str) -> Study:
     if not isinstance(case_path, str):
         raise StudyError("case must be a string (the case file's path)")
     case_path = os.path.join(os.path.dirname(os.path.abspath(path)), case_path)
-    try:
-        with open(case_path, "rb") as fh:
-            case_data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise StudyError(f"case file '{case_path}' does not exist") from None
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise StudyError(f"cannot read case file '{case_path}': {exc}") from None
+    case_data = _read_toml(case_path, "case file")
     grid = raw["grid"]
     if not isinstance(grid, dict) or not grid:
         raise StudyError("[grid] must be a table with at least one key")
