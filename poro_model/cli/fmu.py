@@ -27,6 +27,21 @@ PRECURSOR_WARN = 0.05            # largest precursor energy fraction that passes
 OBSERVER_WARN_S = 3600.0         # an observer first reached later than this gets a warning
 
 
+def speed_range_option(text: str) -> tuple[float, float]:
+    """--speed-range MIN:MAX [m/s]: finite, 0 <= MIN < MAX."""
+    import argparse
+    import math
+
+    parts = text.split(":")
+    try:
+        lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be MIN:MAX (two speeds in m/s), got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+        raise argparse.ArgumentTypeError(f"must satisfy 0 <= MIN < MAX (finite, m/s), got {text!r}")
+    return lo, hi
+
+
 def kernel_bytes(n_wheels: int, n_observers: int, n_mem: int) -> float:
     """Bytes of the kernel arrays: rail and ballast (n_mem, nw, nw), soil (no, N_XI, n_mem)."""
     return 8.0 * n_mem * (2.0 * n_wheels * n_wheels + n_observers * N_XI)
@@ -102,7 +117,16 @@ def cmd_build_fmu(args) -> str:
     observers = args.observers if args.observers is not None else list(DEFAULT_OBSERVERS)
     if len(wheels) > MAX_WHEELS:
         raise UsageError(f"--wheels: {len(wheels)} wheels, more than the limit of {MAX_WHEELS}")
+    speed_range = getattr(args, "speed_range", None)
+    if speed_range is not None:
+        if args.speed is not None:
+            raise UsageError("--speed and --speed-range exclude each other (a fixed-speed or a variable-speed FMU)")
+        if case.track.rails != 1:
+            raise UsageError("--speed-range: a variable-speed FMU of a two-rail track (rails = 2) is not "
+                             "supported yet; build a fixed-speed FMU (--speed) or use a single-rail case")
     speed = args.speed if args.speed is not None else (case.load.speed if case.load.speed > 0 else DEFAULT_SPEED)
+    if speed_range is not None:
+        speed = speed_range[1]
     n_mem = args.memory / args.dt
     size = kernel_bytes(len(wheels), len(observers), n_mem)
     if size > MAX_KERNEL_BYTES and not args.allow_large:
@@ -147,7 +171,7 @@ def cmd_build_fmu(args) -> str:
             built = build_case_fmu(case.source, tmp, wheels=wheels, observers=observers, dt=args.dt,
                                    memory=args.memory, speed=args.speed, table=args.table,
                                    workers=args.workers, log=log, runtime=args.runtime, fmi=args.fmi,
-                                   progress=progress("build-fmu: table chunks", args))
+                                   progress=progress("build-fmu: table chunks", args), speed_range=speed_range)
             if Path(built).resolve() != tmp.resolve():
                 Path(built).replace(tmp)
     except (ValueError, TableFormatError, FileNotFoundError, RuntimeError) as exc:
@@ -199,6 +223,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--table", metavar="FILE", help="reuse a table from 'poro-model table'")
     p.add_argument("--speed", type=nonnegative, metavar="C",
                    help="train speed [m/s] (default: the case's load speed, or 30)")
+    p.add_argument("--speed-range", type=speed_range_option, metavar="MIN:MAX",
+                   help="a variable-speed FMU: speed [m/s] is an input, valid in MIN..MAX (0 <= MIN < MAX, "
+                        "inside the table's envelope); excludes --speed")
     p.add_argument("--dt", type=positive, default=1e-3, metavar="S",
                    help="communication step [s], >= 1e-4 (default 1e-3)")
     p.add_argument("--memory", type=positive, default=2.0, metavar="S",

@@ -38,10 +38,16 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from .kernel_file import KERNEL_FILE_NAME, load_kernels, make_kernels, write_kernel_file
+from .kernel_file import (
+    KERNEL_FILE_NAME,
+    load_kernels,
+    make_kernels,
+    make_variable_speed_kernels,
+    write_kernel_file,
+)
 from .variables import UNITS, fmu_variables
 
-__all__ = ["DEFAULT_CASE", "DEFAULT_WHEELS", "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
+__all__ = ["check_speed_range", "DEFAULT_CASE", "DEFAULT_WHEELS", "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
            "build_fmu", "build_case_fmu", "runtime_source", "model_description", "fmu_identity",
            "VARIABLES_FILE_NAME", "RUNTIMES"]
 
@@ -113,6 +119,8 @@ def render_slave_source(class_name: str) -> str:
 def _variable_table(kernels):
     """The variables of a kernel file's layout; two rails: its contacts must be the left wheels
     then the right wheels (the naming of poro_model.fmu.variables)."""
+    if getattr(kernels, "variable_speed", False):
+        return fmu_variables(kernels.nw, kernels.no, speed_input=True)
     if kernels.rails == 1:
         return fmu_variables(kernels.nw, kernels.no)
     n = kernels.nw // 2
@@ -135,6 +143,8 @@ def _stop_time(k) -> float:
     """DefaultExperiment stop time [s]: the memory, or until every wheel has left the soil's xi
     range of every observer and the memory has passed, rounded up to a multiple of dt."""
     t = k.n_mem * k.dt
+    if getattr(k, "variable_speed", False):
+        return float(np.ceil(t / k.dt - 1e-9) * k.dt)
     if k.no and k.speed > 0.0:
         xi_base = k.observer_x[:, None] - k.wheel_position[None, :]
         t += max(0.0, float(np.max((xi_base - k.soil_xi[0]) / k.speed)))
@@ -160,7 +170,9 @@ def model_description(k, *, fmi: int, model_identifier: str, token: str, runtime
     """The modelDescription.xml of an FMU of kernels ``k``, generated from the variable table.
 
     Units and declared types on every variable, outputs with ``dependencies=""`` (an output
-    depends on the inputs only through the step), a DefaultExperiment, the FMU state flags and,
+    depends on the inputs only through the step; in a variable-speed FMU rail_free_displacement
+    and rail_compliance depend on the ``speed`` input directly: the next step's speed), a
+    DefaultExperiment, the FMU state flags and,
     for the native runtime, the source files. FMI 3.0 adds the independent variable ``time``
     (value reference = the table's length, after the table).
     """
@@ -168,9 +180,12 @@ def model_description(k, *, fmi: int, model_identifier: str, token: str, runtime
     table = _variable_table(k)
     start = _start_values(k)
     wheels = f"{k.nw} wheel(s)" if k.rails == 1 else f"two rails, {k.nw // 2} wheel(s) on each"
+    vs = getattr(k, "variable_speed", False)
+    speed_text = (f"speed an input in [{k.speed_min:.6g}, {k.speed_max:.6g}] m/s" if vs
+                  else f"speed = {k.speed:.6g} m/s")
     desc = (f"Railway track-ground system, {wheels}, {k.no} ground observer(s); precomputed step "
             f"responses: dt = {k.dt:.6g} s (fixed communication step; integer multiples are sub-stepped"
-            f"{'' if runtime == 'native' else ' by the native runtime only'}), speed = {k.speed:.6g} m/s, "
+            f"{'' if runtime == 'native' else ' by the native runtime only'}), {speed_text}, "
             f"memory {k.n_mem} steps. Forces and displacements downward positive, SI units.")
     top = {"fmiVersion": f"{fmi}.0", "modelName": model_identifier,
            ("guid" if fmi == 2 else "instantiationToken"): token, "description": desc,
@@ -228,13 +243,20 @@ def model_description(k, *, fmi: int, model_identifier: str, token: str, runtime
             lines.append(f"    <Float64 {_xml_attrs({**attrs, **typ, 'start': _num(value)})}/>")
     lines.append("  </ModelVariables>")
     outputs = [v for v in table if v.causality == "output"]
+    speed_vr = next(v.value_reference for v in table if v.name == "speed")
+    feedthrough = ("rail_free_displacement", "rail_compliance") if vs else ()
+
+    def deps(v, base):
+        return str(speed_vr + base) if v.group in feedthrough else ""
     if fmi == 2:
         lines += ["  <ModelStructure>", "    <Outputs>",
-                  *(f'      <Unknown index="{v.value_reference + 1}" dependencies=""/>' for v in outputs),
+                  *(f'      <Unknown index="{v.value_reference + 1}" dependencies="{deps(v, 1)}"'
+                    + (' dependenciesKind="dependent"' if deps(v, 1) else "") + "/>" for v in outputs),
                   "    </Outputs>", "  </ModelStructure>"]
     else:
         lines += ["  <ModelStructure>",
-                  *(f'    <Output valueReference="{v.value_reference}" dependencies=""/>' for v in outputs),
+                  *(f'    <Output valueReference="{v.value_reference}" dependencies="{deps(v, 0)}"'
+                    + (' dependenciesKind="dependent"' if deps(v, 0) else "") + "/>" for v in outputs),
                   "  </ModelStructure>"]
     lines.append("</fmiModelDescription>")
     return "\n".join(lines) + "\n"
@@ -250,12 +272,14 @@ def build_description(model_identifier: str) -> str:
             '  </BuildConfiguration>\n</fmiBuildDescription>\n')
 
 
-def fmu_identity(kernel_bytes: bytes, nw: int, no: int, runtime: str, fmi: int, model_name=None):
+def fmu_identity(kernel_bytes: bytes, nw: int, no: int, runtime: str, fmi: int, model_name=None,
+                 speed_input: bool = False):
     """(model identifier, GUID / instantiation token): a hash of the kernels, the variable table,
     the runtime and the FMI version, so that the same inputs give the same FMU identity."""
     h = hashlib.sha256()
     h.update(kernel_bytes)
-    h.update(json.dumps([v.as_dict() for v in fmu_variables(nw, no)], sort_keys=True).encode())
+    h.update(json.dumps([v.as_dict() for v in fmu_variables(nw, no, speed_input=speed_input)],
+                        sort_keys=True).encode())
     h.update(f"{runtime}/fmi{fmi}".encode())
     digest = h.hexdigest()
     base = re.sub(r"[^A-Za-z0-9_]", "_", model_name or "PoroTrack").strip("_") or "PoroTrack"
@@ -361,7 +385,8 @@ def build_fmu(kernel_file_path, out_fmu_path, *, model_name=None, extra_resource
     if not out_fmu_path.parent.is_dir():
         raise FileNotFoundError(f"the folder of the FMU does not exist: {out_fmu_path.parent}")
     kernel_bytes = kernel_file_path.read_bytes()
-    ident, token = fmu_identity(kernel_bytes, kernels.nw, kernels.no, runtime, fmi, model_name)
+    ident, token = fmu_identity(kernel_bytes, kernels.nw, kernels.no, runtime, fmi, model_name,
+                                speed_input=getattr(kernels, "variable_speed", False))
     table = json.dumps({"variables": [v.as_dict() for v in _variable_table(kernels)]}, indent=1)
     xml = model_description(kernels, fmi=fmi, model_identifier=ident, token=token, runtime=runtime,
                             license=license)
@@ -430,10 +455,22 @@ def _build_python_fmu(kernel_file_path, out_fmu_path, class_name, table, xml, ex
     return out_fmu_path
 
 
+def check_speed_range(speed_range) -> tuple[float, float]:
+    """(MIN, MAX) [m/s] of a variable-speed FMU, checked: finite, 0 <= MIN < MAX (ValueError)."""
+    try:
+        lo, hi = (float(v) for v in speed_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"--speed-range {speed_range!r} must be two speeds MIN:MAX [m/s]") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
+        raise ValueError(f"--speed-range {lo:g}:{hi:g} m/s must satisfy 0 <= MIN < MAX (finite)")
+    return lo, hi
+
+
 def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAULT_OBSERVERS,
                    dt: float = 1e-3, memory: float = 2.0, speed: float | None = None, table=None,
                    envelope: dict | None = None, workers=None, log=print, runtime: Runtime = "native",
-                   fmi: int = 2, tolerance: float | None = None, progress=None) -> Path:
+                   fmi: int = 2, tolerance: float | None = None, progress=None,
+                   speed_range=None) -> Path:
     """Build the FMU of a track case: table (computed, or read from ``table``), kernels, FMU.
 
     Parameters
@@ -449,6 +486,8 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
     runtime : "native" (default) or "python"; fmi : 2 (default) or 3 (native only)
     tolerance : kernel file trimming tolerance (default ``kernel_file.DEFAULT_TOLERANCE``)
     progress : called as progress(done, total) while the table is computed
+    speed_range : (MIN, MAX) [m/s]: a variable-speed FMU (``speed`` an input in the range;
+        kernel format v3); None: the fixed-speed FMU at ``speed``
     """
     from ..case import load_case
     from ..receptance import Envelope, ReceptanceTable
@@ -457,6 +496,12 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
     case = load_case(case_path)
     if case.track is None:
         raise ValueError(f"case '{case_path}' has no [track]: the FMU is of a track on the ground")
+    if speed_range is not None:
+        speed_range = check_speed_range(speed_range)
+        if case.track.rails != 1:
+            raise ValueError("--speed-range: a variable-speed FMU of a two-rail track (rails = 2) is not "
+                             "supported yet; build a fixed-speed FMU (--speed) or use a single-rail case")
+        speed = speed_range[1]
     if speed is None:
         speed = case.load.speed if case.load.speed > 0 else DEFAULT_SPEED
     obs = np.asarray(observers, float).reshape(-1, 2)
@@ -477,15 +522,27 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
             if t.track.rails != case.track.rails:
                 raise ValueError(f"table {table} is of a {t.track.rails}-rail track, the case's "
                                  f"track has {case.track.rails} rail(s)")
-        arrays, info = make_kernels(t, float(speed), dt, wheels, obs, memory)
         kpath = Path(tmp) / KERNEL_FILE_NAME
-        write_kernel_file(kpath, arrays, **({} if tolerance is None else {"tolerance": tolerance}))
-        pre = max(max(v["precursor"]) for v in info.values())
-        log(f"kernels: {arrays['rail'].shape[0]} steps of {dt:g} s at {speed:g} m/s; "
-            f"largest precursor energy fraction {pre:.2e}")
-        kb = load_kernels(kpath)
-        log(f"kernel file: {kpath.stat().st_size / 1e6:.2f} MB (float32; rail/ballast {kb.n_track} of "
-            f"{kb.n_mem} lags, soil xi grid {kb.n_xi} points, trimmed at {kb.tolerance:g})")
+        tol = {} if tolerance is None else {"tolerance": tolerance}
+        if speed_range is not None:
+            arrays, info = make_variable_speed_kernels(t, speed_range, dt, wheels, obs, memory)
+            write_kernel_file(kpath, arrays, **tol)
+            g = info["grid"]
+            log(f"kernels: Green's function of {g.n_mem} steps of {dt:g} s for speeds {speed_range[0]:g} to "
+                f"{speed_range[1]:g} m/s (xi step {g.xi_step:.3g} m, series order {g.order}) in "
+                f"{info['seconds']:.1f} s; largest precursor energy fraction {max(info['precursor']):.2e}")
+            kb = load_kernels(kpath)
+            log(f"kernel file: {kpath.stat().st_size / 1e6:.2f} MB (format v3, float32; track {kb.n_track} of "
+                f"{kb.n_mem} lags, band width up to {kb.rail.shape[2]} nodes, trimmed at {kb.tolerance:g})")
+        else:
+            arrays, info = make_kernels(t, float(speed), dt, wheels, obs, memory)
+            write_kernel_file(kpath, arrays, **tol)
+            pre = max(max(v["precursor"]) for v in info.values())
+            log(f"kernels: {arrays['rail'].shape[0]} steps of {dt:g} s at {speed:g} m/s; "
+                f"largest precursor energy fraction {pre:.2e}")
+            kb = load_kernels(kpath)
+            log(f"kernel file: {kpath.stat().st_size / 1e6:.2f} MB (float32; rail/ballast {kb.n_track} of "
+                f"{kb.n_mem} lags, soil xi grid {kb.n_xi} points, trimmed at {kb.tolerance:g})")
         if runtime == "python" and fmi != 2:
             raise ValueError("--fmi 3 needs the native runtime (pythonfmu makes FMI 2.0 FMUs only)")
         out = build_fmu(kpath, out_fmu, model_name="PoroTrack", runtime=runtime, fmi=fmi, log=log)

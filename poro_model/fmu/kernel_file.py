@@ -24,6 +24,11 @@ import numpy as np
 from ..receptance import ReceptanceTable, observer_kernels, zoh_kernels
 from .runtime.kernels import (
     _HEADER,
+    _VS_HEADER,
+    _VS_RESIDUALS,
+    VS_FORMAT_VERSION,
+    VS_HEADER_SIZE,
+    VariableSpeedKernels,
     HEADER_SIZE,
     HEADER_SIZE_RAILS,
     KERNEL_FILE_NAME,
@@ -32,10 +37,11 @@ from .runtime.kernels import (
     KernelFileError,
     Kernels,
     decode_kernels,
+    decode_variable_kernels,
     load_kernels,
 )
 
-__all__ = ["make_kernels", "write_kernel_file", "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
+__all__ = ["make_kernels", "make_variable_speed_kernels", "write_kernel_file", "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
            "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION", "DEFAULT_TOLERANCE"]
 
 #: default trimming tolerance of the kernel file (relative to each kernel's largest |value|)
@@ -172,8 +178,12 @@ def write_kernel_file(path, arrays: dict, tolerance: float = DEFAULT_TOLERANCE) 
     The bytes are read back with the runtime's reader before anything is written.
     """
     path = os.fspath(path)
-    data = encode_kernels(arrays, tolerance)
-    Kernels(decode_kernels(data, path), path)
+    if int(np.asarray(arrays.get("format_version", 0))) == VS_FORMAT_VERSION:
+        data = encode_variable_kernels(arrays, tolerance)
+        VariableSpeedKernels(decode_variable_kernels(data, path), path)
+    else:
+        data = encode_kernels(arrays, tolerance)
+        Kernels(decode_kernels(data, path), path)
     tmp = path + ".part"
     with open(tmp, "wb") as fh:
         fh.write(data)
@@ -223,3 +233,126 @@ def _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range
     arrays["soil"] = left
     arrays["soil_right"] = right
     return arrays, info
+
+
+# ---------------------------------------------------------------------------------------------
+# variable speed (format v3)
+# ---------------------------------------------------------------------------------------------
+def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, wheels, observers,
+                                memory: float, order: int = 2, progress=None) -> tuple[dict, dict]:
+    """The in-memory arrays of a variable-speed kernel file (format v3) and an info dict.
+
+    The fixed-frame Green's function of the table (:func:`~poro_model.receptance.greens.
+    greens_function` on the grid rule of :func:`~poro_model.receptance.greens.greens_grid`) and
+    the residual / precursor tables of :class:`~poro_model.receptance.moving.VariableSpeedTrack`.
+    Track rows are kept only on the band of xi each lag l can reach with speeds in the range,
+    [-d_max + c_min (l + 1/2) dt, d_max + c_max (l + 1/2) dt] (d_max the largest wheel spacing)
+    plus the Catmull-Rom stencil: ``track_lo`` (n_mem,) the signed node of each lag's first
+    value, ``rail``/``ballast`` (P, n_mem, width). Soil rows (no, P, n_xs, n_mem) per observer.
+
+    Parameters
+    ----------
+    speed_range : (float, float)
+        [MIN, MAX] [m/s], 0 <= MIN < MAX <= the table's speed envelope.
+    dt, memory : float
+        Step and memory [s]. wheels, observers: as :func:`make_kernels`.
+    order : int
+        Terms - 1 of the series of the pulse's own motion in its speed (0..2).
+    """
+    import time
+
+    from ..receptance.greens import greens_function, greens_grid
+    from ..receptance.moving import VariableSpeedTrack
+
+    c_min, c_max = (float(v) for v in speed_range)
+    if not (np.isfinite(c_min) and np.isfinite(c_max) and 0.0 <= c_min < c_max):
+        raise ValueError(f"speed range {c_min:g}:{c_max:g} m/s must satisfy 0 <= MIN < MAX")
+    wheels, d, obs, n_mem, uniq, inv = _layout(table, c_max, dt, wheels, observers, memory)
+    t0 = time.perf_counter()
+    d_max = float(np.max(np.abs(d)))
+    grid = greens_grid(table, dt, n_mem * dt, (c_min, c_max), max(d_max, 1e-3), order=order)
+    G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
+    model = VariableSpeedTrack(G, wheels, [tuple(o) for o in obs], (c_min, c_max), table=table)
+    h, P = grid.xi_step, grid.order + 1
+    lags = np.arange(n_mem)
+    slack = 1e-9 * max(1.0, c_max)
+    k_lo = np.floor((-d_max + (c_min - slack) * (lags + 0.5) * dt) / h).astype(np.int64) - 2
+    k_hi = np.floor((d_max + (c_max + slack) * (lags + 0.5) * dt) / h).astype(np.int64) + 3
+    width = int(np.max(k_hi - k_lo)) + 1
+    k = k_lo[:, None] + np.arange(width)[None, :]                      # (n_mem, width) signed nodes
+    inside = (np.abs(k) <= grid.n_xi - 1) & (k <= k_hi[:, None])
+    col = np.where(inside, np.abs(k), 0)
+    arrays = {"format_version": np.array(VS_FORMAT_VERSION), "dt": np.array(float(dt)),
+              "speed_min": np.array(c_min), "speed_max": np.array(c_max), "n_mem": np.array(n_mem),
+              "wheel_position": wheels, "observer_x": obs[:, 0].copy(), "observer_y": obs[:, 1].copy(),
+              "xi_step": np.array(h), "soil_xi_step": np.array(grid.soil_xi_step), "track_lo": k_lo,
+              "residual_speed": model.residual_speed.copy(), "window": model.window.copy()}
+    for q in ("rail", "ballast"):
+        rows = getattr(G, q)                                            # (P, n_mem, n_xi)
+        out = np.zeros((P, n_mem, width))
+        for p in range(P):
+            sign = np.where(k < 0, float((-1) ** p), 1.0)
+            out[p] = np.where(inside, rows[p][lags[:, None], col] * sign, 0.0)
+        arrays[q] = out
+        arrays["residual_" + q] = model.residual[q].copy()
+        arrays["precursor_" + q] = model.precursor[q].copy()
+    soil = np.zeros((obs.shape[0], P, grid.soil_n_xi, n_mem))
+    for o, row in enumerate(model.observer_row):
+        soil[o] = np.swapaxes(G.soil[row], 1, 2)
+    arrays["soil"] = soil
+    info = {"grid": grid, "greens_info": G.info, "seconds": time.perf_counter() - t0,
+            "precursor": [max(v) for v in G.info.get("precursor", {}).values()] or [0.0]}
+    return arrays, info
+
+
+def _lag_range(a, thresholds):
+    """(first, count) of the columns of a (Q, width) block where any row exceeds its threshold."""
+    big = np.flatnonzero((np.abs(a) > thresholds[:, None]).any(axis=0))
+    return (0, 0) if big.size == 0 else (int(big[0]), int(big[-1] - big[0] + 1))
+
+
+def encode_variable_kernels(arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> bytes:
+    """The bytes of a format-v3 kernel file from validated in-memory ``arrays``: float32 rows,
+    each track lag trimmed to the nodes above ``tolerance`` x the largest |value| of its term
+    (rail and ballast together), the lags after the last such one dropped, each soil row (o, p, k)
+    trimmed to its lags above tolerance x that observer's term's largest |value|."""
+    if not (np.isfinite(tolerance) and 0.0 <= tolerance < 1.0):
+        raise ValueError(f"tolerance = {tolerance!r} must be in [0, 1)")
+    K = VariableSpeedKernels(arrays)
+    nw, no, n_mem, P = K.nw, K.no, K.n_mem, K.n_order
+    f32 = {q: getattr(K, q).astype("<f4") for q in ("rail", "ballast", "soil")}
+    for q, a in f32.items():
+        if not np.all(np.isfinite(a)):
+            raise KernelFileError(f"'{q}' has values beyond the float32 range")
+    both = np.concatenate([f32["rail"], f32["ballast"]])               # (2P, n, width)
+    thr = tolerance * np.abs(both).reshape(2 * P, -1).max(axis=1)
+    ranges = np.array([_lag_range(both[:, l, :], thr) for l in range(K.n_track)], np.int64).reshape(-1, 2)
+    kept = np.flatnonzero(ranges[:, 1] > 0)
+    n_track = int(kept[-1]) + 1 if kept.size else 1
+    ranges = ranges[:n_track]
+    lo = K.track_lo[:n_track] + ranges[:, 0]
+    track_vals = [np.concatenate([f32[q][p, l, r0:r0 + c] for l, (r0, c) in enumerate(ranges)])
+                  for q in ("rail", "ballast") for p in range(P)]
+    soil = f32["soil"].reshape(no * P * K.n_xs, n_mem)
+    sranges = np.zeros((soil.shape[0], 2), np.int64)
+    top = np.abs(f32["soil"]).reshape(no * P, -1).max(axis=1) if no else np.zeros(0)
+    for r in range(soil.shape[0]):
+        sranges[r] = _row_range(soil[r], tolerance * float(top[r // K.n_xs]))
+    rows = [soil[r, s0:s0 + c] for r, (s0, c) in enumerate(sranges)]
+    values = np.concatenate([*track_vals, *rows]).astype("<f4")
+    header = np.zeros((), _VS_HEADER)
+    header["magic"] = KERNEL_MAGIC
+    n_band = int(ranges[:, 1].sum())
+    for key, value in (("format_version", VS_FORMAT_VERSION), ("header_size", VS_HEADER_SIZE), ("nw", nw),
+                       ("no", no), ("n_mem", n_mem), ("n_track", n_track), ("n_order", P),
+                       ("n_c", K.residual_speed.size), ("n_xs", K.n_xs), ("n_band", n_band),
+                       ("n_soil", int(sranges[:, 1].sum())), ("dt", K.dt), ("speed_min", K.speed_min),
+                       ("speed_max", K.speed_max), ("xi_step", K.xi_step), ("soil_xi_step", K.soil_xi_step),
+                       ("tolerance", tolerance)):
+        header[key] = value
+    planes = values.view("u1").reshape(-1, 4).T
+    f8 = [np.asarray(a, "<f8").tobytes() for a in (K.wheel_position, K.observer_x, K.observer_y,
+                                                   K.residual_speed, K.window,
+                                                   *(getattr(K, k) for k in _VS_RESIDUALS))]
+    i4 = [a.astype("<i4").tobytes() for a in (lo, ranges[:, 1], sranges[:, 0], sranges[:, 1])]
+    return b"".join([header.tobytes(), *f8, *i4, np.ascontiguousarray(planes).tobytes()])

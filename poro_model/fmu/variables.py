@@ -89,10 +89,15 @@ GROUPS = (
     ("soil_displacement", "output", "m"),
     ("rail_free_displacement", "output", "m"),
     ("rail_compliance", "output", "m/N"),
+    ("train_position", "output", "m"),
 )
 
 _DESCRIPTIONS = {
     "speed": "train speed [m/s]; the wheels move towards +x; must equal the build value",
+    "speed_input": "train speed [m/s], held over the step like the forces; the wheels move towards +x "
+                   "by the integrated speed; must lie in the build's speed range",
+    "train_position": "distance travelled by the train since t = 0 at the end of the step [m] (the "
+                      "integrated speed; the wheels are at wheel_position_<i> + train_position)",
     "wheel_position": "position of {side}wheel {i} along the track at t = 0 [m]",
     "observer_x": "x of ground-surface observer {j} (fixed point) [m]",
     "observer_y": "y (distance across the track) of ground-surface observer {j} [m]",
@@ -112,8 +117,8 @@ _DESCRIPTIONS = {
 
 
 def _names(group: str, nw: int, no: int, rails: int = 1):
-    if group == "speed":
-        return [("speed", {})]
+    if group in ("speed", "train_position"):
+        return [(group, {})]
     contacts = _contacts(nw, rails)
     if group == "rail_compliance":
         return [(rail_compliance_name(a, b), {**ia, "k": ib["i"], "kside": ib["side"]})
@@ -125,22 +130,28 @@ def _names(group: str, nw: int, no: int, rails: int = 1):
     return [(f"{group}_{idx['side'].strip()}_{idx['i']}", idx) for _, idx in contacts]
 
 
-def fmu_variables(nw: int, no: int, rails: int = 1) -> list[Variable]:
+def fmu_variables(nw: int, no: int, rails: int = 1, speed_input: bool = False) -> list[Variable]:
     """The variable table for ``nw`` >= 1 wheels (on each rail) and ``no`` >= 0 observers;
-    ``rails`` = 2: the two-rail layout (module doc)."""
+    ``rails`` = 2: the two-rail layout (module doc). ``speed_input``: ``speed`` is an input
+    (causality input, variability continuous; a variable-speed FMU), else a fixed parameter.
+    ``train_position`` (the last variable, so that the others keep their value references) is
+    an output of every FMU (= speed x t at a fixed speed)."""
     if int(nw) < 1 or int(no) < 0:
         raise ValueError(f"an FMU needs nw >= 1 wheels and no >= 0 observers, got {nw}, {no}")
     if rails not in (1, 2):
         raise ValueError(f"rails = {rails!r} must be 1 or 2")
     out: list[Variable] = []
     for group, causality, unit in GROUPS:
+        key = group
+        if group == "speed" and speed_input:
+            causality, key = "input", "speed_input"
         for name, idx in _names(group, int(nw), int(no), rails):
             out.append(Variable(name, len(out), causality,
                                 "fixed" if causality == "parameter" else "continuous", unit,
-                                _DESCRIPTIONS[group].format(**idx), group))
+                                _DESCRIPTIONS[key].format(**idx), group))
     return out
 
 
-def value_references(nw: int, no: int, rails: int = 1) -> dict[str, int]:
+def value_references(nw: int, no: int, rails: int = 1, speed_input: bool = False) -> dict[str, int]:
     """name -> value reference."""
-    return {v.name: v.value_reference for v in fmu_variables(nw, no, rails)}
+    return {v.name: v.value_reference for v in fmu_variables(nw, no, rails, speed_input)}

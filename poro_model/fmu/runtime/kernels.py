@@ -73,6 +73,53 @@ always written with the 64-byte header (unchanged); the two-rail in-memory array
 (= 2), ``contact_side`` (nw,) and ``soil_right`` (no, n_xi, n_mem), the soil kernel of side-1
 contacts (``soil`` is then that of side-0 contacts).
 
+Format v3: variable speed (``speed`` an FMU input in [speed_min, speed_max]). The kernels are the
+fixed-frame Green's function g_c(xi, l) = sum_p c^p g_p(xi, l) of one step's force pulse
+(``poro_model.receptance.greens``; the convolution is ``poro_model.receptance.moving``), header of
+104 bytes::
+
+    offset  type        name            meaning
+    0       char[8]     magic           "POROKRN" and a NUL byte
+    8       uint32      format_version  = 3
+    12      uint32      header_size     = 104
+    16      uint32      nw, 20 no, 24 n_mem  as v2
+    28      uint32      n_track         stored lags of the track rows, 1 <= n_track <= n_mem
+    32      uint32      n_order         P = terms of the speed series, 1..3
+    36      uint32      n_c             nodes of the residual speed grid, >= 2
+    40      uint32      n_xs            soil xi nodes (xi = k soil_xi_step, k = 0..n_xs-1), >= 2
+    44      uint32      n_band          stored track values per term (the sum of track_count)
+    48      uint32      n_soil          stored soil values (the sum of soil_count)
+    52      uint32      reserved        = 0
+    56      float64     dt [s], 64 speed_min, 72 speed_max [m/s], 80 xi_step [m] (track rows),
+                        88 soil_xi_step [m], 96 tolerance (information only)
+    104     float64     wheel_position[nw], observer_x[no], observer_y[no] [m]
+            float64     residual_speed[n_c] [m/s] (increasing), window[n_mem] [-]
+            float64     residual_rail, residual_ballast, precursor_rail, precursor_ballast,
+                        each [n_c][nw][nw] [m/N]
+            int32       track_lo[n_track]    signed xi node of lag l's first stored value
+            int32       track_count[n_track] stored nodes of lag l
+            int32       soil_start[no*P*n_xs], soil_count[no*P*n_xs]  lags of soil row (o, p, k)
+            float32 x 4 byte planes          rail[p][l][node], ballast[p][l][node] (lag l: nodes
+                                             track_lo[l] .. + track_count[l] - 1), then the soil
+                                             rows (o, p, k) in that order; n_f = 2 P n_band + n_soil
+
+Meaning (SI units, downward positive; steps m span [m dt, (m+1) dt], speed c_m and forces held):
+
+    rail[p][l][k]     [m/N] g_p(k h, l), h = xi_step: rail at xi = k h ahead of a unit force held
+                            during step m at its mid-step position, at the end of step m + l
+                            (signed k; zero outside the stored nodes and for l >= n_track)
+    ballast           the same for the ballast
+    soil[o][p][k][l]  [m/N] g_p(k h_s, l) of observer o's offset |y_o| (k >= 0); g_p(-xi) =
+                            (-1)^p g_p(xi); zero outside the stored lags and for k >= n_xs
+    residual_*(c, d)  the static residual of the memory tail at speed c between wheels d = x_j - x_i,
+                      applied with window[l] at the pulse's speed; precursor_*(c, d) the folded
+                      precursor, added to the compliance; both linear in c on residual_speed
+
+Interpolation in xi: Catmull-Rom on the nodes (soil: ghost nodes k < 0 by the parity). The
+runtime for a step at speed c: train position s (end of the last step), pulses (F, X, c) of the
+past steps (X: mid-step train position), u_j = sum_i sum_l [g_c(d_ji + s + c dt - X, l) + window[l]
+R(c_l, d_ji)] F_i + the new step's compliance (g_c(d_ji + c dt / 2, 0) + Q(c, d_ji) + window[0]
+R(c, d_ji)) F_i; soil: each new pulse adds g_c(x_o - x_i0 - X, l) F_i to the end of step m + l.
 """
 
 import numpy as np
@@ -359,10 +406,216 @@ def decode_kernels(buf, path="kernels"):
 
 
 def load_kernels(path):
-    """Read and validate a kernel file; return a :class:`Kernels`. Raises :class:`KernelFileError`."""
+    """Read and validate a kernel file; return a :class:`Kernels` (v2, fixed speed) or a
+    :class:`VariableSpeedKernels` (v3). Raises :class:`KernelFileError`."""
     try:
         with open(path, "rb") as fh:
             buf = fh.read()
     except OSError as e:
         raise KernelFileError(f"{path}: cannot read the kernel file ({e})") from None
+    if len(buf) >= 12 and buf[:8] == KERNEL_MAGIC and int.from_bytes(buf[8:12], "little") == VS_FORMAT_VERSION:
+        return VariableSpeedKernels(decode_variable_kernels(buf, str(path)), str(path))
     return Kernels(decode_kernels(buf, str(path)), str(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# format v3: variable speed
+# ---------------------------------------------------------------------------------------------
+VS_FORMAT_VERSION = 3
+VS_HEADER_SIZE = 104
+_VS_HEADER = np.dtype([("magic", "S8"), ("format_version", "<u4"), ("header_size", "<u4"),
+                       ("nw", "<u4"), ("no", "<u4"), ("n_mem", "<u4"), ("n_track", "<u4"),
+                       ("n_order", "<u4"), ("n_c", "<u4"), ("n_xs", "<u4"), ("n_band", "<u4"),
+                       ("n_soil", "<u4"), ("reserved", "<u4"), ("dt", "<f8"), ("speed_min", "<f8"),
+                       ("speed_max", "<f8"), ("xi_step", "<f8"), ("soil_xi_step", "<f8"),
+                       ("tolerance", "<f8")])
+_VS_RESIDUALS = ("residual_rail", "residual_ballast", "precursor_rail", "precursor_ballast")
+#: relative slack on the speed range (round-off of a host's speed at the range's ends)
+SPEED_RANGE_RTOL = 1e-12
+
+
+def decode_variable_kernels(buf, path="kernels"):
+    """The in-memory arrays of a format-v3 file's bytes (track rows trimmed per lag: ``track_lo``,
+    ``track_count`` and rail/ballast (P, n_track, max count); soil (no, P, n_xs, n_mem))."""
+    buf = memoryview(buf).cast("B")
+    if len(buf) < VS_HEADER_SIZE or bytes(buf[:8]) != KERNEL_MAGIC:
+        raise KernelFileError(f"{path}: not a poro-model kernel file (no {KERNEL_MAGIC[:7].decode()} header)")
+    h = np.frombuffer(buf, _VS_HEADER, count=1)[0]
+    if int(h["format_version"]) != VS_FORMAT_VERSION or int(h["header_size"]) != VS_HEADER_SIZE:
+        raise KernelFileError(f"{path}: format_version {int(h['format_version'])} / header size "
+                              f"{int(h['header_size'])} is not the variable-speed format v3 ({VS_HEADER_SIZE})")
+    nw, no, n_mem, n_track, P, n_c, n_xs, n_band, n_soil = (int(h[k]) for k in (
+        "nw", "no", "n_mem", "n_track", "n_order", "n_c", "n_xs", "n_band", "n_soil"))
+    if (max(nw, no, n_mem, n_xs, n_band, n_soil, n_c) > MAX_COUNT or not (
+            nw >= 1 and n_mem >= 1 and 1 <= n_track <= n_mem and 1 <= P <= 3 and n_c >= 2 and n_xs >= 2)
+            or int(h["reserved"]) != 0):
+        raise KernelFileError(f"{path}: header sizes out of range (nw {nw}, no {no}, n_mem {n_mem}, n_track "
+                              f"{n_track}, P {P}, n_c {n_c}, n_xs {n_xs})")
+    n_f = 2 * P * n_band + n_soil
+    n_rows = no * P * n_xs
+    size = (VS_HEADER_SIZE + 8 * (nw + 2 * no + n_c + n_mem + 4 * n_c * nw * nw)
+            + 4 * (2 * n_track + 2 * n_rows) + 4 * n_f)
+    if len(buf) != size:
+        raise KernelFileError(f"{path}: file size {len(buf)} bytes does not match its header ({size} bytes)")
+    o = VS_HEADER_SIZE
+
+    def take(dtype, n):
+        nonlocal o
+        a = np.frombuffer(buf, dtype, count=n, offset=o)
+        o += a.nbytes
+        return a
+
+    out = {"format_version": VS_FORMAT_VERSION, "n_mem": n_mem, "tolerance": float(h["tolerance"])}
+    for key in ("dt", "speed_min", "speed_max", "xi_step", "soil_xi_step"):
+        out[key] = float(h[key])
+    for key, n in (("wheel_position", nw), ("observer_x", no), ("observer_y", no), ("residual_speed", n_c),
+                   ("window", n_mem)):
+        out[key] = take("<f8", n).astype(np.float64)
+    for key in _VS_RESIDUALS:
+        out[key] = take("<f8", n_c * nw * nw).astype(np.float64).reshape(n_c, nw, nw)
+    lo = take("<i4", n_track).astype(np.int64)
+    count = take("<i4", n_track).astype(np.int64)
+    start = take("<i4", n_rows).astype(np.int64)
+    scount = take("<i4", n_rows).astype(np.int64)
+    values = _plane_floats(take("u1", 4 * n_f), n_f).astype(np.float64)
+    if np.any(count < 0) or count.sum() != n_band:
+        raise KernelFileError(f"{path}: track lag ranges do not hold n_band = {n_band} values")
+    if np.any(start < 0) or np.any(scount < 0) or np.any(start + scount > n_mem) or scount.sum() != n_soil:
+        raise KernelFileError(f"{path}: soil row ranges out of range (start, count, n_mem {n_mem})")
+    width = max(1, int(count.max()))
+    cols = np.arange(width)
+    mask = cols[None, :] < count[:, None]                          # (n_track, width)
+    for q, part in (("rail", 0), ("ballast", 1)):
+        rows = np.zeros((P, n_track, width))
+        v = values[part * P * n_band:(part + 1) * P * n_band].reshape(P, n_band)
+        for p in range(P):
+            rows[p][mask] = v[p]
+        out[q] = rows
+    out["track_lo"] = lo
+    out["track_count"] = count
+    soil = np.zeros((no * P * n_xs, n_mem))
+    row_values = np.split(values[2 * P * n_band:], np.cumsum(scount)[:-1]) if scount.size else []
+    for r, (s0, v) in enumerate(zip(start, row_values)):
+        soil[r, s0:s0 + v.size] = v
+    out["soil"] = soil.reshape(no, P, n_xs, n_mem)
+    return out
+
+
+class VariableSpeedKernels:
+    """The validated content of a format-v3 (variable-speed) kernel file: ``speed`` is an FMU
+    input in [speed_min, speed_max]. Read-only arrays, shared by the instances of a process."""
+
+    variable_speed = True
+    rails = 1
+
+    def __init__(self, data, path="kernels"):
+        self.format_version = VS_FORMAT_VERSION
+        for key in ("dt", "speed_min", "speed_max", "xi_step", "soil_xi_step"):
+            v = float(data[key])
+            if not np.isfinite(v) or v < 0.0 or (key != "speed_min" and v <= 0.0):
+                raise KernelFileError(f"{path}: {key} = {v!r} out of range")
+            setattr(self, key, v)
+        if not self.speed_min < self.speed_max:
+            raise KernelFileError(f"{path}: speed range {self.speed_min!r}:{self.speed_max!r} m/s must have "
+                                  "MIN < MAX")
+        self.n_mem = int(data["n_mem"])
+        self.tolerance = float(data.get("tolerance", 0.0))
+        self.wheel_position = _float_array(data, "wheel_position", path, 1)
+        self.observer_x = _float_array(data, "observer_x", path, 1)
+        self.observer_y = _float_array(data, "observer_y", path, 1)
+        self.nw, self.no = self.wheel_position.size, self.observer_x.size
+        if self.nw < 1 or self.observer_y.size != self.no:
+            raise KernelFileError(f"{path}: wheel_position / observer_x / observer_y sizes do not fit")
+        self.contact_side = np.zeros(self.nw, dtype=np.intp)
+        self.residual_speed = _float_array(data, "residual_speed", path, 1)
+        if self.residual_speed.size < 2 or not np.all(np.diff(self.residual_speed) > 0):
+            raise KernelFileError(f"{path}: residual_speed must be >= 2 increasing speeds")
+        self.window = _float_array(data, "window", path, 1)
+        for key in _VS_RESIDUALS:
+            a = _float_array(data, key, path, 3)
+            if a.shape != (self.residual_speed.size, self.nw, self.nw):
+                raise KernelFileError(f"{path}: '{key}' must have shape (n_c, nw, nw)")
+            setattr(self, key, a)
+        self.rail = _float_array(data, "rail", path, 3)
+        self.ballast = _float_array(data, "ballast", path, 3)
+        self.track_lo = np.asarray(data["track_lo"], np.int64)
+        self.n_order, self.n_track = self.rail.shape[:2]
+        if self.ballast.shape != self.rail.shape or self.track_lo.shape != (self.n_track,) \
+                or self.window.shape != (self.n_mem,) or not 1 <= self.n_track <= self.n_mem:
+            raise KernelFileError(f"{path}: track rows, track_lo and window do not fit n_mem = {self.n_mem}")
+        self.soil = _float_array(data, "soil", path, 4)
+        if self.soil.shape[:2] != (self.no, self.n_order) or self.soil.shape[3] != self.n_mem:
+            raise KernelFileError(f"{path}: 'soil' must have shape (no, P, n_xs, n_mem)")
+        self.n_xs = self.soil.shape[2]
+        d = self.wheel_position[:, None] - self.wheel_position[None, :]
+        self.distances, inv = np.unique(np.round(d, 9), return_inverse=True)
+        self.pair_index = inv.reshape(d.shape)                    # d[j, i] = distances[pair_index[j, i]]
+        self.track_rows = np.stack([self.rail, self.ballast])      # (2, P, n_track, width)
+        self.speed = self.speed_min                               # start value of the input
+        self.compliance = self.compliance_at(self.speed_min)
+        for a in (self.wheel_position, self.observer_x, self.observer_y, self.residual_speed, self.window,
+                  self.rail, self.ballast, self.track_lo, self.soil, self.track_rows, self.pair_index,
+                  self.distances, self.compliance, *(getattr(self, k) for k in _VS_RESIDUALS)):
+            a.setflags(write=False)
+
+    def speed_ok(self, c):
+        """True when c is a finite speed inside [speed_min, speed_max] (relative slack 1e-12)."""
+        return (self.speed_min * (1 - SPEED_RANGE_RTOL) <= c <= self.speed_max * (1 + SPEED_RANGE_RTOL))
+
+    def speed_weights(self, speeds):
+        """(i, f): linear interpolation on residual_speed at each speed: value = (1-f) T[i] + f T[i+1]."""
+        cs = self.residual_speed
+        u = np.clip(np.interp(speeds, cs, np.arange(cs.size, dtype=np.float64)), 0, cs.size - 1)
+        i = np.minimum(np.floor(u).astype(np.intp), cs.size - 2)
+        return i, u - i
+
+    def table_at(self, key, speeds):
+        """residual / precursor table ``key`` at an array of speeds: (..., nw, nw)."""
+        i, f = self.speed_weights(np.asarray(speeds, np.float64))
+        T = getattr(self, key)
+        f = np.asarray(f)[..., None, None]
+        return (1.0 - f) * T[i] + f * T[i + 1]
+
+    def track_values(self, xi, lags, speeds):
+        """g_c(xi, l) of rail and ballast at xi (k, m) [m], lags (k,) int < n_track and speeds (k,):
+        (2, k, m) by Catmull-Rom over the stored nodes (zero outside them)."""
+        h = self.xi_step
+        u = xi / h
+        i = np.floor(u)
+        s = u - i
+        s2, s3 = s * s, s * s * s
+        w = ((-s3 + 2 * s2 - s) * 0.5, (3 * s3 - 5 * s2 + 2) * 0.5, (-3 * s3 + 4 * s2 + s) * 0.5, (s3 - s2) * 0.5)
+        col0 = i.astype(np.int64) - 1 - self.track_lo[lags][:, None]          # column of tap 0
+        width = self.rail.shape[2]
+        out = np.zeros((2,) + xi.shape)
+        taps = []
+        for t in range(4):
+            col = col0 + t
+            ok = (col >= 0) & (col < width)                 # outside the stored nodes: zero
+            taps.append((np.where(ok, col, 0), np.where(ok, w[t], 0.0)))
+        c = np.asarray(speeds, np.float64)[:, None]
+        cp = np.ones_like(c)
+        rows = self.track_rows
+        base = lags[:, None]
+        for p in range(self.n_order):
+            acc = 0.0
+            for col, wt in taps:
+                acc = acc + wt * rows[:, p, base, col]
+            out += cp * acc
+            cp = cp * c
+        return out
+
+    def compliance_at(self, c):
+        """Rail compliance C[j, k] for a step at speed c [m/N] (the implicit contact's matrix)."""
+        return self.step_matrices(c)[0]
+
+    def step_matrices(self, c):
+        """(rail, ballast) (nw, nw) [m/N]: the end-of-step response to the step's own forces at
+        speed c (lag 0 at d + c dt / 2, the precursor fold and the window's lag-0 share)."""
+        d = self.distances
+        G = self.track_values((d + 0.5 * c * self.dt)[None, :], np.zeros(1, np.int64), np.array([c]))[:, 0]
+        G = G[:, self.pair_index]
+        out = []
+        for k, q in enumerate(("rail", "ballast")):
+            out.append(G[k] + self.table_at("precursor_" + q, c) + self.window[0] * self.table_at("residual_" + q, c))
+        return out

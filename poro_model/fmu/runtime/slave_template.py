@@ -123,10 +123,13 @@ class PoroTrackSlave(Fmi2Slave):
         super().__init__(**kwargs)
         K = _kernels_for(self.resources)
         self._K = K
+        self._vs = getattr(K, "variable_speed", False)
         nw, no, n_mem = K.nw, K.no, K.n_mem
+        speed_text = (f"speed an input in [{K.speed_min:.6g}, {K.speed_max:.6g}] m/s" if self._vs
+                      else f"speed = {K.speed:.6g} m/s")
         self.description = (
             f"Railway track-ground system, {nw} wheel(s), {no} ground observer(s); precomputed step "
-            f"responses: dt = {K.dt:.6g} s (fixed communication step), speed = {K.speed:.6g} m/s, "
+            f"responses: dt = {K.dt:.6g} s (fixed communication step), {speed_text}, "
             f"memory {n_mem} steps. Forces and displacements downward positive, SI units.")
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=K.dt)
 
@@ -136,10 +139,22 @@ class PoroTrackSlave(Fmi2Slave):
         self._observer_x = K.observer_x.tolist()
         self._observer_y = K.observer_y.tolist()
         self._forces = [0.0] * nw
-        W = K.window
-        self._track = np.zeros((2 * W, 2 * nw))   # rail | ballast, row = future step
+        self._position = [0.0]  # train_position output
+        if self._vs:
+            W = n_mem
+            self._hist_F = np.zeros((n_mem, nw))   # pulse of step m at row m % n_mem: forces,
+            self._hist_X = np.zeros(n_mem)         # mid-step train position,
+            self._hist_c = np.zeros(n_mem)         # speed
+            self._pred = None                      # (n, speed, free rail, free ballast, C rail, C ballast)
+            self._bad_speed = None
+            self._track = np.zeros((1, 1))
+            self._block = np.zeros((1, 1))
+        else:
+            W = K.window
+            self._track = np.zeros((2 * W, 2 * nw))   # rail | ballast, row = future step
+            self._block = np.zeros((K.block, nw))     # forces of the current block
+        self._W = W
         self._soil = np.zeros((no, 2 * W))        # row = observer, column = future step
-        self._block = np.zeros((K.block, nw))     # forces of the current block
         self._p = 0            # buffer row of the current step
         self._n = 0            # steps done
         self._t0 = None        # time of the first step
@@ -154,16 +169,18 @@ class PoroTrackSlave(Fmi2Slave):
         self._compliance = K.compliance.ravel().tolist()
 
         # --- scratch arrays of the step (no allocation of large temporaries per step) ---
-        self._head_tmp = np.empty(K.block * 2 * nw)
-        self._head_tmp2d = self._head_tmp.reshape(K.block, 2 * nw)
-        self._soil_contrib = np.empty((no, 1, n_mem))
+        if not self._vs:
+            self._head_tmp = np.empty(K.block * 2 * nw)
+            self._head_tmp2d = self._head_tmp.reshape(K.block, 2 * nw)
+            self._soil_contrib = np.empty((no, 1, n_mem))
         self._setup_geometry()
 
         # --- variables: the table the builder wrote (poro_model.fmu.variables), in its order ---
         table = _variable_table(self.resources)
         storage = {"speed": self._speed, "wheel_position": self._wheel_position,
                    "observer_x": self._observer_x, "observer_y": self._observer_y,
-                   "wheel_force": self._forces, "rail_compliance": self._compliance}
+                   "wheel_force": self._forces, "rail_compliance": self._compliance,
+                   "train_position": self._position}
         y_offset = {"rail_displacement": 0, "ballast_displacement": nw, "soil_displacement": 2 * nw,
                     "rail_free_displacement": 2 * nw + no}
         counters = {}
@@ -181,14 +198,22 @@ class PoroTrackSlave(Fmi2Slave):
                 kw["variability"] = Fmi2Variability.fixed
             elif var["causality"] == "input":
                 getter = partial(list.__getitem__, storage[group], index)
-                setter = self._input_setter(storage[group], index, var["name"])
+                setter = (self._speed_setter() if group == "speed"
+                          else self._input_setter(storage[group], index, var["name"]))
             else:
-                values = storage.get(group, self._y)
-                getter = partial(list.__getitem__, values, y_offset.get(group, 0) + index)
+                if self._vs and group == "rail_free_displacement":
+                    getter = partial(self._predicted, 2, index)
+                elif self._vs and group == "rail_compliance":
+                    getter = partial(self._predicted, 4, index)
+                else:
+                    values = storage.get(group, self._y)
+                    getter = partial(list.__getitem__, values, y_offset.get(group, 0) + index)
                 setter = None
                 kw["initial"] = Fmi2Initial.exact
             description = var["description"]
-            if group == "speed":
+            if group == "speed" and self._vs:
+                description += f" [{K.speed_min:.17g}, {K.speed_max:.17g}] m/s"
+            elif group == "speed":
                 description += f" {K.speed:.17g} m/s (relative tolerance {_SPEED_RTOL:g})"
             self.register_variable(Real(var["name"], causality=causality[var["causality"]],
                                         description=description, getter=getter, setter=setter, **kw))
@@ -207,6 +232,8 @@ class PoroTrackSlave(Fmi2Slave):
         # xi at time t (mid-step): (xo - x0) - speed * t_mid
         self._xi_base = xo[:, None] - x0[None, :]
         self._xi = np.empty((no, nw))
+        if self._vs:
+            return
         # padded row index of (observer j, grid point k) is (j + no s) (n_xi + 3) + k, s the
         # kernel set of the contact (0; two rails: its rail side); rows k and k+1
         sets = np.arange(no)[:, None] + no * K.contact_side[None, :]          # (no, nw)
@@ -249,6 +276,26 @@ class PoroTrackSlave(Fmi2Slave):
                              "value is set")
         return setter
 
+    def _speed_setter(self):
+        K = self._K
+
+        def setter(value):
+            if K.speed_ok(value):   # False for NaN
+                self._speed[0] = value
+                self._bad_speed = None
+            else:
+                self._bad_speed = value
+                self._report(f"fmi2SetReal refused: speed = {value!r} m/s is outside this FMU's speed range "
+                             f"[{K.speed_min:g}, {K.speed_max:g}] m/s (or not finite); the previous value "
+                             f"{self._speed[0]!r} m/s is kept and doStep is refused until a valid speed "
+                             "is set")
+        return setter
+
+    def _predicted(self, which, index):
+        """rail_free_displacement (which = 2) or rail_compliance (4, row-major index) for the
+        next step at the current speed input (evaluated when read: direct feedthrough)."""
+        return float(np.ravel(self._vs_predict(self._speed[0])[which])[index])
+
     def _read_only_setter(self, name):
         def setter(value):
             self._fail(f"{name} is an output: it cannot be set (got {value!r})")
@@ -280,7 +327,9 @@ class PoroTrackSlave(Fmi2Slave):
         K = self._K
         problems = []
         speed = self._speed[0]
-        if not (speed == K.speed
+        if self._vs:
+            pass
+        elif not (speed == K.speed
                 or (np.isfinite(speed) and abs(speed - K.speed) <= _SPEED_RTOL * abs(K.speed))):
             problems.append(
                 f"speed = {speed!r} m/s differs from the build value {K.speed!r} m/s; this FMU's "
@@ -347,6 +396,9 @@ class PoroTrackSlave(Fmi2Slave):
             return f"not allowed {why}", 0
         if not self._params_ok:
             return "the parameters are invalid (see the initialization error)", 0
+        if self._vs and self._bad_speed is not None:
+            return (f"invalid input speed = {self._bad_speed!r} m/s (finite, inside this FMU's speed range "
+                    f"[{K.speed_min:g}, {K.speed_max:g}] m/s)"), 0
         if self._bad_inputs:
             names = ", ".join(f"wheel_force_{i + 1} = {v!r} N" for i, v in sorted(self._bad_inputs.items()))
             return f"invalid input(s) {names} (finite, |F| <= {MAX_FORCE:g} N)", 0
@@ -375,9 +427,104 @@ class PoroTrackSlave(Fmi2Slave):
         if self._t0 is None:
             self._t0 = current_time
         dt = self._K.dt
+        advance = self._vs_advance if self._vs else self._advance
         for i in range(m):
-            self._advance(current_time + i * dt)
+            advance(current_time + i * dt)
         return True
+
+    # ------------------------------------------------------------------ variable speed (format v3)
+    def _vs_predict(self, c):
+        """(n, c, free rail, free ballast, C rail, C ballast) of the step about to be taken at speed
+        c: the end-of-step displacements with zero forces over it, and the compliances (the
+        variable-speed convolution, poro_model.receptance.moving)."""
+        pred = self._pred
+        if pred is not None and pred[0] == self._n and pred[1] == c:
+            return pred
+        K = self._K
+        n, n_mem, dt = self._n, K.n_mem, K.dt
+        free = np.zeros((2, K.nw))
+        k = min(n, n_mem - 1)
+        if k > 0 and K.speed_ok(c):
+            lags = np.arange(1, k + 1)
+            idx = (n - lags) % n_mem
+            X, cs, F = self._hist_X[idx], self._hist_c[idx], self._hist_F[idx]
+            s_end = self._position[0] + c * dt
+            kt = min(k, K.n_track - 1)          # lags 1..kt have stored track rows
+            if kt > 0:
+                xi = K.distances[None, :] + (s_end - X[:kt])[:, None]
+                G = K.track_values(xi, lags[:kt], cs[:kt])[:, :, K.pair_index]   # (2, kt, nw, nw)
+                free += np.einsum("qlji,li->qj", G, F[:kt])
+            w = K.window[lags]
+            on = np.flatnonzero(w)
+            if on.size:
+                for qi, q in enumerate(("rail", "ballast")):
+                    R = K.table_at("residual_" + q, cs[on]) * w[on][:, None, None]
+                    free[qi] += np.einsum("lji,li->j", R, F[on])
+        if K.speed_ok(c):
+            Cr, Cb = K.step_matrices(c)
+        else:
+            Cr = Cb = np.full((K.nw, K.nw), np.nan)
+            free[:] = np.nan
+        self._pred = (n, c, free[0], free[1], Cr, Cb)
+        return self._pred
+
+    def _vs_advance(self, current_time):
+        """One kernel step at the current speed input with the current forces."""
+        K = self._K
+        nw, no, n_mem, dt = K.nw, K.no, K.n_mem, K.dt
+        c = self._speed[0]
+        F = np.array(self._forces)
+        _, _, fr, fb, Cr, Cb = self._vs_predict(c)
+        rail, ballast = fr + Cr @ F, fb + Cb @ F
+        s0 = self._position[0]
+        X = s0 + 0.5 * c * dt
+        m = self._n % n_mem
+        self._hist_F[m], self._hist_X[m], self._hist_c[m] = F, X, c
+        p = self._p
+        if no:
+            self._soil_scatter(F, X, c, p)
+        soil_now = self._soil[:, p].tolist() if no else []
+        self._position[0] = s0 + c * dt
+        self._n += 1
+        self._y[:] = rail.tolist() + ballast.tolist() + soil_now + [0.0] * nw
+        p += 1
+        W = self._W
+        if p == W and no:
+            self._soil[:, :W] = self._soil[:, W:]
+            self._soil[:, W:] = 0.0
+        self._p = 0 if p == W else p
+
+    def _soil_scatter(self, F, X, c, p):
+        """Each wheel's new pulse adds g_c(x_o - x_i0 - X, l) F_i to observer o's end of step n + l."""
+        K = self._K
+        hs, n_xs, P = K.soil_xi_step, K.n_xs, K.n_order
+        xi = self._xi_base - X                                    # (no, nw)
+        u = np.abs(xi) / hs
+        for o in range(K.no):
+            rows = K.soil[o]                                      # (P, n_xs, n_mem)
+            acc = None
+            for i in range(K.nw):
+                if not (u[o, i] <= n_xs - 1) or F[i] == 0.0:
+                    continue
+                i0 = min(int(u[o, i]), n_xs - 2)
+                s = u[o, i] - i0
+                s2, s3 = s * s, s * s * s
+                w = ((-s3 + 2 * s2 - s) * 0.5, (3 * s3 - 5 * s2 + 2) * 0.5, (-3 * s3 + 4 * s2 + s) * 0.5,
+                     (s3 - s2) * 0.5)
+                cp = F[i]
+                for q in range(P):
+                    par = -1.0 if q % 2 else 1.0
+                    outer = par if xi[o, i] < 0 else 1.0
+                    for t in range(4):
+                        j = i0 - 1 + t
+                        if j > n_xs - 1:
+                            continue
+                        a = cp * w[t] * outer * (par if j < 0 else 1.0)
+                        acc = a * rows[q, abs(j)] if acc is None else acc + a * rows[q, abs(j)]
+                    cp = cp * c
+            if acc is not None:
+                win = self._soil[o, p:p + K.n_mem]
+                np.add(win, acc, out=win)
 
     def _advance(self, current_time):
         """One kernel step with the current forces, starting at ``current_time``."""
@@ -432,16 +579,24 @@ class PoroTrackSlave(Fmi2Slave):
             p = 0
         self._p = p
         self._n = n + 1
+        self._position[0] = K.speed * (self._n * dt)
 
     # The native side calls these on the instance (get/set) and on the class (serialization).
     @_guarded
     def _get_fmu_state(self):
+        extra = {}
+        if self._vs:
+            extra = {"hist_F": self._hist_F.copy(), "hist_X": self._hist_X.copy(), "hist_c": self._hist_c.copy(),
+                     "bad_speed": np.nan if self._bad_speed is None else float(self._bad_speed),
+                     "has_bad_speed": self._bad_speed is not None}
         return {
+            **extra,
             "format": _STATE_FORMAT,
             "class": type(self).__name__,
             "track": self._track.copy(),
             "soil": self._soil.copy(),
             "block": self._block.copy(),
+            "position": list(self._position),
             "p": self._p,
             "n": self._n,
             "t0": np.nan if self._t0 is None else self._t0,
@@ -466,6 +621,10 @@ class PoroTrackSlave(Fmi2Slave):
             self._fail(f"fmi2SetFMUstate: cannot restore this state: {why}")
         arrays = [(self._track, np.asarray(state["track"])), (self._soil, np.asarray(state["soil"])),
                   (self._block, np.asarray(state["block"]))]
+        if self._vs:
+            if "hist_F" not in state:
+                self._fail("fmi2SetFMUstate: cannot restore this state: it has no speed history")
+            arrays += [(getattr(self, "_" + key), np.asarray(state[key])) for key in ("hist_F", "hist_X", "hist_c")]
         if any(mine.shape != theirs.shape for mine, theirs in arrays):
             self._fail("fmi2SetFMUstate: cannot restore this state: its buffers do not fit this FMU")
         for mine, theirs in arrays:
@@ -481,8 +640,11 @@ class PoroTrackSlave(Fmi2Slave):
         self._start = float(state.get("start", 0.0))
         self._bad_inputs.clear()
         self._params_ok = bool(state["params_ok"])
-        for name in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y"):
+        for name in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y", "position"):
             getattr(self, "_" + name)[:] = [float(v) for v in state[name]]
+        if self._vs:
+            self._bad_speed = float(state["bad_speed"]) if bool(state["has_bad_speed"]) else None
+            self._pred = None
         self._setup_geometry()
 
     @staticmethod
@@ -507,7 +669,7 @@ class PoroTrackSlave(Fmi2Slave):
             for key in ("class", "phase"):
                 if key in state:
                     state[key] = str(state[key])
-            for key in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y"):
+            for key in ("speed", "wheel_position", "observer_x", "observer_y", "forces", "y", "position"):
                 state[key] = np.asarray(state[key], dtype=np.float64).tolist()
             return state
         except Exception as e:
