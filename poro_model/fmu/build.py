@@ -47,7 +47,8 @@ from .kernel_file import (
 )
 from .variables import UNITS, fmu_variables
 
-__all__ = ["check_speed_range", "DEFAULT_CASE", "DEFAULT_WHEELS", "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
+__all__ = ["check_speed_range", "DEFAULT_CASE", "DEFAULT_WHEELS",
+           "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
            "build_fmu", "build_case_fmu", "runtime_source", "model_description", "fmu_identity",
            "VARIABLES_FILE_NAME", "RUNTIMES"]
 

@@ -26,22 +26,23 @@ from .runtime.kernels import (
     _HEADER,
     _VS_HEADER,
     _VS_RESIDUALS,
-    VS_FORMAT_VERSION,
-    VS_HEADER_SIZE,
-    VariableSpeedKernels,
     HEADER_SIZE,
     HEADER_SIZE_RAILS,
     KERNEL_FILE_NAME,
     KERNEL_FORMAT_VERSION,
     KERNEL_MAGIC,
+    VS_FORMAT_VERSION,
+    VS_HEADER_SIZE,
     KernelFileError,
     Kernels,
+    VariableSpeedKernels,
     decode_kernels,
     decode_variable_kernels,
     load_kernels,
 )
 
-__all__ = ["make_kernels", "make_variable_speed_kernels", "write_kernel_file", "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
+__all__ = ["make_kernels", "make_variable_speed_kernels", "write_kernel_file",
+           "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
            "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION", "DEFAULT_TOLERANCE"]
 
 #: default trimming tolerance of the kernel file (relative to each kernel's largest |value|)
