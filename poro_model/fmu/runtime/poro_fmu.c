@@ -46,6 +46,8 @@
 #define HEADER_SIZE 64u
 #define HEADER_SIZE_RAILS 72u /* the two-rail extension: rails, reserved */
 #define MAX_COUNT (1u << 28)
+#define VS_FORMAT_VERSION 3u
+#define VS_HEADER_SIZE 104u
 #define MAX_FORCE 1e9 /* [N] largest |wheel force| accepted (a wheel load is ~1e5 N), as the Python runtime */
 #define STATE_MAGIC 0x504f524fu /* "PORO" */
 #define STATE_VERSION 1u
@@ -76,6 +78,18 @@ typedef struct {
     float *soil;                      /* packed soil rows */
     int *row_start, *row_count;       /* [j][k] */
     size_t *row_offset;               /* [j][k] index into soil */
+    /* format v3 (variable speed; vs = 1): the fixed-frame Green's function, see kernels.py */
+    int vs, P, n_c, n_xs, nu;
+    double speed_min, speed_max, xi_step, soil_xi_step;
+    double *res_speed;                /* [n_c] */
+    double *window;                   /* [n_mem] */
+    double *res[4];                   /* residual rail, ballast, precursor rail, ballast: [n_c][nw][nw] */
+    int *track_lo, *track_count;      /* [n_track] */
+    size_t *track_off;                /* [n_track] start of lag l in each (quantity, term) row */
+    size_t n_band;                    /* values per (quantity, term) row */
+    float *trk;                       /* [q][p][n_band] */
+    double *dist;                     /* [nu] distinct wheel distances d = x_j - x_i (rounded to 1e-9 m) */
+    int *pair;                        /* [j][i] index into dist */
 } Kernels;
 
 /* ----------------------------------------------------------------------------- instance */
@@ -88,6 +102,7 @@ typedef struct {
     int64_t n;     /* steps done */
     double t0;     /* time of the first step */
     double time;   /* current time (FMI 3.0 'time') */
+    double pos;    /* train position at the end of the last step [m] */
 } Scalars;
 
 typedef struct {
@@ -111,6 +126,15 @@ typedef struct {
     double *fwork;    /* FFT scratch: [nw][L] force spectra, [L] one output (not state) */
     double *sacc;     /* soil accumulator [no][2W] */
     double *xi_base;  /* [j][i] = observer_x_j - wheel_position_i, set at initialization */
+    int off_pos;      /* train_position */
+    /* variable speed: pulse history (state) [n_mem] rows: forces [nw], mid-step position, speed */
+    double *histF, *histX, *histc;
+    /* the next step's prediction at speed pred_c after pred_n steps (not state; a cache) */
+    int pred_valid;
+    int64_t pred_n;
+    double pred_c;
+    double *pred;     /* free rail [nw], free ballast [nw], C rail [nw nw], C ballast [nw nw] */
+    double *gwork;    /* [2 nu] */
 } Instance;
 
 /* ----------------------------------------------------------------------------- logging */
@@ -163,6 +187,139 @@ static double rd_f64(const unsigned char *b)
     return d;
 }
 
+/* float32 value v of n_f stored as 4 byte planes at b */
+static float plane_float(const unsigned char *b, size_t n_f, size_t v)
+{
+    uint32_t u = (uint32_t)b[v] | (uint32_t)b[n_f + v] << 8 | (uint32_t)b[2 * n_f + v] << 16
+                 | (uint32_t)b[3 * n_f + v] << 24;
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+/* Format v3 (variable speed) from the file's bytes; on failure log the reason and return 0. */
+static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, const char *path)
+{
+    Kernels *K = &c->K;
+    const unsigned char *b;
+    uint32_t nw, no, n_mem, n_track, P, n_c, n_xs, n_band, n_soil;
+    size_t nr, n_f, expect, total = 0, nn;
+    if (size < VS_HEADER_SIZE || rd_u32(buf + 12) != VS_HEADER_SIZE || rd_u32(buf + 52) != 0) {
+        logf_(c, 1, "kernel file %s: a format v3 file needs the %u-byte header", path, VS_HEADER_SIZE);
+        return 0;
+    }
+    nw = rd_u32(buf + 16); no = rd_u32(buf + 20); n_mem = rd_u32(buf + 24); n_track = rd_u32(buf + 28);
+    P = rd_u32(buf + 32); n_c = rd_u32(buf + 36); n_xs = rd_u32(buf + 40); n_band = rd_u32(buf + 44);
+    n_soil = rd_u32(buf + 48);
+    if (nw < 1 || nw > 4096 || no > 4096 || n_mem < 1 || n_mem > MAX_COUNT || n_track < 1 || n_track > n_mem
+        || P < 1 || P > 3 || n_c < 2 || n_c > 4096 || n_xs < 2 || n_xs > MAX_COUNT || n_band > MAX_COUNT
+        || n_soil > MAX_COUNT) {
+        logf_(c, 1, "kernel file %s: header sizes out of range", path);
+        return 0;
+    }
+    nn = (size_t)nw * nw;
+    nr = (size_t)no * P * n_xs;
+    n_f = 2 * (size_t)P * n_band + n_soil;
+    expect = VS_HEADER_SIZE + 8 * ((size_t)nw + 2 * (size_t)no + n_c + n_mem + 4 * (size_t)n_c * nn)
+             + 4 * (2 * (size_t)n_track + 2 * nr) + 4 * n_f;
+    if (size != expect) {
+        logf_(c, 1, "kernel file %s: size %lu bytes does not match its header (%lu bytes)", path,
+              (unsigned long)size, (unsigned long)expect);
+        return 0;
+    }
+    K->vs = 1; K->rails = 1;
+    K->nw = (int)nw; K->no = (int)no; K->n_mem = (int)n_mem; K->n_track = (int)n_track; K->P = (int)P;
+    K->n_c = (int)n_c; K->n_xs = (int)n_xs; K->n_band = n_band; K->n_xi = 2;
+    K->dt = rd_f64(buf + 56); K->speed_min = rd_f64(buf + 64); K->speed_max = rd_f64(buf + 72);
+    K->xi_step = rd_f64(buf + 80); K->soil_xi_step = rd_f64(buf + 88);
+    K->speed = K->speed_min;
+    if (!(isfinite(K->dt) && K->dt > 0.0 && isfinite(K->speed_min) && K->speed_min >= 0.0 && isfinite(K->speed_max)
+          && K->speed_max > K->speed_min && isfinite(K->xi_step) && K->xi_step > 0.0 && isfinite(K->soil_xi_step)
+          && K->soil_xi_step > 0.0)) {
+        logf_(c, 1, "kernel file %s: dt, speed range or xi steps out of range", path);
+        return 0;
+    }
+    K->wheel0 = (double *)mem_alloc(c, sizeof(double) * nw);
+    K->obs_x0 = (double *)mem_alloc(c, sizeof(double) * (no + 1));
+    K->obs_y0 = (double *)mem_alloc(c, sizeof(double) * (no + 1));
+    K->res_speed = (double *)mem_alloc(c, sizeof(double) * n_c);
+    K->window = (double *)mem_alloc(c, sizeof(double) * n_mem);
+    for (int k = 0; k < 4; k++) K->res[k] = (double *)mem_alloc(c, sizeof(double) * n_c * nn);
+    K->track_lo = (int *)mem_alloc(c, sizeof(int) * n_track);
+    K->track_count = (int *)mem_alloc(c, sizeof(int) * n_track);
+    K->track_off = (size_t *)mem_alloc(c, sizeof(size_t) * n_track);
+    K->trk = (float *)mem_alloc(c, sizeof(float) * (2 * (size_t)P * n_band + 1));
+    K->soil = (float *)mem_alloc(c, sizeof(float) * (n_soil + 1));
+    K->row_start = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
+    K->row_count = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
+    K->row_offset = (size_t *)mem_alloc(c, sizeof(size_t) * (nr + 1));
+    K->side = (int *)mem_alloc(c, sizeof(int) * nw);
+    K->dist = (double *)mem_alloc(c, sizeof(double) * nn);
+    K->pair = (int *)mem_alloc(c, sizeof(int) * nn);
+    K->compliance = (double *)mem_alloc(c, sizeof(double) * nn);
+    if (!K->wheel0 || !K->obs_x0 || !K->obs_y0 || !K->res_speed || !K->window || !K->res[0] || !K->res[1]
+        || !K->res[2] || !K->res[3] || !K->track_lo || !K->track_count || !K->track_off || !K->trk || !K->soil
+        || !K->row_start || !K->row_count || !K->row_offset || !K->side || !K->dist || !K->pair || !K->compliance) {
+        logf_(c, 1, "kernel file %s: out of memory", path);
+        return 0;
+    }
+    b = buf + VS_HEADER_SIZE;
+    for (size_t i = 0; i < nw; i++, b += 8) K->wheel0[i] = rd_f64(b);
+    for (size_t j = 0; j < no; j++, b += 8) K->obs_x0[j] = rd_f64(b);
+    for (size_t j = 0; j < no; j++, b += 8) K->obs_y0[j] = rd_f64(b);
+    for (size_t k = 0; k < n_c; k++, b += 8) K->res_speed[k] = rd_f64(b);
+    for (size_t l = 0; l < n_mem; l++, b += 8) K->window[l] = rd_f64(b);
+    for (int k = 0; k < 4; k++)
+        for (size_t m = 0; m < n_c * nn; m++, b += 8) K->res[k][m] = rd_f64(b);
+    for (size_t k = 0; k + 1 < n_c; k++)
+        if (!(K->res_speed[k + 1] > K->res_speed[k])) {
+            logf_(c, 1, "kernel file %s: residual_speed must be increasing", path);
+            return 0;
+        }
+    for (size_t l = 0; l < n_track; l++, b += 4) K->track_lo[l] = (int)rd_u32(b);
+    for (size_t l = 0; l < n_track; l++, b += 4) {
+        K->track_count[l] = (int)rd_u32(b);
+        if (K->track_count[l] < 0 || total + (size_t)K->track_count[l] > n_band) {
+            logf_(c, 1, "kernel file %s: track lag ranges out of range", path);
+            return 0;
+        }
+        K->track_off[l] = total;
+        total += (size_t)K->track_count[l];
+    }
+    if (total != n_band) { logf_(c, 1, "kernel file %s: track lag ranges do not hold n_band values", path); return 0; }
+    for (size_t r = 0; r < nr; r++, b += 4) K->row_start[r] = (int)rd_u32(b);
+    total = 0;
+    for (size_t r = 0; r < nr; r++, b += 4) {
+        K->row_count[r] = (int)rd_u32(b);
+        if (K->row_start[r] < 0 || K->row_count[r] < 0 || K->row_start[r] + K->row_count[r] > (int)n_mem
+            || total + (size_t)K->row_count[r] > n_soil) {
+            logf_(c, 1, "kernel file %s: soil row %lu out of range", path, (unsigned long)r);
+            return 0;
+        }
+        K->row_offset[r] = total;
+        total += (size_t)K->row_count[r];
+    }
+    if (total != n_soil) { logf_(c, 1, "kernel file %s: soil rows do not hold n_soil values", path); return 0; }
+    for (size_t v = 0; v < n_f; v++) {
+        float f = plane_float(b, n_f, v);
+        if (!isfinite(f)) { logf_(c, 1, "kernel file %s: non-finite kernel value", path); return 0; }
+        if (v < 2 * (size_t)P * n_band) K->trk[v] = f;
+        else K->soil[v - 2 * (size_t)P * n_band] = f;
+    }
+    /* distinct distances d = x_j - x_i rounded to 1e-9 m (as kernels.py: np.unique(np.round(d, 9))) */
+    K->nu = 0;
+    for (size_t j = 0; j < nw; j++)
+        for (size_t i = 0; i < nw; i++) {
+            double d = nearbyint((K->wheel0[j] - K->wheel0[i]) * 1e9) / 1e9;
+            int u = 0;
+            while (u < K->nu && K->dist[u] != d) u++;
+            if (u == K->nu) K->dist[K->nu++] = d;
+            K->pair[j * nw + i] = u;
+        }
+    for (size_t i = 0; i < nw; i++) K->side[i] = 0;
+    return 1;
+}
+
 /* Read the kernel file into K; on failure log the reason and return 0. */
 static int load_kernels(Instance *c, const char *path)
 {
@@ -188,9 +345,13 @@ static int load_kernels(Instance *c, const char *path)
         goto done;
     }
     hsize = rd_u32(buf + 12);
+    if (rd_u32(buf + 8) == VS_FORMAT_VERSION) {
+        ok = load_vs_kernels(c, buf, (size_t)size, path);
+        goto done;
+    }
     if (rd_u32(buf + 8) != KERNEL_FORMAT_VERSION) {
-        logf_(c, 1, "kernel file %s: format_version %u is not supported (this runtime reads %u)", path,
-              rd_u32(buf + 8), KERNEL_FORMAT_VERSION);
+        logf_(c, 1, "kernel file %s: format_version %u is not supported (this runtime reads %u and %u)", path,
+              rd_u32(buf + 8), KERNEL_FORMAT_VERSION, VS_FORMAT_VERSION);
         goto done;
     }
     if (hsize != HEADER_SIZE && hsize != HEADER_SIZE_RAILS) {
@@ -345,6 +506,7 @@ static int setup_tail(Instance *c)
     Kernels *K = &c->K;
     const int nw = K->nw, n = K->n_track, q2 = 2 * nw;
     int L = 1, bits = 0;
+    if (K->vs) { K->block = 1; K->fft_len = 0; return 1; }
     K->block = n <= 128 ? n : 128;   /* head 2 nw^2 B per step vs ~(3 nw FFTs + 2 nw^2 L) / B */
     K->n_head = K->block < n ? K->block : n;
     if (n <= K->block) { K->fft_len = 0; return 1; }
@@ -379,6 +541,10 @@ static void free_kernels(Instance *c)
     mem_free(c, K->track); mem_free(c, K->compliance); mem_free(c, K->soil);
     mem_free(c, K->row_start); mem_free(c, K->row_count); mem_free(c, K->row_offset); mem_free(c, K->side);
     mem_free(c, K->tail_spec); mem_free(c, K->twiddle); mem_free(c, K->bitrev);
+    mem_free(c, K->res_speed); mem_free(c, K->window);
+    for (int k = 0; k < 4; k++) mem_free(c, K->res[k]);
+    mem_free(c, K->track_lo); mem_free(c, K->track_count); mem_free(c, K->track_off); mem_free(c, K->trk);
+    mem_free(c, K->dist); mem_free(c, K->pair);
 }
 
 /* ----------------------------------------------------------------------------- instance set-up */
@@ -395,6 +561,7 @@ static void reset_state(Instance *c)
     memcpy(c->values + c->off_wheel, K->wheel0, sizeof(double) * K->nw);
     memcpy(c->values + c->off_ox, K->obs_x0, sizeof(double) * K->no);
     memcpy(c->values + c->off_oy, K->obs_y0, sizeof(double) * K->no);
+    c->pred_valid = 0;
 }
 
 static Instance *instantiate(int fmi, const char *name, const char *resource_dir, int logging_on,
@@ -441,12 +608,17 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         c->off_soil = 1 + 4 * nw + 2 * no;
         c->off_free = 1 + 4 * nw + 3 * no;
         c->off_comp = 1 + 5 * nw + 3 * no;
-        c->n_vars = c->off_comp + nw * nw;
-        c->W = K->n_mem + 1;
+        c->off_pos = c->off_comp + nw * nw;
+        c->n_vars = c->off_pos + 1;
+        c->W = K->vs ? K->n_mem : K->n_mem + 1;
         n_values = (size_t)c->off_comp;
-        n_acc = (size_t)2 * c->W * 2 * nw;
+        /* variable speed: the "track accumulator" holds the pulse history, (nw + 2) n_mem values */
+        n_acc = K->vs ? (size_t)K->n_mem * (nw + 2) : (size_t)2 * c->W * 2 * nw;
         n_sacc = (size_t)no * 2 * c->W;
         c->state_bytes = sizeof(Scalars) + sizeof(double) * (n_values + n_acc + n_sacc + (size_t)K->block * nw);
+        c->pred = (double *)mem_alloc(c, sizeof(double) * (2 * nw + 2 * nw * nw));
+        c->gwork = (double *)mem_alloc(c, sizeof(double) * (2 * nw * nw + 2));
+        if (!c->pred || !c->gwork) { logf_(c, 1, "instantiate: out of memory"); goto fail; }
         c->fwork = (double *)mem_alloc(c, sizeof(double) * 2 * ((size_t)K->fft_len * (nw + 1) + 1));
         c->state = (unsigned char *)mem_alloc(c, c->state_bytes);
         c->xi_base = (double *)mem_alloc(c, sizeof(double) * (no * nw + 1));
@@ -456,12 +628,21 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         c->acc = c->values + n_values;
         c->sacc = c->acc + n_acc;
         c->blockF = c->sacc + n_sacc;
+        c->histF = c->acc;
+        c->histX = c->acc + (size_t)K->n_mem * nw;
+        c->histc = c->histX + K->n_mem;
         reset_state(c);
     }
-    logf_(c, 0, "instantiated: %d wheel(s), %d observer(s), n_mem %d, dt %g s, speed %g m/s", c->K.nw, c->K.no,
-          c->K.n_mem, c->K.dt, c->K.speed);
+    if (c->K.vs)
+        logf_(c, 0, "instantiated: %d wheel(s), %d observer(s), n_mem %d, dt %g s, speed input in [%g, %g] m/s",
+              c->K.nw, c->K.no, c->K.n_mem, c->K.dt, c->K.speed_min, c->K.speed_max);
+    else
+        logf_(c, 0, "instantiated: %d wheel(s), %d observer(s), n_mem %d, dt %g s, speed %g m/s", c->K.nw, c->K.no,
+              c->K.n_mem, c->K.dt, c->K.speed);
     return c;
 fail:
+    mem_free(c, c->pred);
+    mem_free(c, c->gwork);
     free_kernels(c);
     mem_free(c, c->state);
     mem_free(c, c->xi_base);
@@ -479,6 +660,8 @@ static void free_instance(Instance *c)
     mem_free(c, c->state);
     mem_free(c, c->xi_base);
     mem_free(c, c->fwork);
+    mem_free(c, c->pred);
+    mem_free(c, c->gwork);
     mem_free(c, c->name);
     tmp = *c;
     mem_free(&tmp, c);
@@ -504,7 +687,7 @@ static int check_parameters(Instance *c)
     Kernels *K = &c->K;
     int ok = 1;
     double v = c->values[0];
-    if (!(v == K->speed || (isfinite(v) && fabs(v - K->speed) <= SPEED_RTOL * fabs(K->speed)))) {
+    if (!K->vs && !(v == K->speed || (isfinite(v) && fabs(v - K->speed) <= SPEED_RTOL * fabs(K->speed)))) {
         logf_(c, 1, "invalid parameter: speed = %.17g m/s differs from the build value %.17g m/s; this FMU's "
               "responses were computed for that speed only (rebuild the FMU for another speed)", v, K->speed);
         ok = 0;
@@ -531,6 +714,194 @@ static void setup_geometry(Instance *c)
     for (int j = 0; j < c->K.no; j++)
         for (int i = 0; i < c->K.nw; i++)
             c->xi_base[j * c->K.nw + i] = c->values[c->off_ox + j] - c->values[c->off_wheel + i];
+}
+
+/* ----------------------------------------------------------------------------- variable speed */
+static int speed_ok(const Kernels *K, double v)
+{
+    return v >= K->speed_min * (1.0 - 1e-12) && v <= K->speed_max * (1.0 + 1e-12);   /* false for NaN */
+}
+
+/* residual / precursor table k at speed v: out[nw nw] = (1 - f) T[i] + f T[i + 1] (linear in v) */
+static void table_at(const Kernels *K, int k, double v, double *out)
+{
+    const double *cs = K->res_speed;
+    const int n = K->n_c, nn = K->nw * K->nw;
+    int i = 0;
+    double f;
+    if (v <= cs[0]) { i = 0; f = 0.0; }
+    else if (v >= cs[n - 1]) { i = n - 2; f = 1.0; }
+    else {
+        while (i < n - 2 && v >= cs[i + 1]) i++;
+        f = (v - cs[i]) / (cs[i + 1] - cs[i]);
+    }
+    for (int m = 0; m < nn; m++) out[m] = (1.0 - f) * K->res[k][(size_t)i * nn + m] + f * K->res[k][(size_t)(i + 1) * nn + m];
+}
+
+/* g_c(xi, l) of rail (g[0]) and ballast (g[1]): Catmull-Rom over lag l's stored nodes, series in c */
+static void track_value(const Kernels *K, double xi, int l, double cl, double *g)
+{
+    const double u = xi / K->xi_step, fl = floor(u), s = u - fl;
+    const double s2 = s * s, s3 = s2 * s;
+    const double w[4] = {(-s3 + 2 * s2 - s) * 0.5, (3 * s3 - 5 * s2 + 2) * 0.5, (-3 * s3 + 4 * s2 + s) * 0.5,
+                         (s3 - s2) * 0.5};
+    const long col0 = (long)fl - 1 - K->track_lo[l];
+    const long cnt = K->track_count[l];
+    g[0] = g[1] = 0.0;
+    if (col0 + 3 < 0 || col0 >= cnt) return;
+    for (int q = 0; q < 2; q++) {
+        double cp = 1.0, out = 0.0;
+        for (int p = 0; p < K->P; p++) {
+            const float *row = K->trk + ((size_t)q * K->P + p) * K->n_band + K->track_off[l];
+            double acc = 0.0;
+            for (int t = 0; t < 4; t++) {
+                long col = col0 + t;
+                if (col >= 0 && col < cnt) acc += w[t] * (double)row[col];
+            }
+            out += cp * acc;
+            cp *= cl;
+        }
+        g[q] = out;
+    }
+}
+
+/* The next step's free displacements and compliances at speed v (c->pred; kernels.py's format v3) */
+static const double *vs_predict(Instance *c, double v)
+{
+    const Kernels *K = &c->K;
+    const int nw = K->nw, nn = nw * nw, n_mem = K->n_mem;
+    const int64_t n = c->s->n;
+    double *fr = c->pred, *fb = c->pred + nw, *Cr = c->pred + 2 * nw, *Cb = Cr + nn;
+    double *g = c->gwork, *R = c->gwork;
+    int k, kt;
+    if (c->pred_valid && c->pred_n == n && c->pred_c == v) return c->pred;
+    for (int j = 0; j < 2 * nw; j++) fr[j] = 0.0;
+    k = n < n_mem - 1 ? (int)n : n_mem - 1;
+    kt = k < K->n_track - 1 ? k : K->n_track - 1;
+    {
+        const double s_end = c->s->pos + v * K->dt;
+        for (int l = 1; l <= kt; l++) {
+            const int idx = (int)((n - l) % n_mem);
+            const double delta = s_end - c->histX[idx], cl = c->histc[idx];
+            const double *F = c->histF + (size_t)idx * nw;
+            for (int u = 0; u < K->nu; u++) track_value(K, K->dist[u] + delta, l, cl, g + 2 * u);
+            for (int j = 0; j < nw; j++) {
+                double ar = 0.0, ab = 0.0;
+                for (int i = 0; i < nw; i++) {
+                    const double *gu = g + 2 * K->pair[j * nw + i];
+                    ar += gu[0] * F[i];
+                    ab += gu[1] * F[i];
+                }
+                fr[j] += ar;
+                fb[j] += ab;
+            }
+        }
+    }
+    /* the memory tail's static residual at each old pulse's speed, on the window's lags */
+    for (int l = 1; l <= k; l++) {
+        const double w = K->window[l];
+        const int idx = (int)((n - l) % n_mem);
+        const double *F = c->histF + (size_t)idx * nw;
+        if (w == 0.0) continue;
+        for (int q = 0; q < 2; q++) {
+            double *f = q ? fb : fr;
+            table_at(K, q, c->histc[idx], R);
+            for (int j = 0; j < nw; j++) {
+                double a = 0.0;
+                for (int i = 0; i < nw; i++) a += w * R[j * nw + i] * F[i];
+                f[j] += a;
+            }
+        }
+    }
+    /* compliances: lag 0 at d + v dt / 2, the precursor fold and the window's lag-0 share */
+    for (int u = 0; u < K->nu; u++) track_value(K, K->dist[u] + 0.5 * v * K->dt, 0, v, g + 2 * u);
+    for (int m = 0; m < nn; m++) { Cr[m] = g[2 * K->pair[m]]; Cb[m] = g[2 * K->pair[m] + 1]; }
+    for (int q = 0; q < 2; q++) {
+        double *C = q ? Cb : Cr;
+        table_at(K, 2 + q, v, R);
+        for (int m = 0; m < nn; m++) C[m] += R[m];
+        table_at(K, q, v, R);
+        for (int m = 0; m < nn; m++) C[m] += K->window[0] * R[m];
+    }
+    c->pred_valid = 1;
+    c->pred_n = n;
+    c->pred_c = v;
+    return c->pred;
+}
+
+/* The new pulse of wheel i (force f, mid-step train position X, speed v) at observer j: adds
+ * g_v(x_j - x_i0 - X, l) f to the end of step n + l (soil rows (o, p, k), lags stored per row) */
+static void vs_soil_pulse(Instance *c, int j, int i, double f, double X, double v, double *sacc)
+{
+    const Kernels *K = &c->K;
+    const double xi = c->xi_base[j * K->nw + i] - X, u = fabs(xi) / K->soil_xi_step;
+    int i0;
+    double s, s2, s3, w[4], cp = f;
+    if (!(u <= K->n_xs - 1) || f == 0.0) return;
+    i0 = (int)u;
+    if (i0 > K->n_xs - 2) i0 = K->n_xs - 2;
+    s = u - i0; s2 = s * s; s3 = s2 * s;
+    w[0] = (-s3 + 2 * s2 - s) * 0.5; w[1] = (3 * s3 - 5 * s2 + 2) * 0.5; w[2] = (-3 * s3 + 4 * s2 + s) * 0.5;
+    w[3] = (s3 - s2) * 0.5;
+    for (int p = 0; p < K->P; p++) {
+        const double par = p % 2 ? -1.0 : 1.0, outer = xi < 0 ? par : 1.0;
+        for (int t = 0; t < 4; t++) {
+            const int jj = i0 - 1 + t, k = jj < 0 ? -jj : jj;
+            size_t r;
+            double a;
+            const float *row;
+            if (jj > K->n_xs - 1) continue;
+            r = ((size_t)j * K->P + p) * K->n_xs + k;
+            a = cp * w[t] * outer * (jj < 0 ? par : 1.0);
+            row = K->soil + K->row_offset[r] - K->row_start[r];
+            for (int l = K->row_start[r]; l < K->row_start[r] + K->row_count[r]; l++) sacc[l] += a * (double)row[l];
+        }
+        cp *= v;
+    }
+}
+
+/* One kernel step at the current speed input with the current forces (format v3). */
+static void vs_step(Instance *c)
+{
+    const Kernels *K = &c->K;
+    const int nw = K->nw, no = K->no, nn = nw * nw, W = c->W;
+    const double v = c->values[0], *F = c->values + c->off_force;
+    const double *P = vs_predict(c, v);
+    Scalars *s = c->s;
+    const int m = (int)(s->n % K->n_mem);
+    const double X = s->pos + 0.5 * v * K->dt;
+    int p = s->p;
+    double *y = c->values;
+    for (int j = 0; j < nw; j++) {
+        double r = 0.0, b = 0.0;
+        for (int i = 0; i < nw; i++) {
+            r += P[2 * nw + j * nw + i] * F[i];
+            b += P[2 * nw + nn + j * nw + i] * F[i];
+        }
+        y[c->off_rail + j] = P[j] + r;
+        y[c->off_ballast + j] = P[nw + j] + b;
+    }
+    memcpy(c->histF + (size_t)m * nw, F, sizeof(double) * nw);
+    c->histX[m] = X;
+    c->histc[m] = v;
+    for (int j = 0; j < no; j++) {
+        double *sacc = c->sacc + (size_t)j * 2 * W + p;
+        for (int i = 0; i < nw; i++) vs_soil_pulse(c, j, i, F[i], X, v, sacc);
+        y[c->off_soil + j] = sacc[0];
+    }
+    s->pos += v * K->dt;
+    s->n += 1;
+    c->pred_valid = 0;
+    p += 1;
+    if (p == W) {
+        for (int j = 0; j < no; j++) {
+            double *sa = c->sacc + (size_t)j * 2 * W;
+            memcpy(sa, sa + W, sizeof(double) * W);
+            memset(sa + W, 0, sizeof(double) * W);
+        }
+        p = 0;
+    }
+    s->p = p;
 }
 
 /* acc[l] += a * row_r[l] for the lags l in [lo, hi) of soil row r (r = (s no + j) n_xi + k) */
@@ -655,6 +1026,7 @@ static void kernel_step(Instance *c, double t)
     }
     s->p = p;
     s->n += 1;
+    s->pos = K->speed * ((double)s->n * K->dt);
 }
 
 static int do_step(Instance *c, double t, double h)
@@ -679,7 +1051,15 @@ static int do_step(Instance *c, double t, double h)
     }
     if (!s->have_t0) { s->t0 = t; s->have_t0 = 1; }
     n_sub = (long)n_sub_d;
-    for (long m = 0; m < n_sub; m++) kernel_step(c, t + (double)m * K->dt);
+    if (K->vs && !speed_ok(K, c->values[0])) {
+        logf_(c, 1, "doStep refused: speed = %.17g m/s is outside this FMU's speed range [%g, %g] m/s", c->values[0],
+              K->speed_min, K->speed_max);
+        return ST_ERROR;
+    }
+    for (long m = 0; m < n_sub; m++) {
+        if (K->vs) vs_step(c);
+        else kernel_step(c, t + (double)m * K->dt);
+    }
     s->time = t + h;
     return ST_OK;
 }
@@ -725,8 +1105,20 @@ static int get_real(Instance *c, const uint32_t vr[], size_t nvr, double value[]
 {
     for (size_t k = 0; k < nvr; k++) {
         uint32_t v = vr[k];
-        if (v < (uint32_t)c->off_comp) value[k] = c->values[v];
-        else if (v < (uint32_t)c->n_vars) value[k] = c->K.compliance[v - c->off_comp];
+        if (c->K.vs && v >= (uint32_t)c->off_free && v < (uint32_t)c->off_pos) {
+            /* direct feedthrough: the next step's free displacement / compliance at the speed input */
+            const double *P;
+            if (!speed_ok(&c->K, c->values[0])) {
+                logf_(c, 1, "get refused: speed = %.17g m/s is outside this FMU's speed range [%g, %g] m/s",
+                      c->values[0], c->K.speed_min, c->K.speed_max);
+                return ST_ERROR;
+            }
+            P = vs_predict(c, c->values[0]);
+            value[k] = v < (uint32_t)c->off_comp ? P[v - c->off_free] : P[2 * c->K.nw + (v - c->off_comp)];
+        }
+        else if (v < (uint32_t)c->off_comp) value[k] = c->values[v];
+        else if (v < (uint32_t)c->off_pos) value[k] = c->K.compliance[v - c->off_comp];
+        else if (v == (uint32_t)c->off_pos) value[k] = c->s->pos;
         else if (c->fmi == 3 && v == (uint32_t)c->n_vars) value[k] = c->s->time;
         else { logf_(c, 1, "get refused: unknown value reference %u", v); return ST_ERROR; }
     }
@@ -741,6 +1133,7 @@ static void var_name(Instance *c, uint32_t v, char *out, size_t n)
                        c->off_free, c->off_comp};
     const int half = c->K.nw / 2;
     if (v == 0) { snprintf(out, n, "speed"); return; }
+    if (v == (uint32_t)c->off_pos) { snprintf(out, n, "train_position"); return; }
     if (v >= (uint32_t)c->off_comp) {
         int r = (int)v - c->off_comp, i = r / c->K.nw, k = r % c->K.nw;
         if (c->K.rails == 2)   /* rail_compliance_<side><i>_<side><k> */
@@ -777,6 +1170,11 @@ static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double v
             logf_(c, 1, "set refused: %s is an output: it cannot be set (got %.17g)", name, value[k]);
             return ST_ERROR;
         }
+        if (v == 0 && c->K.vs && !speed_ok(&c->K, value[k])) {
+            logf_(c, 1, "set refused: speed = %.17g m/s is outside this FMU's speed range [%g, %g] m/s (or not "
+                  "finite)", value[k], c->K.speed_min, c->K.speed_max);
+            return ST_ERROR;
+        }
         if (!isfinite(value[k])) {
             logf_(c, 1, "set refused: %s = %g is not finite", name, value[k]);
             return ST_ERROR;
@@ -786,7 +1184,7 @@ static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double v
                   MAX_FORCE);
             return ST_ERROR;
         }
-        if (v < (uint32_t)c->off_force) {
+        if (v < (uint32_t)c->off_force && !(v == 0 && c->K.vs)) {
             if (!require_mode(c, "setting a parameter", M(MODE_INSTANTIATED) | M(MODE_INIT))) {
                 logf_(c, 1, "set refused: parameter %s has variability 'fixed': it cannot be changed after "
                       "initialization (got %.17g)", name, value[k]);
@@ -846,6 +1244,7 @@ static int set_state(Instance *c, const void *state)
 {
     if (!state_fits(c, state, c->state_bytes, "setFMUstate")) return ST_ERROR;
     memcpy(c->state, state, c->state_bytes);
+    c->pred_valid = 0;
     setup_geometry(c);
     return ST_OK;
 }
