@@ -8,6 +8,9 @@
  * the wheels and observers (value references follow poro_model/fmu/variables.py). Forces vary
  * deterministically: F_i(n) = 5e4 + 2e4 sin(0.013 (n + 1)(i + 1)) + 1e4 cos(0.0071 n). A step is
  * set(forces) + doStep + get(rail, ballast, soil, free rail displacements). Links only libdl.
+ * A variable-speed FMU: FMU_HOST_SPEED=MIN:MAX in the environment; the speed input then follows
+ * c(n) = MIN + (MAX - MIN) (1 - cos(0.004 n)) / 2 (set with the forces), the outputs add
+ * train_position, and "checks" checks the speed's refusals instead of the fixed parameter's.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -157,10 +160,12 @@ static int deserialize(const unsigned char *b, size_t n, void **s)
 
 /* value references */
 static vr_t vr_force(int i) { return (vr_t)(1 + nw + 2 * no + i); }
-static int n_out(void) { return 3 * nw + no; }
+static int vs_flag(void);
+static int n_out(void) { return 3 * nw + no + vs_flag(); }
 static void out_vrs(vr_t *vr)
 {
-    for (int k = 0; k < n_out(); k++) vr[k] = (vr_t)(1 + 2 * nw + 2 * no + k); /* rail, ballast, soil, free */
+    for (int k = 0; k < 3 * nw + no; k++) vr[k] = (vr_t)(1 + 2 * nw + 2 * no + k); /* rail, ballast, soil, free */
+    if (vs_flag()) vr[3 * nw + no] = (vr_t)(1 + 5 * nw + 3 * no + nw * nw);  /* train_position */
 }
 static void forces(long n, double *F)
 {
@@ -168,6 +173,10 @@ static void forces(long n, double *F)
 }
 
 static double dt;
+static int vs;               /* variable-speed FMU: speed is an input in [c_lo, c_hi] */
+static double c_lo, c_hi;
+static double speed_at(long n) { return c_lo + (c_hi - c_lo) * 0.5 * (1.0 - cos(0.004 * n)); }
+static vr_t vr_position(void) { return (vr_t)(1 + 5 * nw + 3 * no + nw * nw); }
 static int one_step(long n, double *y)
 {
     vr_t fv[64], ov[256];
@@ -176,6 +185,11 @@ static int one_step(long n, double *y)
     for (int i = 0; i < nw; i++) fv[i] = vr_force(i);
     out_vrs(ov);
     forces(n, F);
+    if (vs) {
+        vr_t sv = 0;
+        double c = speed_at(n);
+        if ((r = set(&sv, 1, &c))) return r;
+    }
     if ((r = set(fv, (size_t)nw, F))) return r;
     if ((r = step(n * dt, dt))) return r;
     return get(ov, (size_t)n_out(), y);
@@ -206,7 +220,19 @@ static int run_checks(void)
     check(step(0.0, dt) == 3 && logged("doStep", e), "doStep before initialization -> Error, logged");
     check(init_begin() == 0, "enter initialization");
     get(&speed_vr, 1, &v);
-    {
+    if (vs) {
+        double bad = c_hi * 1.01, nan_c = NAN, before, after;
+        e = n_errors_logged;
+        check(set(&speed_vr, 1, &bad) == 3 && logged("speed range", e), "speed above the range -> Error naming the range");
+        bad = c_lo * 0.99 - 1e-3;
+        e = n_errors_logged;
+        check(set(&speed_vr, 1, &bad) == 3 && logged("speed", e), "speed below the range -> Error, logged");
+        get(&speed_vr, 1, &before);
+        e = n_errors_logged;
+        check(set(&speed_vr, 1, &nan_c) == 3 && logged("speed", e), "NaN speed -> Error, logged");
+        get(&speed_vr, 1, &after);
+        check(memcmp(&before, &after, sizeof before) == 0, "refused speed: the input is untouched");
+    } else {
         double bad = v + 1.0;
         set(&speed_vr, 1, &bad);
         e = n_errors_logged;
@@ -228,7 +254,22 @@ static int run_checks(void)
         get(&fv, 1, &after);
         check(memcmp(&before, &after, sizeof before) == 0, "1e300 N force: the input is untouched");
         e = n_errors_logged;
-        check(set(&speed_vr, 1, &v) == 3 && logged("speed", e), "setting a fixed parameter after init -> Error");
+        if (vs) {
+            double c = 0.5 * (c_lo + c_hi), bad = c_hi * 2.0 + 1.0, pos[2];
+            vr_t pv = vr_position();
+            check(set(&speed_vr, 1, &c) == 0, "speed input set in step mode");
+            check(set(&speed_vr, 1, &bad) == 3 && logged("speed range", e), "speed out of range in step mode -> Error");
+            void *s0 = NULL;
+            get(&pv, 1, pos);
+            get_state(&s0);
+            one_step(10, y);
+            get(&pv, 1, pos + 1);
+            check(fabs(pos[1] - pos[0] - speed_at(10) * dt) <= 1e-12 * fabs(pos[1]), "train_position += speed dt");
+            check(set_state(s0) == 0, "setFMUstate back (speed history included)");
+            free_state(&s0);
+        } else {
+            check(set(&speed_vr, 1, &v) == 3 && logged("speed", e), "setting a fixed parameter after init -> Error");
+        }
         e = n_errors_logged;
         check(set(ov, 1, &v) == 3 && logged("output", e), "setting an output -> Error");
     }
@@ -286,6 +327,8 @@ static int run_checks(void)
     return fails ? 1 : 0;
 }
 
+static int vs_flag(void) { return vs; }
+
 static double now(void)
 {
     struct timespec ts;
@@ -314,6 +357,7 @@ int main(int argc, char **argv)
     if (nw < 1 || nw > 16 || no < 0 || no > 16) { fprintf(stderr, "NW, NO out of range\n"); return 2; }
     /* dt: the FMU's step, from the environment of the test (argv[8] or 1e-3) */
     dt = getenv("FMU_HOST_DT") ? atof(getenv("FMU_HOST_DT")) : 1e-3;
+    if (getenv("FMU_HOST_SPEED") && sscanf(getenv("FMU_HOST_SPEED"), "%lf:%lf", &c_lo, &c_hi) == 2) vs = 1;
     (void)dvr;
     if (strcmp(mode, "checks") == 0) return run_checks();
     if (!instantiate() || init_begin() || init_end()) { fprintf(stderr, "initialization failed\n"); return 1; }

@@ -43,10 +43,16 @@ from .runtime.kernels import (
 
 __all__ = ["make_kernels", "make_variable_speed_kernels", "write_kernel_file",
            "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
-           "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION", "DEFAULT_TOLERANCE"]
+           "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION", "DEFAULT_TOLERANCE", "VS_DEFAULT_TOLERANCE"]
 
 #: default trimming tolerance of the kernel file (relative to each kernel's largest |value|)
 DEFAULT_TOLERANCE = 1e-5
+#: default of the variable-speed file (v3): at 1e-5 the trimmed band edges, summed over a long
+#: memory, changed the soft track's rail by 3.4e-5 of its maximum (0.7 s memory), at 1e-6 by
+#: 9e-9 (the float32 rounding alone) for a 20 % larger file (tests/test_fmu_variable_speed.py)
+VS_DEFAULT_TOLERANCE = 1e-6
+#: [s] shortest frequency period of a variable-speed build's track rows (make_variable_speed_kernels)
+MIN_PERIOD = 10.0
 
 
 def _layout(table, speed, dt, wheels, observers, memory):
@@ -173,17 +179,19 @@ def encode_kernels(arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> bytes:
     return b"".join(parts)
 
 
-def write_kernel_file(path, arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> str:
+def write_kernel_file(path, arrays: dict, tolerance: float | None = None) -> str:
     """Validate ``arrays`` (raises KernelFileError), write them as a kernel file; returns the path.
+    ``tolerance``: the trimming tolerance (default DEFAULT_TOLERANCE, VS_DEFAULT_TOLERANCE for a
+    variable-speed file).
 
     The bytes are read back with the runtime's reader before anything is written.
     """
     path = os.fspath(path)
     if int(np.asarray(arrays.get("format_version", 0))) == VS_FORMAT_VERSION:
-        data = encode_variable_kernels(arrays, tolerance)
+        data = encode_variable_kernels(arrays, VS_DEFAULT_TOLERANCE if tolerance is None else tolerance)
         VariableSpeedKernels(decode_variable_kernels(data, path), path)
     else:
-        data = encode_kernels(arrays, tolerance)
+        data = encode_kernels(arrays, DEFAULT_TOLERANCE if tolerance is None else tolerance)
         Kernels(decode_kernels(data, path), path)
     tmp = path + ".part"
     with open(tmp, "wb") as fh:
@@ -240,7 +248,8 @@ def _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range
 # variable speed (format v3)
 # ---------------------------------------------------------------------------------------------
 def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, wheels, observers,
-                                memory: float, order: int = 2, progress=None) -> tuple[dict, dict]:
+                                memory: float, order: int = 2, period_factor: float | None = None,
+                                progress=None) -> tuple[dict, dict]:
     """The in-memory arrays of a variable-speed kernel file (format v3) and an info dict.
 
     The fixed-frame Green's function of the table (:func:`~poro_model.receptance.greens.
@@ -259,7 +268,14 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
         Step and memory [s]. wheels, observers: as :func:`make_kernels`.
     order : int
         Terms - 1 of the series of the pulse's own motion in its speed (0..2).
+    period_factor : float, optional
+        The track rows' frequency period in units of the memory; default: 2x the memory, and on
+        a flexible ground (the ballast rows not zero: the soil's loss law, e.g. hysteretic, may
+        be non-causal) at least MIN_PERIOD = 10 s (the rows are computed again). The precursor's slow 1/t tails alias over the period: on the default case (0.3 s
+        memory, 25 m/s) the ballast differed from the converged fixed-speed kernels by 7 % at a
+        0.6 s period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %, 0.2 %, 0.05 %).
     """
+    import dataclasses
     import time
 
     from ..receptance.greens import greens_function, greens_grid
@@ -272,7 +288,13 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     t0 = time.perf_counter()
     d_max = float(np.max(np.abs(d)))
     grid = greens_grid(table, dt, n_mem * dt, (c_min, c_max), max(d_max, 1e-3), order=order)
+    if period_factor is not None:
+        grid = dataclasses.replace(grid, period_factor=float(period_factor))
     G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
+    flexible = bool(np.any(G.ballast != 0.0))
+    if period_factor is None and flexible and grid.period_factor * n_mem * dt < MIN_PERIOD:
+        grid = dataclasses.replace(grid, period_factor=MIN_PERIOD / (n_mem * dt))
+        G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
     model = VariableSpeedTrack(G, wheels, [tuple(o) for o in obs], (c_min, c_max), table=table)
     h, P = grid.xi_step, grid.order + 1
     lags = np.arange(n_mem)
@@ -312,7 +334,7 @@ def _lag_range(a, thresholds):
     return (0, 0) if big.size == 0 else (int(big[0]), int(big[-1] - big[0] + 1))
 
 
-def encode_variable_kernels(arrays: dict, tolerance: float = DEFAULT_TOLERANCE) -> bytes:
+def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANCE) -> bytes:
     """The bytes of a format-v3 kernel file from validated in-memory ``arrays``: float32 rows,
     each track lag trimmed to the nodes above ``tolerance`` x the largest |value| of its term
     (rail and ballast together), the lags after the last such one dropped, each soil row (o, p, k)
