@@ -17,7 +17,15 @@ every step adds the interpolated soil rows of all 8 observer-wheel pairs) and "a
 3000 steps the wheels have left the xi range: rail and ballast only).
 Goals (issue 10): native <= 0.2 x python, native <= 3 x trivial, in both phases.
 
-    python benchmarks/fmu_step.py [--repeats R]
+Variable speed (issue 11; ``--variable-speed`` only / ``--fixed-only`` to skip it): the FMU
+whose speed is an input (kernel format v3) against the fixed-speed FMU of the same real table
+(the built-in default case: Biot layer, table 60 Hz, c <= 30 m/s, spacings <= 20 m, offset
+7.5 m), 4 wheels, 2 observers, 1 s memory at 1 kHz, in the same C host: fixed at 20 m/s; variable
+in [10, 30] m/s with the host's speed history c(n) = 10 + 20 (1 - cos(0.004 n)) / 2. Prints the
+step costs (native and python), their ratios (goal: variable <= 2 x fixed, native), the kernel
+file sizes and the kernel build times.
+
+    python benchmarks/fmu_step.py [--repeats R] [--variable-speed | --fixed-only]
 
 Prints the figures, the machine (lscpu model, load average) and ends with one JSON line.
 """
@@ -102,13 +110,101 @@ def bench(host, lib, res, token, n, skip, env):
     return float(r.stdout.split()[-1])
 
 
+VS = {"wheels": (20.0, 17.5, 2.5, 0.0), "observers": ((30.0, 7.5), (50.0, 7.5)), "memory": 1.0, "speed": 20.0,
+      "range": (10.0, 30.0), "steps": {"native": 2000, "python": 300}}
+
+
+def variable_speed(host, tmp, repeats):
+    """The variable-speed FMU against the fixed-speed FMU of one real table (module docstring)."""
+    import time
+
+    from poro_model.case import load_case
+    from poro_model.fmu.build import DEFAULT_CASE
+    from poro_model.fmu.kernel_file import make_kernels as make_fixed
+    from poro_model.fmu.kernel_file import make_variable_speed_kernels
+    from poro_model.receptance import Envelope, ReceptanceTable
+
+    case = load_case(DEFAULT_CASE)
+    t0 = time.perf_counter()
+    table = ReceptanceTable.compute(case.ground, case.track, Envelope(60.0, 30.0, 20.0, (7.5,)), workers=1)
+    t_table = time.perf_counter() - t0
+    build, size, info = {}, {}, {}
+    t0 = time.perf_counter()
+    arrays, _ = make_fixed(table, VS["speed"], DT, VS["wheels"], VS["observers"], VS["memory"])
+    write_kernel_file(tmp / "fixed.bin", arrays)
+    build["fixed"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    arrays, vinfo = make_variable_speed_kernels(table, VS["range"], DT, VS["wheels"], VS["observers"], VS["memory"])
+    write_kernel_file(tmp / "variable.bin", arrays)
+    build["variable"] = time.perf_counter() - t0
+    del arrays
+    kv = load_kernels(tmp / "variable.bin")
+    info = {"n_track": kv.n_track, "band_width": kv.rail.shape[2], "xi_step": kv.xi_step, "order": kv.n_order - 1,
+            "period_factor": vinfo["grid"].period_factor, "soil_n_xi": kv.n_xs}
+    targets = {}
+    for kind in ("fixed", "variable"):
+        size[kind] = (tmp / f"{kind}.bin").stat().st_size
+        for rt in ("native", "python"):
+            fmu = build_fmu(tmp / f"{kind}.bin", tmp / f"{kind}_{rt}.fmu", runtime=rt, platforms=["x86_64-linux"])
+            targets[kind, rt] = unpack(fmu, tmp / f"{kind}_{rt}")
+    envs = {"native": {}, "python": python_env()}
+    speed_env = {"FMU_HOST_SPEED": f"{VS['range'][0]:g}:{VS['range'][1]:g}"}
+    times = {key: [] for key in targets}
+    for _ in range(repeats):
+        for (kind, rt), (lib, res, token) in targets.items():
+            env = {**envs[rt], **(speed_env if kind == "variable" else {})}
+            times[kind, rt].append(bench(host, lib, res, token, VS["steps"][rt], 0, env))
+    us = {key: statistics.median(v) for key, v in times.items()}
+    n_mem = int(round(VS["memory"] / DT))
+    print(f"Variable speed vs fixed speed: default case (table {t_table:.1f} s), {len(VS['wheels'])} wheels, "
+          f"{len(VS['observers'])} observers, n_mem = {n_mem}, speed {VS['speed']:g} m/s vs input in "
+          f"[{VS['range'][0]:g}, {VS['range'][1]:g}] m/s; median of {repeats} runs, one C host")
+    print(f"  v3 kernels: {info['n_track']} track lags, band up to {info['band_width']} nodes of "
+          f"{info['xi_step']:.3g} m, series order {info['order']}, soil {info['soil_n_xi']} xi nodes, period "
+          f"{info['period_factor']:.1f} x memory")
+    for rt in ("native", "python"):
+        print(f"  {rt:7s}: fixed {us['fixed', rt]:9.2f} us   variable {us['variable', rt]:9.2f} us   "
+              f"variable/fixed {us['variable', rt] / us['fixed', rt]:.2f}   runs fixed {times['fixed', rt]}, "
+              f"variable {times['variable', rt]}")
+    print(f"  kernel file: fixed {size['fixed'] / 1e6:.2f} MB, variable {size['variable'] / 1e6:.2f} MB "
+          f"(x{size['variable'] / size['fixed']:.2f}); build: fixed {build['fixed']:.1f} s, variable "
+          f"{build['variable']:.1f} s (x{build['variable'] / build['fixed']:.2f})")
+    ratio = us["variable", "native"] / us["fixed", "native"]
+    return {"n_mem": n_mem, "speed_range": list(VS["range"]), **info,
+            **{f"{kind}_{rt}_us": round(us[kind, rt], 3) for kind, rt in us},
+            "native_variable_over_fixed": round(ratio, 3),
+            "python_variable_over_fixed": round(us["variable", "python"] / us["fixed", "python"], 3),
+            "goal_native_2x_met": ratio <= 2.0, "kernel_bytes_fixed": size["fixed"],
+            "kernel_bytes_variable": size["variable"], "build_s_fixed": round(build["fixed"], 2),
+            "build_s_variable": round(build["variable"], 2)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--variable-speed", action="store_true", help="only the variable-speed comparison")
+    which.add_argument("--fixed-only", action="store_true", help="skip the variable-speed comparison")
     args = ap.parse_args(argv)
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         sys.exit("fmu_step: needs a C compiler (cc)")
+    if python_env() is None:
+        sys.exit("fmu_step: libpython not found; the python FMU cannot run in a C host")
+    if args.variable_speed:
+        with tempfile.TemporaryDirectory(prefix="fmu_step_") as tmp:
+            tmp = Path(tmp)
+            host = tmp / "fmu_host"
+            subprocess.run([cc, "-std=c99", "-O2", "-o", str(host), str(ROOT / "tests" / "fmu_host.c"), "-ldl",
+                            "-lm"], check=True)
+            load_before = os.getloadavg()
+            vs = variable_speed(host, tmp, args.repeats)
+            load_after = os.getloadavg()
+        model, ncpu = machine()
+        print(f"  machine: {model}, {ncpu} CPUs; load average {load_before[0]:.2f} before, {load_after[0]:.2f} after")
+        print(json.dumps({"machine": model, "cpus": ncpu, "load_before": round(load_before[0], 2),
+                          "load_after": round(load_after[0], 2), "variable_speed": vs}))
+        return
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="fmu_step_") as tmp:
         tmp = Path(tmp)
@@ -135,6 +231,7 @@ def main(argv=None):
             for rt, (lib, res, token) in targets.items():
                 for ph, skip in phases.items():
                     times[rt, ph].append(bench(host, lib, res, token, STEPS[rt], skip, envs[rt]))
+        vs = None if args.fixed_only else variable_speed(host, tmp, args.repeats)
     load_after = os.getloadavg()
     us = {key: statistics.median(v) for key, v in times.items()}
     model, ncpu = machine()
@@ -157,6 +254,8 @@ def main(argv=None):
                       "trivial_us": round(us["trivial", ph], 4), "native_over_python": round(r_py, 4),
                       "native_over_trivial": round(r_tr, 2), "goal_python_met": r_py <= 0.2,
                       "goal_trivial_met": r_tr <= 3.0}
+    if vs is not None:
+        result["variable_speed"] = vs
     print(json.dumps(result))
 
 

@@ -30,8 +30,9 @@ def test_variable_table_two_rail_layout():
     assert len(comp) == (2 * N) ** 2 and comp[-1] == "rail_compliance_right2_right2"
     # the single-rail table keeps its names
     one = [v.name for v in fmu_variables(2, 0)]
-    # speed, 5 per-wheel groups of 2, 4 compliances
-    assert "wheel_force_2" in one and "rail_compliance_1_2" in one and len(one) == 1 + 2 * 5 + 4
+    # speed, 5 per-wheel groups of 2, 4 compliances, train_position
+    assert "wheel_force_2" in one and "rail_compliance_1_2" in one and len(one) == 1 + 2 * 5 + 4 + 1
+    assert one[-1] == "train_position"
 
 
 def _arrays(**override):

@@ -269,11 +269,12 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     order : int
         Terms - 1 of the series of the pulse's own motion in its speed (0..2).
     period_factor : float, optional
-        The track rows' frequency period in units of the memory; default: 2x the memory, and on
-        a flexible ground (the ballast rows not zero: the soil's loss law, e.g. hysteretic, may
-        be non-causal) at least MIN_PERIOD = 10 s (the rows are computed again). The precursor's slow 1/t tails alias over the period: on the default case (0.3 s
-        memory, 25 m/s) the ballast differed from the converged fixed-speed kernels by 7 % at a
-        0.6 s period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %, 0.2 %, 0.05 %).
+        The track rows' frequency period in units of the memory; default: 2x the memory, and
+        on a flexible ground (the ballast rows not zero: the soil's loss law, e.g. hysteretic,
+        may be non-causal) at least MIN_PERIOD = 10 s (the rows are computed again). The
+        precursor's slow 1/t tails alias over the period: on the default case (0.3 s memory,
+        25 m/s) the ballast differed from the converged fixed-speed kernels by 7 % at a 0.6 s
+        period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %, 0.2 %, 0.05 %).
     """
     import dataclasses
     import time
