@@ -87,7 +87,9 @@ typedef struct {
     int *track_lo, *track_count;      /* [n_track] */
     size_t *track_off;                /* [n_track] start of lag l in each (quantity, term) row */
     size_t n_band;                    /* values per (quantity, term) row */
-    float *trk;                       /* [q][p][n_band] */
+    float *trk;                       /* [q][p][n_band] as stored (freed once trk6 is made) */
+    float *trk6;                      /* lag l: (count + 6) nodes (3 zero nodes each side) x [q][p] */
+    size_t *off6;                     /* [n_track] start of lag l in trk6 */
     double *dist;                     /* [nu] distinct wheel distances d = x_j - x_i (rounded to 1e-9 m) */
     int *pair;                        /* [j][i] index into dist */
 } Kernels;
@@ -254,6 +256,9 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
     K->row_count = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
     K->row_offset = (size_t *)mem_alloc(c, sizeof(size_t) * (nr + 1));
     K->side = (int *)mem_alloc(c, sizeof(int) * nw);
+    K->off6 = (size_t *)mem_alloc(c, sizeof(size_t) * n_track);
+    K->trk6 = (float *)mem_alloc(c, sizeof(float) * 2 * (size_t)P * (n_band + 6 * (size_t)n_track));
+    if (!K->off6 || !K->trk6) { logf_(c, 1, "kernel file %s: out of memory", path); return 0; }
     K->dist = (double *)mem_alloc(c, sizeof(double) * nn);
     K->pair = (int *)mem_alloc(c, sizeof(int) * nn);
     K->compliance = (double *)mem_alloc(c, sizeof(double) * nn);
@@ -306,6 +311,21 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
         if (v < 2 * (size_t)P * n_band) K->trk[v] = f;
         else K->soil[v - 2 * (size_t)P * n_band] = f;
     }
+    /* the stepping's layout: each lag's nodes padded with 3 zero nodes on each side (a stencil
+     * that touches the stored nodes lies inside), the 2 P values of a node side by side */
+    total = 0;
+    for (size_t l = 0; l < n_track; l++) {
+        const size_t m6 = 2 * (size_t)P;
+        K->off6[l] = total;
+        for (int q = 0; q < 2; q++)
+            for (size_t p = 0; p < P; p++)
+                for (int k = 0; k < K->track_count[l]; k++)
+                    K->trk6[total + (size_t)(k + 3) * m6 + q * P + p] =
+                        K->trk[((size_t)q * P + p) * n_band + K->track_off[l] + k];
+        total += (size_t)(K->track_count[l] + 6) * m6;
+    }
+    mem_free(c, K->trk);   /* only the stepping layout is kept */
+    K->trk = NULL;
     /* distinct distances d = x_j - x_i rounded to 1e-9 m (as kernels.py: np.unique(np.round(d, 9))) */
     K->nu = 0;
     for (size_t j = 0; j < nw; j++)
@@ -544,6 +564,7 @@ static void free_kernels(Instance *c)
     mem_free(c, K->res_speed); mem_free(c, K->window);
     for (int k = 0; k < 4; k++) mem_free(c, K->res[k]);
     mem_free(c, K->track_lo); mem_free(c, K->track_count); mem_free(c, K->track_off); mem_free(c, K->trk);
+    mem_free(c, K->trk6); mem_free(c, K->off6);
     mem_free(c, K->dist); mem_free(c, K->pair);
 }
 
@@ -738,29 +759,28 @@ static void table_at(const Kernels *K, int k, double v, double *out)
     for (int m = 0; m < nn; m++) out[m] = (1.0 - f) * K->res[k][(size_t)i * nn + m] + f * K->res[k][(size_t)(i + 1) * nn + m];
 }
 
-/* g_c(xi, l) of rail (g[0]) and ballast (g[1]): Catmull-Rom over lag l's stored nodes, series in c */
+/* g_c(xi, l) of rail (g[0]) and ballast (g[1]): Catmull-Rom over lag l's stored nodes (zero
+ * outside them), series in the pulse's speed cl: sum_p cl^p sum_t w_t g_p(node_t, l) */
 static void track_value(const Kernels *K, double xi, int l, double cl, double *g)
 {
+    const int P = K->P, m6 = 2 * P;
     const double u = xi / K->xi_step, fl = floor(u), s = u - fl;
-    const double s2 = s * s, s3 = s2 * s;
-    const double w[4] = {(-s3 + 2 * s2 - s) * 0.5, (3 * s3 - 5 * s2 + 2) * 0.5, (-3 * s3 + 4 * s2 + s) * 0.5,
-                         (s3 - s2) * 0.5};
     const long col0 = (long)fl - 1 - K->track_lo[l];
-    const long cnt = K->track_count[l];
+    double s2, s3, w[4], acc[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    const float *r;
     g[0] = g[1] = 0.0;
-    if (col0 + 3 < 0 || col0 >= cnt) return;
+    if (col0 < -3 || col0 > (long)K->track_count[l] - 1) return;   /* every tap outside the stored nodes */
+    s2 = s * s; s3 = s2 * s;
+    w[0] = (-s3 + 2 * s2 - s) * 0.5; w[1] = (3 * s3 - 5 * s2 + 2) * 0.5; w[2] = (-3 * s3 + 4 * s2 + s) * 0.5;
+    w[3] = (s3 - s2) * 0.5;
+    r = K->trk6 + K->off6[l] + (size_t)(col0 + 3) * m6;
+    for (int t = 0; t < 4; t++, r += m6)
+        for (int m = 0; m < m6; m++) acc[m] += w[t] * (double)r[m];
     for (int q = 0; q < 2; q++) {
-        double cp = 1.0, out = 0.0;
-        for (int p = 0; p < K->P; p++) {
-            const float *row = K->trk + ((size_t)q * K->P + p) * K->n_band + K->track_off[l];
-            double acc = 0.0;
-            for (int t = 0; t < 4; t++) {
-                long col = col0 + t;
-                if (col >= 0 && col < cnt) acc += w[t] * (double)row[col];
-            }
-            out += cp * acc;
-            cp *= cl;
-        }
+        const double *a = acc + q * P;
+        double out = a[0];
+        if (P > 1) out += cl * a[1];
+        if (P > 2) out += (cl * cl) * a[2];
         g[q] = out;
     }
 }
