@@ -22,6 +22,7 @@ from conftest import REPO, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from poro_model.cli.common import atomic_output
 from poro_model.fmu.build import DEFAULT_CASE
 
 CASES = REPO / "examples" / "cases"
@@ -422,3 +423,41 @@ def test_build_fmu_with_a_table_writes_only_the_fmu_and_warns_of_a_coarse_step(t
     assert not any(".part" in m for m in data["messages"]), data["messages"]   # the final path only
     assert any("precursor energy fraction" in w and "--dt" in w for w in data["warnings"]), data
     assert "poro-model: warning: the kernels' largest precursor" in proc.stderr
+
+
+_KILLED_WRITER = """
+import sys, time
+from pathlib import Path
+from poro_model.cli.common import atomic_output
+with atomic_output(Path(sys.argv[1])) as tmp:
+    tmp.write_text("half")
+    print("writing", flush=True)
+    time.sleep(60)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SIGKILL")
+def test_a_killed_writers_part_folder_is_removed_by_the_next_write(tmp_path):
+    """SIGKILL cannot be caught, so the writer's clean-up never runs: the next write of the same
+    path removes the part folder of the dead writer (and keeps a live writer's)."""
+    script, out = tmp_path / "w.py", tmp_path / "out" / "x.csv"
+    out.parent.mkdir()
+    script.write_text(_KILLED_WRITER)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    procs = [subprocess.Popen([sys.executable, str(script), str(out)], env=env, stdout=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    try:
+        for p in procs:
+            assert p.stdout.readline().strip() == "writing"
+        procs[0].kill()
+        procs[0].wait(10)
+        assert len(list(out.parent.glob(".x.csv.*.part"))) == 2
+        with atomic_output(out) as tmp:
+            tmp.write_text("done")
+        left = list(out.parent.glob(".x.csv.*.part"))
+        assert [d.name.split(".")[3] for d in left] == [str(procs[1].pid)]   # the live one's only
+        assert out.read_text() == "done"
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()

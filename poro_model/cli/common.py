@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import glob
 import json
 import math
 import os
@@ -304,12 +305,34 @@ def check_output_dir(path: str, option: str) -> Path:
     return p
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:   # exists, another user's
+        return True
+    return True
+
+
+def _remove_stale_parts(path: Path) -> None:
+    """Remove the part folders of ``path`` whose writer is gone (a SIGKILL cannot be caught, so
+    the writer's own clean-up never ran): ``.<name>.<pid>.<random>.part`` with a dead pid."""
+    for d in path.parent.glob(f".{glob.escape(path.name)}.*.part"):
+        pid = d.name[len(path.name) + 2:].split(".", 1)[0]
+        if d.is_dir() and pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+
+
 @contextlib.contextmanager
 def atomic_output(path: Path):
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on any error
-    (Ctrl-C included) it is removed: nothing half-written is left."""
+    (Ctrl-C included) it is removed: nothing half-written is left. A part folder left by a
+    writer that was killed (SIGKILL) is removed by the next write of the same path."""
     path = Path(path)
-    tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    _remove_stale_parts(path)
+    tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".part",
+                                   dir=path.parent))
     try:
         tmp = tmpdir / path.name
         yield tmp
