@@ -52,7 +52,7 @@ __all__ = ["spherical_j1", "roll_flexibility", "roll_line_flexibility"]
 _J1_PEAK = 0.43611742   # max of j1(z) (at z = 2.0816)
 
 
-def spherical_j1(z):
+def spherical_j1(z) -> np.ndarray:
     """j1(z) = (sin z - z cos z)/z^2 (series below |z| = 1e-2)."""
     z = np.asarray(z, float)
     small = np.abs(z) < 1e-2
@@ -78,7 +78,7 @@ class _Weight:
         self.half_width = self.half_length = float(half_width)
         self.scale = float(scale)
 
-    def spectrum(self, kx, ky):
+    def spectrum(self, kx, ky) -> np.ndarray:
         if np.ndim(ky) == 0:
             return self.scale
         return self.func(np.asarray(ky, float))
@@ -102,7 +102,7 @@ def _integrate(weight: _Weight, ground, kx, omega, tolerance, ky_max, flexibilit
 
 def roll_flexibility(ground, kx, omega, half_width: float, *,
                      tolerance: float = T.DEFAULT_TOLERANCE, ky_max: float | None = None,
-                     flexibility=None):
+                     flexibility=None) -> tuple[np.ndarray, dict]:
     """Roll flexibility A_R(kx, Omega) = (1/2 pi) int G (3 j1(ky L)/L)^2 dky [1/N].
 
     The ground's least-squares rotation under the footprint |y| < L (L = half_width [m])
@@ -120,7 +120,7 @@ def roll_flexibility(ground, kx, omega, half_width: float, *,
 
 def roll_line_flexibility(ground, kx, omega, half_width: float, y: float, *,
                           tolerance: float = T.DEFAULT_TOLERANCE, ky_max: float | None = None,
-                          flexibility=None):
+                          flexibility=None) -> tuple[np.ndarray, dict]:
     """K1(kx, Omega; y) = (1/2 pi)(3/L) int G j1(ky L) sin(ky y) dky [1/N].
 
     The ground's vertical displacement on the line y [m] (y > 0 on the left rail's side) per

@@ -59,7 +59,7 @@ class RectangularLoad:
         """Uniform pressure Q0/(4ab) [Pa]."""
         return self.amplitude / (4.0 * self.half_length * self.half_width)
 
-    def spectrum(self, kx, ky):
+    def spectrum(self, kx, ky) -> np.ndarray:
         """q^(kx, ky) = Q0/(4 pi^2) sinc(kx a) sinc(ky b), sinc(u) = sin(u)/u, sinc(0) = 1.
 
         [Pa m^2 per (rad/m)^2 = N m^2]; broadcasts over kx and ky [rad/m].

@@ -28,7 +28,7 @@ def _save(plt, fig, path):
     return path
 
 
-def plot_dispersion(path, frequency, phase_velocity, track_velocity=None, title=""):
+def plot_dispersion(path, frequency, phase_velocity, track_velocity=None, title="") -> str:
     """Phase velocity [m/s] of each mode (columns) against frequency [Hz]; optional track curve."""
     plt, (fig, ax) = _figure(figsize=(6.4, 4.4))
     pv = np.asarray(phase_velocity, float)
@@ -44,7 +44,7 @@ def plot_dispersion(path, frequency, phase_velocity, track_velocity=None, title=
     return _save(plt, fig, path)
 
 
-def plot_critical_speed(path, inter, peak, title=""):
+def plot_critical_speed(path, inter, peak, title="") -> str:
     """Left: the track and ground curves and their intersection; right: rail_max/static vs speed."""
     plt, (fig, (a1, a2)) = _figure(ncols=2, figsize=(11, 4.4))
     a1.plot(inter.curve_frequency, inter.ground_velocity, "-", label="ground, fundamental mode")
@@ -74,7 +74,7 @@ def plot_critical_speed(path, inter, peak, title=""):
     return _save(plt, fig, path)
 
 
-def plot_receptance(path, frequency, curves: dict, title=""):
+def plot_receptance(path, frequency, curves: dict, title="") -> str:
     """Magnitude [m/N] (log) and phase [deg] of each receptance in ``curves`` against f [Hz]."""
     plt, (fig, (a1, a2)) = _figure(nrows=2, sharex=True, figsize=(6.4, 6.0))
     for name, values in curves.items():
@@ -91,7 +91,7 @@ def plot_receptance(path, frequency, curves: dict, title=""):
     return _save(plt, fig, path)
 
 
-def plot_sweep(path, speed, u_max, title=""):
+def plot_sweep(path, speed, u_max, title="") -> str:
     """u_max [m] against load speed [m/s]."""
     plt, (fig, ax) = _figure(figsize=(6.4, 4.4))
     ax.plot(speed, u_max, "-o", ms=3)
@@ -102,7 +102,7 @@ def plot_sweep(path, speed, u_max, title=""):
     return _save(plt, fig, path)
 
 
-def plot_profile(path, x, lines: dict, title=""):
+def plot_profile(path, x, lines: dict, title="") -> str:
     """Re and |.| of each complex line (m) along the track x [m] (moving frame)."""
     plt, (fig, ax) = _figure(figsize=(6.4, 4.4))
     for name, values in lines.items():
@@ -117,7 +117,7 @@ def plot_profile(path, x, lines: dict, title=""):
     return _save(plt, fig, path)
 
 
-def plot_map(path, x, y, u, title=""):
+def plot_map(path, x, y, u, title="") -> str:
     """Map of Re u_z(x, y) [m] of the soil surface (x along the track, y across, [m])."""
     plt, (fig, ax) = _figure(figsize=(7.0, 4.8))
     u = np.asarray(u, complex)

@@ -213,7 +213,7 @@ class Track:
         return (4.0 * k * self.EI / m ** 2) ** 0.25
 
 
-def track_springs(track: Track, omega):
+def track_springs(track: Track, omega) -> tuple:
     """Complex pad and ballast stiffness k_P, k_B [N/m2] at Omega under the track's damping law.
 
     'hysteretic': k (1 + i eta sgn Omega) (the seed's, not causal);
@@ -229,7 +229,7 @@ def track_springs(track: Track, omega):
     return kp, kb
 
 
-def track_coefficients(track: Track, kx, omega):
+def track_coefficients(track: Track, kx, omega) -> tuple:
     """A1, A3, A4, A5 and the complex pad stiffness k_P at (kx, Omega) (seed eqs. (19)-(21)).
 
     Omega = omega - kx c is the fixed-frame frequency; losses follow the track's damping law.
@@ -245,7 +245,7 @@ def track_coefficients(track: Track, kx, omega):
     return A1, A3, A4, A5, kp
 
 
-def track_response(track: Track, kx, omega, a6):
+def track_response(track: Track, kx, omega, a6) -> dict:
     """Track transfer functions per unit rail load at (kx, Omega), given the ground's A6.
 
     Our signs (down positive), seed eqs. (19)-(27) with the leading minus of eq. (27) removed:
@@ -294,7 +294,7 @@ def whole_track(track: Track) -> Track:
                  damping_frequency=track.damping_frequency, damping_band=track.damping_band)
 
 
-def two_rail_modes(track: Track, kx, omega, a6, a_roll):
+def two_rail_modes(track: Track, kx, omega, a6, a_roll) -> dict:
     """Heave and roll transfer functions of a two-rail track at (kx, Omega) (module doc).
 
     Parameters

@@ -11,6 +11,7 @@ import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Sequence
 
@@ -35,7 +36,7 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def add_case_options(p, frequency=True):
+def add_case_options(p, frequency=True) -> argparse.ArgumentParser:
     """CASE, --frequency and --json, the options of the solver commands."""
     p.add_argument("case", metavar="CASE", help="case file (TOML), see README 'Case file'")
     if frequency:
@@ -143,7 +144,7 @@ def observers_option(text: str) -> list[tuple[float, float]]:
 
 # --- output helpers --------------------------------------------------------------------------
 
-def real(value):
+def real(value) -> float | None:
     """JSON-safe float (non-finite -> null)."""
     if value is None:
         return None
@@ -151,12 +152,12 @@ def real(value):
     return value if math.isfinite(value) else None
 
 
-def cplx(value):
+def cplx(value) -> list:
     value = complex(value)
     return [real(value.real), real(value.imag)]
 
 
-def jsonable(obj):
+def jsonable(obj) -> object:
     """Recursively convert numpy scalars/arrays and complex numbers for json.dumps."""
     import numpy as np
     if isinstance(obj, dict):
@@ -190,7 +191,7 @@ def text_table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int =
     """Aligned columns; the first ``left`` columns (text) left-aligned, the others right-aligned."""
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
 
-    def line(cells):
+    def line(cells) -> str:
         return "  ".join(c.ljust(w) if i < left else c.rjust(w)
                          for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
 
@@ -232,7 +233,7 @@ def quiet(args) -> bool:
                                                    and not sys.stdout.isatty())
 
 
-def progress(label: str, args=None):
+def progress(label: str, args=None) -> Callable[[int, int], None] | None:
     """A progress(done, total) callback drawing a tqdm bar on stderr, or None when quiet."""
     if args is not None and quiet(args):
         return None
@@ -240,7 +241,7 @@ def progress(label: str, args=None):
 
     bar = {}
 
-    def update(done, total):
+    def update(done, total) -> None:
         if "bar" not in bar:
             bar["bar"] = tqdm(total=total, desc=label, file=sys.stderr, leave=False, mininterval=1.0,
                               dynamic_ncols=True)
@@ -325,7 +326,7 @@ def _remove_stale_parts(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_output(path: Path):
+def atomic_output(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on any error
     (Ctrl-C included) it is removed: nothing half-written is left. A part folder left by a
     writer that was killed (SIGKILL) is removed by the next write of the same path."""

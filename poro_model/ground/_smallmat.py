@@ -15,7 +15,7 @@ __all__ = ["mmf", "invf", "solvef"]
 
 
 # ---- matrix-first layout (n, n, N) ----------------------------------------------------
-def mmf(a, b):
+def mmf(a, b) -> np.ndarray:
     """Matrix product of matrix-first arrays a (n, m, N) and b (m, p, N)."""
     n, m = a.shape[0], a.shape[1]
     p = b.shape[1]
@@ -29,7 +29,7 @@ def mmf(a, b):
     return out
 
 
-def invf(a):
+def invf(a) -> np.ndarray:
     """Inverse of matrix-first arrays (n, n, N), n <= 3, by cofactors."""
     n = a.shape[0]
     out = np.empty(a.shape, dtype=np.result_type(a, complex))
@@ -64,6 +64,6 @@ def invf(a):
     return np.moveaxis(np.linalg.inv(np.moveaxis(a, (0, 1), (-2, -1))), (-2, -1), (0, 1))
 
 
-def solvef(a, b):
+def solvef(a, b) -> np.ndarray:
     """Solve a x = b for matrix-first a (n, n, N), b (n, p, N)."""
     return mmf(invf(a), b)

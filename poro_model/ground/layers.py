@@ -73,5 +73,5 @@ class Ground:
         """Total thickness of the layers [m]."""
         return float(sum(l.thickness for l in self.layers))
 
-    def top_medium(self):
+    def top_medium(self) -> Medium:
         return self.layers[0].medium if self.layers else self.base

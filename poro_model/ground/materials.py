@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 
-def loss_sign(omega):
+def loss_sign(omega) -> np.ndarray:
     """sgn(Omega) for hysteretic damping, with sgn(0) = 0 (a static load sees no loss)."""
     return np.sign(np.real(omega))
 
@@ -114,7 +114,7 @@ class ElasticMedium:
         _check_law(self)
 
     # --- moduli -------------------------------------------------------------------------
-    def moduli(self, omega):
+    def moduli(self, omega) -> tuple:
         """Complex (lambda, mu) [Pa] at frequency Omega under the damping law."""
         f = _loss(self, omega)
         return self.lam * f, self.mu * f
@@ -134,7 +134,7 @@ class ElasticMedium:
         return math.sqrt((self.lam + 2.0 * self.mu) / self.rho)
 
     # --- waves --------------------------------------------------------------------------
-    def wavenumbers_squared(self, omega):
+    def wavenumbers_squared(self, omega) -> tuple:
         """(kP^2, kS^2) [rad^2/m^2] at Omega (complex with damping)."""
         omega = np.asarray(omega, dtype=float)
         lam, mu = self.moduli(omega)
@@ -313,17 +313,17 @@ class BiotMedium:
         return self.drained().rayleigh_speed()
 
     # --- moduli and wave numbers ------------------------------------------------------------
-    def moduli(self, omega):
+    def moduli(self, omega) -> tuple:
         """Complex frame moduli (lambda0, mu) [Pa] at Omega under the damping law."""
         f = _loss(self, omega)
         return self.lambda0 * f, self.mu * f
 
-    def fluid_impedance(self, omega):
+    def fluid_impedance(self, omega) -> np.ndarray:
         """B(Omega) = Omega^2 m_w - i Omega / K [kg/(m3 s^2)]: Darcy-Biot law -grad p = -Omega^2 rho_f u - B w."""
         omega = np.asarray(omega, dtype=float)
         return omega ** 2 * self.m_w - 1j * omega / self.permeability
 
-    def wavenumbers_squared(self, omega):
+    def wavenumbers_squared(self, omega) -> tuple:
         """(k_fast^2, k_slow^2, k_S^2) [rad^2/m^2] at Omega (seed eqs. (16), (17), corrected).
 
         The compressional pair solves det[k^2 K_P - Omega^2 M + i Omega C] = 0, a quadratic in
@@ -359,7 +359,7 @@ class BiotMedium:
         return {"P_fast": _wavenumber(kf2, omega), "P_slow": _wavenumber(ksl2, omega),
                 "S": _wavenumber(ks2, omega)}
 
-    def mode_ratios(self, omega, k2):
+    def mode_ratios(self, omega, k2) -> np.ndarray:
         """Fluid-to-solid potential ratio r = phi^r / phi of a compressional mode with k^2.
 
         From either row of (k^2 K_P - Omega^2 M + i Omega C)(1, r)^T = 0, taking for each
@@ -379,7 +379,7 @@ class BiotMedium:
             r2 = -(k2 * m * beta - w2 * rf) / np.where(use1, 1.0, d2)
         return np.where(use1, r1, r2)
 
-    def shear_ratio(self, omega):
+    def shear_ratio(self, omega) -> np.ndarray:
         """r_S = psi^r / psi = -Omega^2 rho_f / B for the shear mode (0 at Omega = 0)."""
         omega = np.asarray(omega, dtype=float)
         B = self.fluid_impedance(omega)

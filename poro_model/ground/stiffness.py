@@ -72,7 +72,7 @@ __all__ = [
 # ----------------------------------------------------------------------------------------
 # helpers
 # ----------------------------------------------------------------------------------------
-def vertical_wavenumber(kr2, k2, omega):
+def vertical_wavenumber(kr2, k2, omega) -> np.ndarray:
     """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation)."""
     nu = np.sqrt(kr2 - k2 + 0j)
     nu = np.where(nu.real < 0, -nu, nu)
@@ -236,7 +236,7 @@ def _layer_modal(medium, k, omega, h):
 # ----------------------------------------------------------------------------------------
 # transfer-matrix evaluation (first-order system)
 # ----------------------------------------------------------------------------------------
-def first_order_matrix(medium, k, omega):
+def first_order_matrix(medium, k, omega) -> np.ndarray:
     """A(kr, Omega) of y' = A y, y = (u_r, u_z[, w_z], tau, sigma[, p]); shape (N, 2n, 2n).
 
     Biot (u-w form: solid displacement u, relative fluid displacement w), with
@@ -529,7 +529,7 @@ def _per_medium(func_modal, func_transfer, medium, k, omega, method, extra=()):
     return out
 
 
-def layer_stiffness(medium, kr, omega, h, method="auto"):
+def layer_stiffness(medium, kr, omega, h, method="auto") -> np.ndarray:
     """Exact dynamic stiffness (N, 2n, 2n) of a layer of thickness h [m] (n = 3 Biot, 2 elastic).
 
     Biot media at Omega = 0 return their drained frame with zero w_z rows/columns.
@@ -539,7 +539,7 @@ def layer_stiffness(medium, kr, omega, h, method="auto"):
     return _last(_per_medium(_layer_modal, _layer_transfer, medium, kr, omega, method, (float(h),)))
 
 
-def halfspace_stiffness(medium, kr, omega, method="auto"):
+def halfspace_stiffness(medium, kr, omega, method="auto") -> np.ndarray:
     """Exact dynamic stiffness (N, n, n) of a half-space (radiation condition)."""
     kr, omega = _flat(kr, omega)
     return _last(_per_medium(_halfspace_modal, _halfspace_sign, medium, kr, omega, method))
@@ -629,7 +629,7 @@ def _surface_solve(Z, m0):
     return Zi[:, 1]
 
 
-def surface_flexibility(ground: Ground, kr, omega, method="auto"):
+def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
     """Surface flexibility G(kr, Omega) = u_z(0) / q [m/Pa] for a downward surface pressure.
 
     Parameters
@@ -671,7 +671,7 @@ def _det3(a):
             + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]))
 
 
-def secular_determinant(ground: Ground, kr, omega, method="auto"):
+def secular_determinant(ground: Ground, kr, omega, method="auto") -> tuple[np.ndarray, np.ndarray]:
     """det of the assembled global stiffness of the surface-loaded ground, as (log|D|, D/|D|).
 
     The condensation of ``surface_flexibility`` from the base upward is a block elimination,
@@ -711,7 +711,7 @@ def _chunks(n, size=4096):
         yield slice(i, min(n, i + size))
 
 
-def depth_response(ground: Ground, kr, omega, z, method="auto"):
+def depth_response(ground: Ground, kr, omega, z, method="auto") -> np.ndarray:
     """Displacements and pore pressure at depths z per unit downward surface pressure.
 
     Parameters
