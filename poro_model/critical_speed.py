@@ -4,7 +4,7 @@ Two estimates:
 
 ``dispersion_intersection``
     The speed and frequency where the track's free-wave dispersion curve on rigid ground
-    (:func:`poro_model.ground.dispersion.track_dispersion`, its first branch, which falls from
+    (:func:`poro_model.track.track_dispersion`, its first branch, which falls from
     c = infinity at the cut-on to 0 at the sleeper-ballast resonance) crosses the ground's
     fundamental surface-wave mode (Mezher et al. 2016, the TrainCritSpeed method). A load
     moving at c excites the wavenumbers kx = Omega / c of its own frequency; at the
@@ -37,8 +37,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .ground.dispersion import ground_dispersion, track_branch, track_dispersion
+from .ground.dispersion import ground_dispersion
 from .parallel import ordered, parallel_map
+from .track import track_branch, track_dispersion
 
 __all__ = ["Intersection", "MovingLoadPeak", "dispersion_intersection", "moving_load_peak", "critical_speed"]
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from poro_model.case import load_case
-from poro_model.ground.dispersion import ground_dispersion, track_branch, track_dispersion
+from poro_model.ground.dispersion import ground_dispersion
 from poro_model.ground.layers import Ground, Layer
 from poro_model.ground.materials import ElasticMedium
-from poro_model.track import track_response
+from poro_model.track import track_branch, track_dispersion, track_response
 
 disba = pytest.importorskip("disba")   # the independent code (test extra); never our own modules
 

@@ -115,7 +115,8 @@ def cmd_dispersion(args) -> str:
         check_output(args.plot, "--plot")
     if args.track and case.track is None:
         raise UsageError(f"--track: case '{case.source}' has no [track]")
-    from ..ground.dispersion import ground_dispersion, track_dispersion
+    from ..ground.dispersion import ground_dispersion
+    from ..track import track_dispersion
 
     out = {"case": case.source, "frequency": freqs}
     track_c = None

@@ -35,20 +35,6 @@ undrained for Biot media); c_max = the base's shear speed at Omega (faster modes
 the half-space: they are not poles on the real axis) or, on a rigid base, the largest P speed
 of the layers (undrained for Biot layers); modes faster than c_max are not reported.
 
-Track dispersion
-----------------
-The free waves of the Sheng track on rigid ground (A6 = 0) are the poles of the rail
-response w_R = A3 / (A1 A3 + k_P^2) (seed eqs. (19)-(21)) in kx: with
-A1 = EI kx^4 + (k_P - m_R Omega^2),
-
-    EI kx^4 = -k_P^2 / A3 - (k_P - m_R Omega^2),
-
-reported in the elastic limit (pad and ballast losses set to zero, so the pole is real):
-a propagating wave exists where the right side is positive, c = Omega / kx. Between its
-cut-on frequency and the sleeper-ballast resonance A3 = 0 the first branch falls from
-c = infinity to 0; that branch is the one the dispersion-intersection estimate of the
-critical speed uses.
-
 References
 ----------
 Haskell (1953) Bull. Seism. Soc. Am. 43, 17-34. Mezher, Connolly, Woodward, Laghrouche,
@@ -59,15 +45,14 @@ ground dispersion curves). Sheng, Jones, Petyt (1999) J. Sound Vib. 225, 3-28.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from .layers import Ground, Rigid
 from .materials import BiotMedium, ParameterError
 
-__all__ = ["DispersionCurves", "ground_dispersion", "track_dispersion", "speed_range",
-           "track_branch"]
+__all__ = ["DispersionCurves", "ground_dispersion", "speed_range"]
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 MAX_SCAN = 20000          # scan points per frequency, cap
@@ -290,55 +275,3 @@ def _complex_zero(ground, k0, omega):
         centre = root.real
         delta = np.maximum(np.abs(root.imag), 1e-4 * k0)
     return root
-
-
-# ----------------------------------------------------------------------------------------
-# track on rigid ground
-# ----------------------------------------------------------------------------------------
-def _lossless(track):
-    return replace(track, pad_loss=0.0, ballast_loss=0.0)
-
-
-def track_wavenumber(track, omega) -> np.ndarray:
-    """Real kx [rad/m] of the track's free wave on rigid ground at Omega [rad/s] (NaN: none)."""
-    from ..track import track_coefficients
-
-    omega = np.atleast_1d(np.asarray(omega, float))
-    lossless = _lossless(track)
-    A1_0, A3, _, _, kp = track_coefficients(lossless, 0.0 * omega, omega)   # A1 at kx = 0
-    A1_0, A3, kp = A1_0.real, A3.real, kp.real
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rhs = (-kp ** 2 / A3 - A1_0) / track.EI                                 # EI kx^4 = ...
-        return np.where(np.isfinite(rhs) & (rhs > 0), np.abs(rhs) ** 0.25, np.nan)
-
-
-def track_dispersion(track, frequencies) -> DispersionCurves:
-    """Phase velocity [m/s] of the track's free wave on rigid ground (elastic limit; module doc)."""
-    f = np.atleast_1d(np.asarray(frequencies, float))
-    if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ParameterError(f"frequencies must be finite and > 0 [Hz], got {f.tolist()}")
-    omega = 2 * math.pi * f
-    c = omega / track_wavenumber(track, omega)
-    return DispersionCurves(frequency=f, phase_velocity=c[:, None], kind="track")
-
-
-def track_branch(track) -> tuple[float, float]:
-    """(cut-on, end) frequencies [Hz] of the track's first propagating branch on rigid ground.
-
-    With x = Omega^2, the cut-on solves (m_R x - k_P)(M x - k_P - k_B) = k_P^2,
-    M = m_S + m_B / 3 (the root below the resonance); the branch ends at the sleeper-ballast
-    resonance x = (k_P + k_B) / M (inf without sleeper and ballast mass).
-    """
-    kp, kb = track.pad_stiffness, track.ballast_stiffness
-    mr, M = track.rail_mass, track.sleeper_mass + track.ballast_mass / 3.0
-    if M == 0:
-        x_on = (kp - kp ** 2 / (kp + kb)) / mr if mr > 0 else 0.0
-        return math.sqrt(x_on) / (2 * math.pi), math.inf
-    x_res = (kp + kb) / M
-    if mr == 0:   # A1_0 = k_P: -k_P^2/A3 > k_P  <=>  A3 in (-k_P, 0)
-        x_on = kb / M
-    else:
-        bq = mr * (kp + kb) + kp * M
-        disc = bq * bq - 4 * mr * M * kp * kb
-        x_on = 2 * kp * kb / (bq + math.sqrt(disc))      # the smaller root, no cancellation
-    return math.sqrt(x_on) / (2 * math.pi), math.sqrt(x_res) / (2 * math.pi)
