@@ -51,6 +51,10 @@ DEFAULT_TOLERANCE = 1e-5
 #: memory, changed the soft track's rail by 3.4e-5 of its maximum (0.7 s memory), at 1e-6 by
 #: 9e-9 (the float32 rounding alone) for a 20 % larger file (tests/test_fmu_variable_speed.py)
 VS_DEFAULT_TOLERANCE = 1e-6
+#: the speed series' terms p >= 1 of a lag are dropped where c_max^p |g_p| < this x max |g_0|: at
+#: 1e-6 the default case's rail changed by 3.4e-6 of its maximum (2 wheels, 0.3 s memory), at 1e-7
+#: by 9e-8 (float32 alone: 2e-8; tests/test_fmu_variable_speed.py); the native step skips them
+ORDER_TOLERANCE = 1e-7
 #: [s] shortest frequency period of a variable-speed build's track rows (make_variable_speed_kernels)
 MIN_PERIOD = 10.0
 
@@ -337,6 +341,7 @@ def _lag_range(a, thresholds):
 
 def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANCE) -> bytes:
     """The bytes of a format-v3 kernel file from validated in-memory ``arrays``: float32 rows,
+    the series terms p >= 1 of a lag set to zero where c_max^p |g_p| < ORDER_TOLERANCE x max |g_0|,
     each track lag trimmed to the nodes above ``tolerance`` x the largest |value| of its term
     (rail and ballast together), the lags after the last such one dropped, each soil row (o, p, k)
     trimmed to its lags above tolerance x that observer's term's largest |value|."""
@@ -348,6 +353,13 @@ def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANC
     for q, a in f32.items():
         if not np.all(np.isfinite(a)):
             raise KernelFileError(f"'{q}' has values beyond the float32 range")
+    # the series terms p >= 1 of a lag whose largest c_max^p |g_p| is below ORDER_TOLERANCE x the
+    # largest |g_0| (rail and ballast each) are set to zero: the C runtime skips them (lower order)
+    for q in ("rail", "ballast"):
+        top = float(np.abs(f32[q][0]).max())
+        for p in range(1, P):
+            small = K.speed_max ** p * np.abs(f32[q][p]).max(axis=1) < ORDER_TOLERANCE * top
+            f32[q][p][small] = 0.0
     both = np.concatenate([f32["rail"], f32["ballast"]])               # (2P, n, width)
     thr = tolerance * np.abs(both).reshape(2 * P, -1).max(axis=1)
     ranges = np.array([_lag_range(both[:, l, :], thr) for l in range(K.n_track)], np.int64).reshape(-1, 2)

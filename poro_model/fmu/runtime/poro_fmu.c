@@ -90,6 +90,7 @@ typedef struct {
     float *trk;                       /* [q][p][n_band] as stored (freed once trk6 is made) */
     float *trk6;                      /* lag l: (count + 6) nodes (3 zero nodes each side) x [q][p] */
     size_t *off6;                     /* [n_track] start of lag l in trk6 */
+    int *order6;                      /* [n_track] series terms of lag l that are not all zero */
     double *dist;                     /* [nu] distinct wheel distances d = x_j - x_i (rounded to 1e-9 m) */
     int *pair;                        /* [j][i] index into dist */
 } Kernels;
@@ -257,8 +258,9 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
     K->row_offset = (size_t *)mem_alloc(c, sizeof(size_t) * (nr + 1));
     K->side = (int *)mem_alloc(c, sizeof(int) * nw);
     K->off6 = (size_t *)mem_alloc(c, sizeof(size_t) * n_track);
+    K->order6 = (int *)mem_alloc(c, sizeof(int) * n_track);
     K->trk6 = (float *)mem_alloc(c, sizeof(float) * 2 * (size_t)P * (n_band + 6 * (size_t)n_track));
-    if (!K->off6 || !K->trk6) { logf_(c, 1, "kernel file %s: out of memory", path); return 0; }
+    if (!K->off6 || !K->trk6 || !K->order6) { logf_(c, 1, "kernel file %s: out of memory", path); return 0; }
     K->dist = (double *)mem_alloc(c, sizeof(double) * nn);
     K->pair = (int *)mem_alloc(c, sizeof(int) * nn);
     K->compliance = (double *)mem_alloc(c, sizeof(double) * nn);
@@ -317,11 +319,14 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
     for (size_t l = 0; l < n_track; l++) {
         const size_t m6 = 2 * (size_t)P;
         K->off6[l] = total;
+        K->order6[l] = 1;
         for (int q = 0; q < 2; q++)
             for (size_t p = 0; p < P; p++)
-                for (int k = 0; k < K->track_count[l]; k++)
-                    K->trk6[total + (size_t)(k + 3) * m6 + q * P + p] =
-                        K->trk[((size_t)q * P + p) * n_band + K->track_off[l] + k];
+                for (int k = 0; k < K->track_count[l]; k++) {
+                    const float v = K->trk[((size_t)q * P + p) * n_band + K->track_off[l] + k];
+                    K->trk6[total + (size_t)(k + 3) * m6 + q * P + p] = v;
+                    if (v != 0.0f && (int)p + 1 > K->order6[l]) K->order6[l] = (int)p + 1;
+                }
         total += (size_t)(K->track_count[l] + 6) * m6;
     }
     mem_free(c, K->trk);   /* only the stepping layout is kept */
@@ -564,7 +569,7 @@ static void free_kernels(Instance *c)
     mem_free(c, K->res_speed); mem_free(c, K->window);
     for (int k = 0; k < 4; k++) mem_free(c, K->res[k]);
     mem_free(c, K->track_lo); mem_free(c, K->track_count); mem_free(c, K->track_off); mem_free(c, K->trk);
-    mem_free(c, K->trk6); mem_free(c, K->off6);
+    mem_free(c, K->trk6); mem_free(c, K->off6); mem_free(c, K->order6);
     mem_free(c, K->dist); mem_free(c, K->pair);
 }
 
@@ -774,8 +779,15 @@ static void track_value(const Kernels *K, double xi, int l, double cl, double *g
     w[0] = (-s3 + 2 * s2 - s) * 0.5; w[1] = (3 * s3 - 5 * s2 + 2) * 0.5; w[2] = (-3 * s3 + 4 * s2 + s) * 0.5;
     w[3] = (s3 - s2) * 0.5;
     r = K->trk6 + K->off6[l] + (size_t)(col0 + 3) * m6;
-    for (int t = 0; t < 4; t++, r += m6)
-        for (int m = 0; m < m6; m++) acc[m] += w[t] * (double)r[m];
+    if (K->order6[l] == P) {
+        for (int t = 0; t < 4; t++, r += m6)
+            for (int m = 0; m < m6; m++) acc[m] += w[t] * (double)r[m];
+    } else {   /* the terms beyond order6[l] are zero at this lag: skipped (the same sums) */
+        const int n = K->order6[l];
+        for (int t = 0; t < 4; t++, r += m6)
+            for (int q = 0; q < 2; q++)
+                for (int p = 0; p < n; p++) acc[q * P + p] += w[t] * (double)r[q * P + p];
+    }
     for (int q = 0; q < 2; q++) {
         const double *a = acc + q * P;
         double out = a[0];
