@@ -106,6 +106,14 @@ class _Column:
         return val
 
 
+def _row_groups(om_b):
+    """(row values, points per row) when Omega is constant along the last axis (broadcast
+    with stride 0), else (all values, 1)."""
+    if om_b.ndim >= 2 and om_b.shape[-1] > 1 and om_b.strides[-1] == 0:
+        return np.ascontiguousarray(om_b[..., 0]).ravel(), om_b.shape[-1]
+    return om_b.ravel(), 1
+
+
 class FlexibilityStore:
     """G(kr, Omega) of one ground, sampled along kr once per Omega and interpolated.
 
@@ -256,20 +264,27 @@ class FlexibilityStore:
             out[outside] = self.flex(self.ground, k[outside], om[outside])
             self.direct += int(outside.sum())
             self.evaluations += int(outside.sum())
-        inside = np.flatnonzero(~outside)
-        if inside.size:
-            oms, inv = np.unique(om[inside], return_inverse=True)
-            self.prepare(oms)
-            order = np.argsort(inv, kind="stable")
-            bounds = np.searchsorted(inv[order], np.arange(oms.size + 1))
-            for j, w in enumerate(oms):      # one interpolation per distinct Omega
-                sel = inside[order[bounds[j]:bounds[j + 1]]]
-                col = self.column(w)
-                if col is None:
-                    out[sel] = self.flex(self.ground, k[sel], om[sel])
-                    self.direct += sel.size
-                    self.evaluations += sel.size
-                else:
-                    out[sel] = col(k[sel]) / k[sel]
-                    self.lookups += sel.size
+        if outside.all():
+            return out.reshape(kr_b.shape)
+        # group the points by Omega: by rows when Omega is constant along the last axis (the
+        # quadratures pass one Omega per panel, broadcast), so the sort is over rows, not points
+        rows, m = _row_groups(om_b)
+        oms, inv = np.unique(rows, return_inverse=True)
+        self.prepare(oms)
+        order = np.argsort(inv, kind="stable")
+        bounds = np.searchsorted(inv[order], np.arange(oms.size + 1))
+        for j, w in enumerate(oms):      # one interpolation per distinct Omega
+            r = order[bounds[j]:bounds[j + 1]]
+            sel = (r[:, None] * m + np.arange(m)[None, :]).ravel() if m > 1 else r
+            sel = sel[~outside[sel]]
+            if not sel.size:
+                continue
+            col = self.column(w)
+            if col is None:
+                out[sel] = self.flex(self.ground, k[sel], om[sel])
+                self.direct += sel.size
+                self.evaluations += sel.size
+            else:
+                out[sel] = col(k[sel]) / k[sel]
+                self.lookups += sel.size
         return out.reshape(kr_b.shape)
