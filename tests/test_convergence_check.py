@@ -73,3 +73,28 @@ def test_viscoelastic_near_c_r_is_converged_with_the_check():
     assert abs(u_old / u_ref - 1) > 0.05                         # what the old estimator returned
     assert abs(u_new / u_ref - 1) <= max(new.info["error_estimate"], 1e-3)
     assert abs(u_new / u_ref - 1) < 0.02
+
+
+@pytest.mark.slow
+def test_check_catches_the_36_percent_of_the_viscoelastic_figure_curve():
+    # the figure run's worst point (examples/paper/README.md, accuracy): viscoelastic 2 with
+    # the figures' loss factor 1e-3, 64 Hz, c = 241.2 m/s (near its c_R): tolerance 1e-3 gave
+    # u_max 36 % below tolerance 1e-4 while each claimed ~1e-3. With the check (the default
+    # there) the answer is that of an independent tight solution (tolerance 1e-5, a wider x
+    # window, so other kx nodes; no check) within 1 %; the check's own history shows the jump.
+    case = load_case("examples/cases/seed_4_1_viscoelastic2.toml")
+    top = case.ground.layers[0]
+    ground = replace(case.ground, layers=(replace(top, medium=replace(top.medium, loss_factor=1e-3)),))
+    load = replace(case.load, speed=241.2)
+    assert T.near_real_pole(ground, load)
+    res = T.line_response(ground, load, tolerance=1e-3)
+    window = 1.5 * res.info["window"]
+    ref = T.line_response(ground, load, x=np.linspace(-window, window, 1201), tolerance=1e-5,
+                          window=window, check=False)
+    u_ref = float(np.max(np.abs(ref.u)))
+    (t0, u_plain), (t1, u_next) = res.info["check"][:2]
+    assert (t0, t1) == pytest.approx((1e-3, 1e-4))
+    assert u_plain / u_ref - 1 < -0.2                   # the unchecked tolerance-1e-3 answer
+    assert u_next / u_plain - 1 > 0.2                   # the jump the check sees
+    assert res.info["tolerance_used"] <= 1e-5
+    assert abs(float(np.max(np.abs(res.u))) / u_ref - 1) < 0.01

@@ -39,6 +39,25 @@ def test_store_interpolates_g_within_its_tolerance():
     assert store.unconverged == []
 
 
+def test_store_groups_broadcast_omega_rows_like_single_points():
+    # the quadratures pass one Omega per row (broadcast along the nodes): the store groups the
+    # rows; the same points with Omega materialised (grouped point by point) give the same G,
+    # also with points outside the stored range (kr = 0, kr > kr_max: direct evaluation)
+    store = FlexibilityStore(CASE.ground, 40.0, 1e-3, size_scale=0.8)
+    rng = np.random.default_rng(2)
+    om_rows = 2 * math.pi * rng.choice([5.0, 30.0, 90.0], 12)
+    kr = rng.uniform(0.0, 45.0, (12, 15))
+    kr[0, 0], kr[3, 7] = 0.0, 41.0
+    om_b = np.broadcast_to(om_rows[:, None], kr.shape)
+    assert om_b.strides[-1] == 0
+    g_rows = store(CASE.ground, kr, om_b)
+    g_points = store(CASE.ground, kr.ravel(), np.ascontiguousarray(om_b).ravel()).reshape(kr.shape)
+    assert np.array_equal(g_rows, g_points)
+    inside = (kr > 0) & (kr <= 40.0)
+    g_direct = surface_flexibility(CASE.ground, kr[inside], om_b[inside])
+    assert np.max(np.abs(g_rows[inside] - g_direct) / np.abs(g_direct)) < 1e-2
+
+
 def test_store_locates_the_surface_wave_poles_of_a_lightly_damped_layer():
     # the refinement concentrates at the Rayleigh pole of a lightly damped half-space:
     # k_R = omega / c_R with c_R from the Rayleigh equation (ElasticMedium.rayleigh_speed)
