@@ -634,6 +634,8 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     p = _ky_plan(ground, load, kx, Om, y0, ky_max)
 
     def weight(ky):
+        if y0 == 0.0:                  # cos(0) = 1: skip it on the (many) fine nodes
+            return 2.0 * load.spectrum(0.0, ky)
         return 2.0 * load.spectrum(0.0, ky) * np.cos(ky * y0)
 
     Jt = np.zeros(L, complex)
