@@ -1,0 +1,136 @@
+"""The 41-speed sweep of the seed's 4.1 case against a converged reference: time, G
+evaluations, error.
+
+Case: examples/cases/seed_4_1_K1e-9.toml (18 m Biot layer, K = 1e-9, on a stiff half-space,
+0.3 m x 0.3 m load), 64 Hz, 41 speeds 0 .. 0.9 v_S (v_S = 259.1 m/s, the layer's shear speed).
+
+* The sweep: ``poro_model.response.sweep`` as a user runs it (line path per speed, default
+  tolerance 1e-4, the convergence check near nearly real poles where it applies, ``--workers``
+  processes). Prints wall and CPU seconds, G evaluations, and u_max / u_max(c = 0) with its
+  error against the reference at the reference's speeds.
+* The reference (``--make-reference``, stored in benchmarks/data/sweep_4_1_reference.json):
+  u_max at every other speed of the grid (21 speeds) by the line path at tolerance 1e-5, with
+  the check (down to 1e-6 near c_R); and, independently of the line path, u(0) at c = 0 by an
+  adaptive Hankel integral (``fast_vs_fft2.hankel_u0``). Its accuracy is shown by the change
+  from tolerance 1e-4 (the sweep) to 1e-5 at every reference speed (printed by this script)
+  and by the Hankel value.
+
+The issue's target, a sweep <= 0.1x today's time within 0.5 % of the reference, needs a fast
+path (a G store in (kr, Omega) with the poles subtracted); it is not built, so this prints
+today's figures only (``"fast_path": null`` in the JSON line).
+
+Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--make-reference]
+Ends with one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from baseline import cpu_seconds
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from poro_model.case import load_case  # noqa: E402
+from poro_model.parallel import ordered, parallel_map  # noqa: E402
+from poro_model.response import moving_load_response, sweep  # noqa: E402
+
+CASE = HERE.parent / "examples" / "cases" / "seed_4_1_K1e-9.toml"
+REFERENCE = HERE / "data" / "sweep_4_1_reference.json"
+FREQUENCY = 64.0
+TOP_SPEED = 0.9      # x v_S
+REF_TOLERANCE = 1e-5
+
+
+def setup(n_speeds: int):
+    case = load_case(CASE)
+    top = case.ground.layers[0].medium
+    v_s = math.sqrt(top.mu / top.rho)
+    load = replace(case.load, frequency=FREQUENCY)
+    return case.ground, load, v_s, np.linspace(0.0, TOP_SPEED * v_s, n_speeds)
+
+
+def _ref_one(args):
+    ground, load, c = args
+    res = moving_load_response(ground, replace(load, speed=float(c)), numerics={"tolerance": REF_TOLERANCE})
+    return (res.u_max, int(res.grid.get("evaluations", 0)), float(res.grid.get("tolerance_used", REF_TOLERANCE)),
+            res.grid.get("error_estimate"))
+
+
+def make_reference(workers: int) -> None:
+    from fast_vs_fft2 import hankel_u0
+
+    ground, load, v_s, speeds = setup(41)
+    ref_speeds = speeds[::2]
+    t0 = time.perf_counter()
+    out = ordered(parallel_map(_ref_one, [(ground, load, c) for c in ref_speeds], workers), ref_speeds.size)
+    t_line = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    u0_hankel = abs(hankel_u0(ground, replace(load, speed=0.0)))
+    t_hankel = time.perf_counter() - t0
+    commit = subprocess.run(["git", "-C", str(HERE), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    data = {"case": "examples/cases/seed_4_1_K1e-9.toml", "frequency_hz": FREQUENCY, "v_s": v_s,
+            "speeds": ref_speeds.tolist(), "u_max": [o[0] for o in out],
+            "evaluations": [o[1] for o in out], "tolerance": REF_TOLERANCE,
+            "tolerance_used": [o[2] for o in out], "error_estimate": [o[3] for o in out],
+            "u0_hankel": u0_hankel, "seconds_line": round(t_line, 1), "seconds_hankel": round(t_hankel, 1),
+            "produced_by": "python benchmarks/sweep.py --make-reference", "commit": commit}
+    REFERENCE.parent.mkdir(exist_ok=True)
+    REFERENCE.write_text(json.dumps(data, indent=1) + "\n")
+    print(f"reference: {ref_speeds.size} speeds at tolerance {REF_TOLERANCE:g} in {t_line:.0f} s, "
+          f"{sum(data['evaluations']):.3g} G evaluations; u(0) Hankel {u0_hankel:.6e} m "
+          f"(line path {data['u_max'][0]:.6e} m, {100 * (data['u_max'][0] / u0_hankel - 1):+.3f} %)")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--speeds", type=int, default=41, help="speeds of the sweep (default 41; odd keeps "
+                                                           "every reference speed on the grid when 41)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--make-reference", action="store_true")
+    args = ap.parse_args()
+    if args.make_reference:
+        make_reference(args.workers)
+        return
+    ref = json.loads(REFERENCE.read_text())
+    ground, load, v_s, speeds = setup(args.speeds)
+    load0 = os.getloadavg()
+    c0, t = cpu_seconds(), time.perf_counter()
+    res = sweep(ground, load, speeds, numerics={"tolerance": 1e-4}, workers=args.workers)
+    wall, cpu = time.perf_counter() - t, cpu_seconds() - c0
+    rs, ru = np.array(ref["speeds"]), np.array(ref["u_max"])
+    idx = [int(np.argmin(np.abs(speeds - c))) for c in rs]
+    on_grid = np.abs(speeds[idx] - rs) <= 1e-9 * v_s
+    err = np.abs(res.u_max[idx] / ru - 1.0)[on_grid]
+    err_norm = np.abs(res.u_max_normalized[idx] / (ru / ru[0]) - 1.0)[on_grid]
+    print(f"sweep: seed 4.1 case, K = 1e-9, {FREQUENCY:g} Hz, {speeds.size} speeds 0 .. {TOP_SPEED:g} v_S "
+          f"(v_S = {v_s:.1f} m/s), tolerance 1e-4, {args.workers} workers")
+    print(f"  {wall:.1f} s wall, {cpu:.1f} CPU-s, {res.evaluations:.3g} G evaluations")
+    print(f"  against the reference (tolerance {ref['tolerance']:g}, {int(on_grid.sum())} speeds): "
+          f"u_max max error {100 * err.max():.3f} %, normalised {100 * err_norm.max():.3f} % (target 0.5 %)")
+    print(f"  reference at c = 0 against the Hankel integral: "
+          f"{100 * (ru[0] / ref['u0_hankel'] - 1):+.4f} %")
+    for c, u, e in zip(rs[on_grid], ru[on_grid], err):
+        print(f"    c = {c:6.1f} m/s ({c / v_s:.3f} v_S): reference u_max {u:.6e} m, sweep {100 * e:.3f} % off")
+    print("  fast path (G store in (kr, Omega)): not built; no ratio to report")
+    print(f"  load average before/after: {load0[0]:.1f} / {os.getloadavg()[0]:.1f} (2 cores)")
+    print(json.dumps({"speeds": int(speeds.size), "workers": args.workers, "seconds": wall, "cpu_seconds": cpu,
+                      "evaluations": int(res.evaluations), "max_error": float(err.max()),
+                      "max_error_normalized": float(err_norm.max()),
+                      "reference_vs_hankel_c0": float(ru[0] / ref["u0_hankel"] - 1), "fast_path": None,
+                      "load_before": load0[0], "load_after": os.getloadavg()[0]}))
+
+
+if __name__ == "__main__":
+    main()
