@@ -19,7 +19,7 @@ The issue's target, a sweep <= 0.1x today's time within 0.5 % of the reference, 
 path (a G store in (kr, Omega) with the poles subtracted); it is not built, so this prints
 today's figures only (``"fast_path": null`` in the JSON line).
 
-Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--make-reference]
+Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--make-reference]
 Ends with one JSON line.
 """
 
@@ -98,6 +98,8 @@ def main():
     ap.add_argument("--speeds", type=int, default=41, help="speeds of the sweep (default 41; odd keeps "
                                                            "every reference speed on the grid when 41)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--tolerance", type=float, default=1e-4, help="the sweep's tolerance (default 1e-4, "
+                                                                 "the package default)")
     ap.add_argument("--make-reference", action="store_true")
     args = ap.parse_args()
     if args.make_reference:
@@ -107,7 +109,8 @@ def main():
     ground, load, v_s, speeds = setup(args.speeds)
     load0 = os.getloadavg()
     c0, t = cpu_seconds(), time.perf_counter()
-    res = sweep(ground, load, speeds, numerics={"tolerance": 1e-4}, workers=args.workers)
+    res = sweep(ground, load, speeds, numerics={"tolerance": args.tolerance},
+                workers=args.workers)
     wall, cpu = time.perf_counter() - t, cpu_seconds() - c0
     rs, ru = np.array(ref["speeds"]), np.array(ref["u_max"])
     idx = [int(np.argmin(np.abs(speeds - c))) for c in rs]
@@ -115,7 +118,7 @@ def main():
     err = np.abs(res.u_max[idx] / ru - 1.0)[on_grid]
     err_norm = np.abs(res.u_max_normalized[idx] / (ru / ru[0]) - 1.0)[on_grid]
     print(f"sweep: seed 4.1 case, K = 1e-9, {FREQUENCY:g} Hz, {speeds.size} speeds 0 .. {TOP_SPEED:g} v_S "
-          f"(v_S = {v_s:.1f} m/s), tolerance 1e-4, {args.workers} workers")
+          f"(v_S = {v_s:.1f} m/s), tolerance {args.tolerance:g}, {args.workers} workers")
     print(f"  {wall:.1f} s wall, {cpu:.1f} CPU-s, {res.evaluations:.3g} G evaluations")
     print(f"  against the reference (tolerance {ref['tolerance']:g}, {int(on_grid.sum())} speeds): "
           f"u_max max error {100 * err.max():.3f} %, normalised {100 * err_norm.max():.3f} % (target 0.5 %)")
@@ -125,7 +128,8 @@ def main():
         print(f"    c = {c:6.1f} m/s ({c / v_s:.3f} v_S): reference u_max {u:.6e} m, sweep {100 * e:.3f} % off")
     print("  fast path (G store in (kr, Omega)): not built; no ratio to report")
     print(f"  load average before/after: {load0[0]:.1f} / {os.getloadavg()[0]:.1f} (2 cores)")
-    print(json.dumps({"speeds": int(speeds.size), "workers": args.workers, "seconds": wall, "cpu_seconds": cpu,
+    print(json.dumps({"speeds": int(speeds.size), "workers": args.workers, "tolerance": args.tolerance,
+                      "seconds": wall, "cpu_seconds": cpu,
                       "evaluations": int(res.evaluations), "max_error": float(err.max()),
                       "max_error_normalized": float(err_norm.max()),
                       "reference_vs_hankel_c0": float(ru[0] / ref["u0_hankel"] - 1), "fast_path": None,
