@@ -31,8 +31,8 @@ from pathlib import Path
 __all__ = ["main", "run", "add_arguments", "ensure_fmu", "fingerprint"]
 
 PACKAGE = Path(__file__).resolve().parent
-#: package modules that do not change the FMU (left out of the cache fingerprint)
-_NOT_IN_FMU = {"cli.py", "demo.py", "vehicle.py", "__main__.py"}
+#: package modules and folders that do not change the FMU (left out of the cache fingerprint)
+_NOT_IN_FMU = {"cli", "demo.py", "vehicle", "__main__.py"}
 DEFAULT_OUT = "demo-output"
 DEFAULT_DURATION = 2.0
 FMU_NAME = "track.fmu"
@@ -133,7 +133,7 @@ def fingerprint(case_path, build_kwargs: dict) -> str:
     h.update(b"\0kwargs\0")
     h.update(json.dumps(build_kwargs, sort_keys=True, default=_jsonable).encode())
     sources = [p for p in sorted(PACKAGE.rglob("*")) if p.suffix in (".py", ".c", ".h")
-               and p.name not in _NOT_IN_FMU and "__pycache__" not in p.parts]
+               and p.relative_to(PACKAGE).parts[0] not in _NOT_IN_FMU and "__pycache__" not in p.parts]
     for src in sources:
         h.update(b"\0" + src.relative_to(PACKAGE).as_posix().encode() + b"\0")
         h.update(src.read_bytes())
