@@ -53,14 +53,15 @@ def synthetic_track_kernels(path, *, dt=1e-3, speed=25.0, wheel_positions=DEFAUL
                             observer_x=(30.0, 45.0), observer_y=(0.0, 5.0), memory=0.3,
                             rail_mass=150.0, track_stiffness=80e6, damping_ratio=0.5,
                             coupling_stiffness=10e6, soil_ratio=0.1, rails=1, roll_stiffness=140e6,
-                            scale=1.0):
+                            scale=1.0, tolerance=None):
     """Write a kernel file of a SYNTHETIC track (for tests and trials, not physics).
 
     One rail mass per wheel on a spring-damper to the ground (m_t, k_t, c_t = 2 zeta sqrt(k_t m_t)),
     the two masses of each bogie joined by a spring k_c: a 4-DOF LTI system whose exact ZOH step
     responses (force held over one step, displacement at the end of step n + l) are the rail
     kernels; ballast = 0.5 rail; soil: a Gaussian in xi (width 3 m) times the rail kernel of a
-    wheel, times ``soil_ratio``; every kernel times ``scale``.
+    wheel, times ``soil_ratio`` / (1 + 0.1 |y|/m); every kernel times ``scale``; ``tolerance``: the kernel file's
+    trimming tolerance (default the file's default; 0 keeps every lag, float32 rounding only).
 
     ``rails`` = 2: a two-rail track (contacts: the left wheels, then the right ones at the same
     positions) with two such systems as its modes: heave (the system above: each rail's response
@@ -81,8 +82,8 @@ def synthetic_track_kernels(path, *, dt=1e-3, speed=25.0, wheel_positions=DEFAUL
 
     def soil_of(kernels, ratio):
         w1 = kernels[:, order[0], order[0]]
-        return (np.stack([ratio / (1 + 0.5 * j) * np.exp(-(xi[:, None] / 3.0) ** 2) * w1[None, :]
-                          for j in range(no)]) if no else np.zeros((0, xi.size, n_mem)))
+        return (np.stack([ratio / (1 + 0.1 * abs(y)) * np.exp(-(xi[:, None] / 3.0) ** 2) * w1[None, :]
+                          for y in observer_y]) if no else np.zeros((0, xi.size, n_mem)))
 
     from ..fmu.kernel_file import KERNEL_FORMAT_VERSION, load_kernels, write_kernel_file
     data = dict(format_version=KERNEL_FORMAT_VERSION, dt=dt, speed=speed, n_mem=n_mem, wheel_position=x0,
@@ -100,7 +101,7 @@ def synthetic_track_kernels(path, *, dt=1e-3, speed=25.0, wheel_positions=DEFAUL
                     soil=scale * 0.5 * (sh + sgn * sr), soil_right=scale * 0.5 * (sh - sgn * sr))
     else:
         raise ValueError(f"rails = {rails!r} must be 1 or 2")
-    write_kernel_file(path, data)
+    write_kernel_file(path, data, **({} if tolerance is None else {"tolerance": tolerance}))
     stored = load_kernels(path)     # the kernels the FMU computes with (float32, trimmed)
     data.update(rail=stored.rail, ballast=stored.ballast, soil_xi=stored.soil_xi, soil=stored.soil)
     if rails == 2:
