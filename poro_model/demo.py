@@ -1,10 +1,19 @@
-"""``poro-model demo``: a four-axle vehicle on the track-ground FMU of the built-in default case.
+"""``poro-model demo``: the four-axle vehicle on the track-ground FMUs of the built-in cases.
 
-Builds the co-simulation FMU of ``poro_model.fmu.build.DEFAULT_CASE`` (wheels ``DEFAULT_WHEELS``,
-observers ``DEFAULT_OBSERVERS``, the other build settings at their defaults) - or reuses the one
-cached in the output folder - then runs the vehicle (:mod:`poro_model.vehicle`: Hertzian contact,
-a sinusoidal and a random rail roughness, coupled through fmpy), prints a summary and writes the
-plots (PNG) and ``summary.json`` into the output folder.
+Two runs, each on an FMU built here (or reused from the cache in the output folder):
+
+1. the whole vehicle on two rails (:class:`poro_model.vehicle.FullVehicle`: car body and bogies
+   with bounce, pitch and roll, four wheelsets with a left and a right wheel) on the fixed-speed
+   FMU of the built-in two-rail case (``TWO_RAIL_CASE``; wheels ``DEFAULT_WHEELS``, observers
+   ``TWO_RAIL_OBSERVERS`` on both sides of the track, y from the centre line), with two rail
+   roughness cases: a random common profile plus an independent left/right difference
+   (``random``), and the same profile on both rails (``equal``: left and right forces equal, the
+   check); plots of the left and right contact forces, rail displacements and the soil;
+2. the accelerating run (``--speed-range MIN:MAX``, default 20:70 m/s): half the vehicle (one
+   rail's share) on the variable-speed FMU of the built-in single-rail case
+   (``poro_model.fmu.build.DEFAULT_CASE``), accelerating at a constant
+   rate from MIN to MAX over the coupled phase; plots of the rail deflection and the soil
+   response against the speed. ``--no-accelerating`` leaves it out.
 
 Coupling: implicit by default (the contact law solved at the end of each step with the FMU's
 ``rail_free_displacement`` and ``rail_compliance`` outputs; stable at any step). ``--coupling
@@ -12,11 +21,11 @@ explicit`` adds the explicit scheme (forces from the previous step's rail displa
 purpose: with Hertz contact at dt = 1 ms it is unstable (stability number k_H (c_ii - d_ii) > 2),
 and the summary says so.
 
-Cache: ``<out>/fmu/track.fmu`` with ``<out>/fmu/track.fmu.json`` beside it, which holds a SHA-256
-fingerprint of what the FMU depends on: the case file's bytes, the build arguments, the package
-version and the sources of every module that changes the kernels or the FMU (the whole package
-but the command line, the demo and the vehicle). The FMU is rebuilt when the fingerprint
-differs, when the FMU is missing or damaged, or with ``--rebuild``.
+Cache: ``<out>/fmu/<name>.fmu`` with ``<out>/fmu/<name>.fmu.json`` beside it, which holds a
+SHA-256 fingerprint of what the FMU depends on: the case file's bytes, the build arguments, the
+package version and the sources of every module that changes the kernels or the FMU (the whole
+package but the command line, the demo and the vehicle). An FMU is rebuilt when the
+fingerprint differs, when the FMU is missing or damaged, or with ``--rebuild``.
 """
 
 from __future__ import annotations
@@ -28,14 +37,24 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["main", "run", "add_arguments", "ensure_fmu", "fingerprint"]
+__all__ = ["main", "run", "add_arguments", "ensure_fmu", "fingerprint", "TWO_RAIL_CASE", "TWO_RAIL_OBSERVERS"]
 
 PACKAGE = Path(__file__).resolve().parent
 #: package modules and folders that do not change the FMU (left out of the cache fingerprint)
 _NOT_IN_FMU = {"cli", "demo.py", "vehicle", "__main__.py"}
 DEFAULT_OUT = "demo-output"
 DEFAULT_DURATION = 2.0
-FMU_NAME = "track.fmu"
+FMU_NAME = "track_two_rail.fmu"
+SPEED_FMU_NAME = "track_speed.fmu"
+#: the built-in two-rail case (ships in the wheel; the track and ground of
+#: examples/cases/two_rail_default.toml)
+TWO_RAIL_CASE = PACKAGE / "data" / "default_two_rail_case.toml"
+#: observers (x, y) of the two-rail FMU [m], y from the track centre line (> 0: the left rail's
+#: side); one |y| (the table's soil cost grows with each distinct |y|)
+TWO_RAIL_OBSERVERS = ((30.0, 7.5), (30.0, -7.5), (50.0, 7.5))
+#: the accelerating run: default speed range [m/s] and the top of the demo's speed range
+DEFAULT_SPEED_RANGE = (20.0, 70.0)
+MAX_RANGE_SPEED = 150.0
 #: the vehicle example holds the static loads for SETTLE s, then ramps the roughness in over RAMP s
 SETTLE, RAMP = 0.2, 0.1
 MIN_DURATION = SETTLE + RAMP
@@ -46,32 +65,49 @@ ROUGHNESS_END = 900.0
 MAX_DURATION = 60.0
 
 
-def max_duration(speed: float) -> float:
-    """Longest --duration [s] at ``speed`` [m/s]: the leading wheel stays on the roughness profile."""
+def max_duration(speed: float, speed_range=None) -> float:
+    """Longest --duration [s] at ``speed`` [m/s] (and, with ``speed_range`` (MIN, MAX), on the
+    accelerating run: MIN for the settling phase, then a constant acceleration to MAX at the end):
+    the leading wheel stays on the roughness profile."""
     from .fmu.build import DEFAULT_WHEELS
-    if speed <= 0:
-        return MAX_DURATION
-    return min(MAX_DURATION, (ROUGHNESS_END - 1.0 - max(DEFAULT_WHEELS)) / speed)
+    room = ROUGHNESS_END - 1.0 - max(DEFAULT_WHEELS)
+    top = MAX_DURATION if speed <= 0 else min(MAX_DURATION, room / speed)
+    if speed_range is not None:
+        lo, hi = speed_range
+        mean = 0.5 * (lo + hi)        # distance lo SETTLE + mean (T - SETTLE) <= room
+        top = min(top, SETTLE + (room - lo * SETTLE) / mean) if mean > 0 else top
+    return top
 
 
-def check_options(duration: float, speed: float | None) -> None:
-    """ValueError unless MIN_DURATION < duration <= max_duration(speed) and speed is in the table's
-    envelope (checked before any work)."""
-    from .case import load_case
-    from .fmu.build import DEFAULT_CASE, DEFAULT_SPEED
+def _case_speed(case_path) -> float:
+    from .case import CaseError, load_case
+    from .fmu.build import DEFAULT_SPEED
+    try:
+        c = load_case(case_path).load.speed
+    except CaseError:       # the build reports a bad case; the range check needs a speed only
+        c = 0.0
+    return c if c > 0 else DEFAULT_SPEED
+
+
+def check_options(duration: float, speed: float | None, speed_range=None) -> None:
+    """ValueError unless MIN_DURATION < duration <= max_duration(speed, speed_range), speed <= 1000
+    m/s and the speed range's MAX <= MAX_RANGE_SPEED (checked before any work); ``speed_range``
+    None: no accelerating run."""
     if speed is None:
-        from .case import CaseError
-        try:
-            c = load_case(DEFAULT_CASE).load.speed
-        except CaseError:       # the build reports a bad case; the range check needs a speed only
-            c = 0.0
-        speed = c if c > 0 else DEFAULT_SPEED
+        speed = _case_speed(TWO_RAIL_CASE)
     if not speed <= 1000.0:
         raise ValueError(f"--speed = {speed:g} m/s is above the demo's limit of 1000 m/s")
-    top = max_duration(speed)
+    if speed_range is not None:
+        lo, hi = speed_range
+        if not (0.0 <= lo < hi <= MAX_RANGE_SPEED):
+            raise ValueError(f"--speed-range {lo:g}:{hi:g} m/s must satisfy 0 <= MIN < MAX <= "
+                             f"{MAX_RANGE_SPEED:g} m/s (the demo's table cost grows with MAX)")
+    top = max_duration(speed, speed_range)
     if not MIN_DURATION < duration <= top:
+        where = f"{speed:g} m/s" + (f" (accelerating {speed_range[0]:g} -> {speed_range[1]:g} m/s)"
+                                    if speed_range is not None else "")
         raise ValueError(f"--duration = {duration:g} s is outside ({MIN_DURATION:g}, {top:.4g}] s at "
-                         f"{speed:g} m/s: the first {SETTLE:g} s hold the static loads and the roughness is "
+                         f"{where}: the first {SETTLE:g} s hold the static loads and the roughness is "
                          f"ramped in over {RAMP:g} s; the roughness profile ends at x = {ROUGHNESS_END:g} m")
 
 
@@ -95,16 +131,21 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help="output folder: plots, summary.json and the cached FMU (default %(default)s)")
     p.add_argument("--duration", type=_positive, default=DEFAULT_DURATION, metavar="T",
-                   help=f"simulated time [s], {MIN_DURATION:g} < T <= min({MAX_DURATION:g}, "
-                        f"{ROUGHNESS_END - 1.0 - 20.0:g} m / speed) (29.3 s at the default 30 m/s); "
-                        "default %(default)s; the first 0.2 s hold the static loads")
+                   help=f"simulated time [s] of each run, {MIN_DURATION:g} < T <= min({MAX_DURATION:g}, "
+                        f"{ROUGHNESS_END - 1.0 - 20.0:g} m / speed) (29.3 s at the default 30 m/s; 19.6 s "
+                        "accelerating 20 -> 70 m/s); default %(default)s; the first 0.2 s hold the static loads")
     p.add_argument("--speed", type=_nonnegative, default=None, metavar="C",
-                   help="train speed [m/s] the FMU is built for, <= 1000 (default: the case's, 30)")
+                   help="train speed [m/s] the two-rail FMU is built for, <= 1000 (default: the case's, 30)")
+    from .cli.fmu import speed_range_option
+    p.add_argument("--speed-range", type=speed_range_option, default=DEFAULT_SPEED_RANGE, metavar="MIN:MAX",
+                   help="the accelerating run: from MIN to MAX [m/s] on a variable-speed FMU valid in "
+                        f"MIN..MAX, MAX <= {MAX_RANGE_SPEED:g} (default %(default)s)")
+    p.add_argument("--no-accelerating", action="store_true", help="leave the accelerating run out")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    p.add_argument("--rebuild", action="store_true", help="rebuild the FMU even if the cached one fits")
+    p.add_argument("--rebuild", action="store_true", help="rebuild the FMUs even if the cached ones fit")
     p.add_argument("--coupling", choices=("implicit", "explicit", "both"), default="implicit",
-                   help="vehicle-track coupling (default %(default)s; 'explicit' shows on purpose that "
-                        "the explicit scheme is unstable with Hertz contact at the demo's 1 ms step)")
+                   help="vehicle-track coupling of the two-rail run (default %(default)s; 'explicit' shows on "
+                        "purpose that the explicit scheme is unstable with Hertz contact at the demo's 1 ms step)")
     return p
 
 
@@ -156,20 +197,33 @@ def _damage(fmu: Path) -> str | None:
     return None
 
 
-def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None, progress=None):
-    """The FMU of the default case in ``<out_dir>/fmu/``: (path, reused?, seconds spent)."""
-    from .fmu.build import DEFAULT_CASE, DEFAULT_OBSERVERS, DEFAULT_WHEELS, build_case_fmu
+def ensure_fmu(out_dir, *, which="two_rail", speed=None, speed_range=None, rebuild=False, log=None,
+               progress=None):
+    """One of the demo's FMUs in ``<out_dir>/fmu/``: (path, reused?, seconds spent).
+
+    ``which`` = "two_rail": the fixed-speed FMU of TWO_RAIL_CASE at ``speed`` (observers
+    TWO_RAIL_OBSERVERS); "speed": the variable-speed FMU of the single-rail DEFAULT_CASE valid
+    in ``speed_range`` (observers DEFAULT_OBSERVERS). Both with the default 2 s memory (1 s
+    changes the soil at the observers by ~5 % of its maximum)."""
+    from .fmu import build as fmu_build
+    from .fmu.build import find_cc, find_zig
     log = log or (lambda msg: None)
     fmu_dir = Path(out_dir) / "fmu"
-    fmu = fmu_dir / FMU_NAME
-    meta = fmu_dir / (FMU_NAME + ".json")
-    from .fmu.build import find_cc, find_zig
     # the native FMU needs a C compiler at build time; without one the demo uses the python runtime
-    kwargs = {"wheels": DEFAULT_WHEELS, "observers": DEFAULT_OBSERVERS,
-              "runtime": "native" if (find_cc() or find_zig()) else "python"}
-    if speed is not None:
-        kwargs["speed"] = float(speed)
-    digest = fingerprint(DEFAULT_CASE, kwargs)
+    kwargs = {"wheels": fmu_build.DEFAULT_WHEELS, "runtime": "native" if (find_cc() or find_zig()) else "python"}
+    if which == "two_rail":
+        name, case = FMU_NAME, TWO_RAIL_CASE
+        kwargs["observers"] = TWO_RAIL_OBSERVERS
+        if speed is not None:
+            kwargs["speed"] = float(speed)
+    elif which == "speed":
+        name, case = SPEED_FMU_NAME, fmu_build.DEFAULT_CASE
+        kwargs.update(observers=fmu_build.DEFAULT_OBSERVERS, speed_range=tuple(float(v) for v in speed_range))
+    else:
+        raise ValueError(f"which = {which!r} must be 'two_rail' or 'speed'")
+    fmu = fmu_dir / name
+    meta = fmu_dir / (name + ".json")
+    digest = fingerprint(case, kwargs)
     t0 = time.perf_counter()
     if not rebuild and fmu.is_file() and meta.is_file():
         try:
@@ -185,18 +239,17 @@ def ensure_fmu(out_dir, *, speed=None, rebuild=False, log=None, progress=None):
         else:
             log(f"the case or the build changed: rebuilding {fmu}")
     else:
-        log(f"building the FMU of the default case {DEFAULT_CASE} -> {fmu}"
-            + (" (--rebuild)" if rebuild and fmu.is_file() else ""))
+        log(f"building the FMU of {case} -> {fmu}" + (" (--rebuild)" if rebuild and fmu.is_file() else ""))
     fmu_dir.mkdir(parents=True, exist_ok=True)
     meta.unlink(missing_ok=True)
-    part = fmu_dir / f".{FMU_NAME}.part.fmu"   # built aside, then renamed: never half-written
+    part = fmu_dir / f".{name}.part.fmu"   # built aside, then renamed: never half-written
     try:
-        built = Path(build_case_fmu(DEFAULT_CASE, part, log=log, progress=progress, **kwargs))
+        built = Path(fmu_build.build_case_fmu(case, part, log=log, progress=progress, **kwargs))
         built.replace(fmu)
     finally:
         part.unlink(missing_ok=True)
-    meta.write_text(json.dumps({"fingerprint": digest, "case": str(DEFAULT_CASE),
-                                "build_kwargs": kwargs}, indent=2, default=_jsonable))
+    meta.write_text(json.dumps({"fingerprint": digest, "case": str(case), "build_kwargs": kwargs},
+                               indent=2, default=_jsonable))
     return fmu, False, time.perf_counter() - t0
 
 
@@ -216,15 +269,23 @@ def _check_out_dir(out: Path) -> None:
         raise ValueError(f"--out {out}: {sub} exists and is not a directory")
 
 
-def run(args) -> str:
-    """Run the demo for parsed arguments (out, duration, speed, rebuild); returns the summary text.
+def _speed_range(args):
+    return None if getattr(args, "no_accelerating", False) else \
+        tuple(getattr(args, "speed_range", None) or DEFAULT_SPEED_RANGE)
 
-    Progress goes to stderr; the plots and ``summary.json`` go to ``args.out``.
+
+def run(args) -> str:
+    """Run the demo for parsed arguments (out, duration, speed, speed_range, no_accelerating,
+    rebuild, coupling, quiet); returns the summary text.
+
+    Progress goes to stderr; the plots, ``summary.json`` (two-rail run) and ``accelerating.json``
+    go to ``args.out``.
     """
     t_start = time.perf_counter()
     if args.speed is not None and not (args.speed >= 0):
         raise ValueError(f"--speed must be >= 0, got {args.speed}")
-    check_options(args.duration, args.speed)
+    speed_range = _speed_range(args)
+    check_options(args.duration, args.speed, speed_range)
     out = Path(args.out)
     _check_out_dir(out)
     quiet = getattr(args, "quiet", False)
@@ -233,46 +294,62 @@ def run(args) -> str:
         if not quiet:
             print(f"[demo] {msg}", file=sys.stderr, flush=True)
 
-    bar = None
-    if not quiet:
+    def bar():
+        if quiet:
+            return None
         from .cli.common import progress as _progress
-        bar = _progress("demo: table chunks")
+        return _progress("demo: table chunks")
 
     from . import vehicle as veh
 
     couplings = {"implicit": ("implicit",), "explicit": ("explicit",),
                  "both": ("implicit", "explicit")}[getattr(args, "coupling", "implicit")]
-    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log, progress=bar)
-    log(f"running the vehicle ({args.duration:g} s, {' and '.join(couplings)} coupling)")
-    report = veh.run_example(fmu, out, duration=args.duration, couplings=couplings, verbose=False)
-    lines = [f"poro-model demo: four-axle vehicle (half vehicle, one rail) on {fmu}",
-             f"  FMU {'reused' if reused else 'built'} in {t_build:.1f} s"]
+    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log, progress=bar())
+    log(f"running the full vehicle on two rails ({args.duration:g} s, {' and '.join(couplings)} coupling)")
+    report = veh.run_example(fmu, out, duration=args.duration, couplings=couplings, settle=SETTLE, ramp=RAMP,
+                             verbose=False)
+    lines = [f"poro-model demo: four-axle vehicle on the track-ground FMUs ({out})",
+             f"1. the whole vehicle on two rails: {fmu} ({'reused' if reused else 'built'} in {t_build:.1f} s)"]
     v = report.get("vehicle", {})
     if v:
         lines.append(
-            f"  vehicle: car {v['car_mass_kg'] / 1e3:g} t, bogies {v['bogie_mass_kg'] / 1e3:g} t, wheels "
-            f"{v['wheel_mass_kg'] / 1e3:g} t (one rail's share); static wheel load "
-            f"{v['static_wheel_loads_N'][0] / 1e3:.2f} kN")
+            f"  vehicle: car {v['car_mass_kg'] / 1e3:g} t, bogies {v['bogie_mass_kg'] / 1e3:g} t, wheelsets "
+            f"{v['wheelset_mass_kg'] / 1e3:g} t; static wheel load {v['static_wheel_loads_N'][0] / 1e3:.2f} kN")
     for case, by_coupling in report["cases"].items():
         for coupling, s in by_coupling.items():
-            lines.append(veh.format_summary(s, f"{case} roughness / {coupling} coupling"))
+            lines.append(veh.format_summary(s, f"{case} rail profiles / {coupling} coupling"))
+    files = list(report["files"])
+    if speed_range is not None:
+        sfmu, sreused, t_sbuild = ensure_fmu(out, which="speed", speed_range=speed_range, rebuild=args.rebuild,
+                                             log=log, progress=bar())
+        lo, hi = speed_range
+        log(f"running half the vehicle accelerating {lo:g} -> {hi:g} m/s ({args.duration:g} s)")
+        acc = veh.run_accelerating(sfmu, out, v_start=lo, v_end=hi, duration=args.duration, settle=SETTLE,
+                                   ramp=RAMP, verbose=False)
+        lines.append(f"2. half the vehicle (one rail) accelerating on the variable-speed FMU {sfmu} "
+                     f"({'reused' if sreused else 'built'} in {t_sbuild:.1f} s)")
+        lines.append(veh.format_summary(acc["summary"], f"accelerating {lo:g} -> {hi:g} m/s / implicit coupling"))
+        files += acc["files"]
     lines += [
         "what to look at:",
         "  dynamic factor   the largest wheel-rail contact force over the static wheel load: how much",
         "                   the roughness amplifies the load (1 = none; loss of contact if the minimum is 0)",
+        "  left - right     the left and right wheels' force difference: the rails' own roughness (zero",
+        "                   with equal profiles: the check)",
         "  max |rail|       the rail deflection under the wheels: the track's stiffness as the vehicle sees it",
         "  max |soil|       the ground vibration at the observers (7.5 m from the track): what neighbours feel",
-        "  the plots        contact forces, rail and soil displacements against time, per roughness case",
+        "  the plots        forces, rail and soil displacements (two rails: both sides); accelerating_*:",
+        "                   the rail and the soil against the speed",
     ]
     lines.append("files:")
-    lines += [f"  {p}" for p in report["files"]]
+    lines += [f"  {p}" for p in files]
     lines.append(f"total {time.perf_counter() - t_start:.1f} s")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = add_arguments(argparse.ArgumentParser(
-        prog="poro-model demo", description="Vehicle on the track-ground FMU of the default case."))
+        prog="poro-model demo", description="Vehicle on the track-ground FMUs of the built-in cases."))
     args = p.parse_args(argv)
     try:
         text = run(args)

@@ -7,6 +7,7 @@ responses of that 4-DOF system, so its continuous receptance is known in closed 
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -181,40 +182,74 @@ def test_script_runs_on_a_synthetic_track(tmp_path):
 
 # ------------------------------------------------------------------------------ poro-model demo
 def test_demo_builds_caches_and_rebuilds(tmp_path, monkeypatch, capsys):
-    """poro_model.demo with the case build replaced by a synthetic-kernel build (a real FMU):
-    the first run builds, the second reuses, a changed case file or --rebuild rebuilds."""
+    """poro_model.demo with the case builds replaced by quick real FMUs: the two-rail FMU from
+    synthetic two-rail kernels, the variable-speed FMU from a small rigid-ground table of the
+    default track (no soil: no observers). The first run builds both, the second reuses the
+    two-rail FMU (no accelerating run), a changed case file rebuilds it, --rebuild rebuilds both."""
     from poro_model import demo
+    from poro_model.case import load_case
     from poro_model.fmu import build as fmu_build
+    from poro_model.fmu.kernel_file import make_variable_speed_kernels, write_kernel_file
+    from poro_model.ground.layers import Ground, Rigid
+    from poro_model.receptance import Envelope, ReceptanceTable
 
-    case = tmp_path / "case.toml"
-    case.write_text("# stand-in case\n")
+    two, one = tmp_path / "two.toml", tmp_path / "one.toml"
+    two.write_text("# stand-in two-rail case\n")
+    one.write_text("# stand-in single-rail case\n")
     calls = []
+    track = load_case(fmu_build.DEFAULT_CASE).track
+    table = ReceptanceTable.compute(Ground((), Rigid()), track, Envelope(60.0, 70.0, 20.0, ()), workers=1)
 
     def build_case_fmu(case_path, out_fmu, *, wheels, observers, dt=1e-3, memory=2.0, speed=None,
-                       table=None, envelope=None, runtime="native", log=None, progress=None):
-        calls.append((Path(case_path), wheels, observers, speed))
-        k = tmp_path / f"k{len(calls)}.npz"
-        V.synthetic_track_kernels(k, dt=dt, memory=0.2, speed=speed or SPEED, wheel_positions=wheels,
-                                  observer_x=[o[0] for o in observers], observer_y=[o[1] for o in observers])
+                       speed_range=None, table_path=None, runtime="native", log=None, progress=None):
+        calls.append((Path(case_path).name, speed, speed_range, memory))
+        k = tmp_path / f"k{len(calls)}.bin"
+        if speed_range is None:
+            V.synthetic_track_kernels(k, dt=dt, memory=0.2, speed=speed or SPEED, wheel_positions=wheels,
+                                      observer_x=[o[0] for o in observers], observer_y=[o[1] for o in observers],
+                                      rails=2)
+        else:
+            arrays, _ = make_variable_speed_kernels(table, speed_range, dt, wheels, (), 0.2)
+            write_kernel_file(k, arrays)
         return build_fmu(k, out_fmu, model_name="DemoTrack", runtime=runtime, platforms=["x86_64-linux"])
 
     monkeypatch.setattr(fmu_build, "build_case_fmu", build_case_fmu)
-    monkeypatch.setattr(fmu_build, "DEFAULT_CASE", case)
+    monkeypatch.setattr(fmu_build, "DEFAULT_CASE", one)
+    monkeypatch.setattr(demo, "TWO_RAIL_CASE", two)
     monkeypatch.setattr(fmu_build, "DEFAULT_WHEELS", [0.0, 2.5, 17.5, 20.0])
-    monkeypatch.setattr(fmu_build, "DEFAULT_OBSERVERS", [(30.0, 0.0), (40.0, 5.0)])
     out = tmp_path / "demo"
     argv = ["--out", str(out), "--duration", "0.5"]
     assert demo.main(argv) == 0
     text = capsys.readouterr().out
-    assert "FMU built" in text and "implicit coupling" in text and "us/step" in text
-    assert len(calls) == 1 and (out / "fmu" / "track.fmu").is_file()
-    assert len(list(out.glob("*.png"))) == 6 and (out / "summary.json").is_file()
-    assert demo.main(argv) == 0
-    assert "FMU reused" in capsys.readouterr().out and len(calls) == 1
-    case.write_text("# stand-in case, changed\n")
-    assert demo.main(argv) == 0
-    assert len(calls) == 2
-    assert demo.main(argv + ["--rebuild"]) == 0
-    assert len(calls) == 3
-    assert demo.main(argv + ["--speed", "30"]) == 0          # another speed: another FMU
-    assert len(calls) == 4 and calls[-1][3] == 30.0
+    assert "two rails" in text and "built in" in text and "implicit coupling" in text and "us/step" in text
+    assert "left - right" in text and "accelerating 20 -> 70 m/s" in text
+    assert [c[0] for c in calls] == ["two.toml", "one.toml"] and calls[1][2] == (20.0, 70.0)
+    assert (out / "fmu" / demo.FMU_NAME).is_file() and (out / "fmu" / demo.SPEED_FMU_NAME).is_file()
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert pngs == sorted([f"{c}_{n}.png" for c in ("random", "equal")
+                           for n in ("contact_forces", "rail_displacement", "soil_displacement")]
+                          + ["accelerating_rail_displacement.png", "accelerating_soil_displacement.png"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["cases"]["equal"]["implicit"]["max_left_right_force_difference_N"] <= 1e-6
+    acc = json.loads((out / "accelerating.json").read_text())["summary"]
+    assert acc["speed_range_m_per_s"][0] == 20.0 and acc["speed_range_m_per_s"][1] > 69.0
+    assert acc["max_train_position_error_m"] <= 1e-9
+    quick = argv + ["--no-accelerating"]
+    assert demo.main(quick) == 0
+    text = capsys.readouterr().out
+    assert "reused" in text and "2. half the vehicle" not in text and len(calls) == 2
+    two.write_text("# stand-in two-rail case, changed\n")
+    assert demo.main(quick) == 0
+    assert len(calls) == 3 and calls[-1][0] == "two.toml"
+    assert demo.main(argv + ["--rebuild", "--speed-range", "10:40"]) == 0    # both rebuilt, another range
+    assert len(calls) == 5 and calls[-1][2] == (10.0, 40.0)
+
+
+def test_demo_refuses_bad_options(tmp_path, capsys):
+    from poro_model import demo
+    for argv, what in ((["--speed-range", "20:500"], "--speed-range"), (["--duration", "25"], "--duration"),
+                       (["--duration", "0.2"], "--duration")):
+        assert demo.main(["--out", str(tmp_path / "o")] + argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("poro-model demo: error: ") and what in err
+    assert not (tmp_path / "o").exists()

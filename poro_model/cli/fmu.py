@@ -200,7 +200,7 @@ def cmd_demo(args) -> str:
 
     from .. import demo
     try:   # up front: nothing is built or simulated for options that cannot work
-        demo.check_options(args.duration, args.speed)
+        demo.check_options(args.duration, args.speed, demo._speed_range(args))
         demo._check_out_dir(Path(args.out))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
@@ -242,9 +242,11 @@ def add_parsers(sub) -> None:
     add_run_options(p)
     p.set_defaults(func=cmd_build_fmu)
 
-    p = sub.add_parser("demo", help="vehicle on the track-ground FMU of the default case",
-                       description="Build (or reuse) the FMU of the built-in default case and run "
-                                   "the four-axle vehicle example on it; prints a summary, writes plots.")
+    p = sub.add_parser("demo", help="vehicle on the track-ground FMUs of the built-in cases",
+                       description="Build (or reuse) the FMUs of the built-in cases and run the four-axle "
+                                   "vehicle on them: the whole vehicle on two rails (left/right roughness) "
+                                   "and half the vehicle accelerating on a variable-speed FMU; prints a "
+                                   "summary, writes plots.")
     from ..demo import add_arguments as demo_arguments
     demo_arguments(p)
     p.set_defaults(func=cmd_demo)

@@ -119,7 +119,8 @@ def _pyplot():
 
 
 def _save(plt, fig, out_dir, name, title, paths):
-    fig.suptitle(title, fontsize=9)
+    import textwrap
+    fig.suptitle("\n".join(textwrap.wrap(title, 140)), fontsize=8)
     fig.tight_layout()
     p = Path(out_dir) / f"{name}.png"
     fig.savefig(p, dpi=110)

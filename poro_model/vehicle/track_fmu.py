@@ -45,7 +45,8 @@ class TrackFMU:
         self.variable_speed = causality.get("speed") == "input"
         kw = {"speed_input": True} if self.variable_speed else {}
         table = fmu_variables(self.nw, self.no, self.rails, **kw)
-        self.has_train_position = any(v.group == "train_position" for v in table)
+        # (FMUs built before train_position existed lack it: their train_position reads NaN)
+        self.has_train_position = any(v.group == "train_position" and v.name in self.vr for v in table)
 
         def names(*groups):
             return [v.name for g in groups for v in table if v.group == g]
