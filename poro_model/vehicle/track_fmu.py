@@ -100,7 +100,7 @@ class TrackFMU:
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
         if self.variable_speed:   # the start speed: free and compliance outputs refer to it
-            f.fmi2SetReal(f.component, self._vr_in, self._n_in, self._in)
+            self._set_inputs()
         f.exitInitializationMode()
         self.t, self.n = 0.0, 0
         self.read()
@@ -117,18 +117,37 @@ class TrackFMU:
                                  f"got {speed:g} m/s")
             return
         self.inputs[self.nc] = speed
-        f = self.fmu
-        f.fmi2SetReal(f.component, self._vr_in, self._n_in, self._in)
+        self._set_inputs()
         self.read()
+
+    def _set_inputs(self):
+        """fmi2SetReal of the inputs; a refused speed (outside the FMU's range) -> ValueError."""
+        from fmpy.fmi1 import FMICallException
+        f = self.fmu
+        try:
+            status = f.fmi2SetReal(f.component, self._vr_in, self._n_in, self._in)
+        except FMICallException as exc:
+            status = exc.status
+        if status is not None and status > 1:
+            raise ValueError(f"the track FMU {self.fmu_path} refused its inputs{self._speed_note()}; see its log")
+
+    def _speed_note(self):
+        return (f" (speed = {self.inputs[self.nc]:g} m/s: outside its speed range?)" if self.variable_speed
+                else "")
 
     def step(self, forces, no_rollback=True):
         """One communication step with the forces (and speed) held over it; refreshes the output views."""
         self.inputs[:self.nc] = forces
+        self._set_inputs()
         f = self.fmu
-        f.fmi2SetReal(f.component, self._vr_in, self._n_in, self._in)
-        status = f.fmi2DoStep(f.component, self.t, self.dt, 1 if no_rollback else 0)
+        from fmpy.fmi1 import FMICallException
+        try:
+            status = f.fmi2DoStep(f.component, self.t, self.dt, 1 if no_rollback else 0)
+        except FMICallException as exc:
+            status = exc.status
         if status is not None and status > 1:
-            raise RuntimeError(f"the track FMU's doStep at t = {self.t:g} s returned status {status}")
+            raise ValueError(f"the track FMU {self.fmu_path} refused doStep at t = {self.t:g} s"
+                             f"{self._speed_note()}; see its log")
         f.fmi2GetReal(f.component, self._vr_out, self._n_out, self._out)
         self.n += 1
         self.t = self.n * self.dt
