@@ -213,3 +213,35 @@ def test_script_runs_the_full_vehicle_on_a_synthetic_two_rail_track(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "left - right" in r.stderr and (tmp_path / "random_contact_forces.png").is_file()
+
+
+@pytest.mark.slow
+def test_symmetric_run_equals_whole_track_model_on_the_built_in_two_rail_case(tmp_path):
+    """The built-in two-rail case (its Biot ground; a small envelope: 60 Hz, 30 m/s, observer at
+    7.5 m; memory 1 s) with equal rail profiles against the whole vehicle on the single-rail
+    FMU of its whole track (``poro_model.track.whole_track``): axle force = F_L + F_R within 1e-5
+    of the force, rail and soil within 1e-4 of their maxima (two tables computed apart, the
+    kernels' trimming at 1e-5 of each kernel's maximum and float32; measured 2.6e-7, 1.7e-5,
+    2.0e-6)."""
+    from poro_model.case import load_case
+    from poro_model.fmu.build import DEFAULT_WHEELS
+    from poro_model.fmu.kernel_file import make_kernels, write_kernel_file
+    from poro_model.receptance import Envelope, ReceptanceTable
+    from poro_model.track import whole_track
+
+    case = load_case(REPO / "poro_model" / "data" / "default_two_rail_case.toml")
+    fmu = {}
+    for tag, track in (("two", case.track), ("whole", whole_track(case.track))):
+        table = ReceptanceTable.compute(case.ground, track, Envelope(60.0, 30.0, 20.0, (7.5,)), workers=1)
+        arrays, _ = make_kernels(table, 30.0, 1e-3, DEFAULT_WHEELS, ((30.0, 7.5),), 1.0)
+        write_kernel_file(tmp_path / f"{tag}.bin", arrays)
+        fmu[tag] = build_fmu(tmp_path / f"{tag}.bin", tmp_path / f"{tag}.fmu", model_name=f"Case{tag}")
+    kw = dict(duration=1.5, settle=0.2, ramp=0.1)
+    two = V.simulate(fmu["two"], roughness=V.RailProfiles.random(1, equal=True), **kw)
+    one = V.simulate(fmu["whole"], roughness=V.RandomRoughness(seed=1),
+                     vehicle=V.Vehicle(DEFAULT_WHEELS, V.whole_vehicle_on_one_rail()), **kw)
+    c = slice(two.n_settle, None)
+    axle = two.forces[c, :4] + two.forces[c, 4:]
+    assert np.abs(axle - one.forces[c]).max() <= 1e-5 * one.forces.max()
+    assert np.abs(two.rail[c, :4] - one.rail[c]).max() <= 1e-4 * np.abs(one.rail[c]).max()
+    assert np.abs(two.soil[c] - one.soil[c]).max() <= 1e-4 * np.abs(one.soil[c]).max()
