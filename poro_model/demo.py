@@ -104,11 +104,13 @@ def check_options(duration: float, speed: float | None, speed_range=None) -> Non
                              f"{MAX_RANGE_SPEED:g} m/s (the demo's table cost grows with MAX)")
     top = max_duration(speed, speed_range)
     if not MIN_DURATION < duration <= top:
-        where = f"{speed:g} m/s" + (f" (accelerating {speed_range[0]:g} -> {speed_range[1]:g} m/s)"
-                                    if speed_range is not None else "")
-        raise ValueError(f"--duration = {duration:g} s is outside ({MIN_DURATION:g}, {top:.4g}] s at "
-                         f"{where}: the first {SETTLE:g} s hold the static loads and the roughness is "
-                         f"ramped in over {RAMP:g} s; the roughness profile ends at x = {ROUGHNESS_END:g} m")
+        where = f"at most {max_duration(speed):.4g} s at {speed:g} m/s"
+        if speed_range is not None:
+            where += (f", {top:.4g} s accelerating {speed_range[0]:g} -> {speed_range[1]:g} m/s "
+                      "(--no-accelerating leaves that run out)")
+        raise ValueError(f"--duration = {duration:g} s is outside ({MIN_DURATION:g}, {top:.4g}] s ({where}): "
+                         f"the first {SETTLE:g} s hold the static loads and the roughness is ramped in over "
+                         f"{RAMP:g} s; the roughness profile ends at x = {ROUGHNESS_END:g} m")
 
 
 def _positive(text):

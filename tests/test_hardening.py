@@ -133,7 +133,7 @@ def test_demo_rebuilds_a_damaged_cached_fmu(tmp_path, monkeypatch):
     fmu2, reused, _ = demo.ensure_fmu(tmp_path, log=messages.append)
     assert not reused and len(built) == 2 and "damaged" in " ".join(messages)
     assert zipfile.ZipFile(fmu2).testzip() is None
-    assert sorted(p.name for p in (tmp_path / "fmu").iterdir()) == ["track.fmu", "track.fmu.json"]
+    assert sorted(p.name for p in (tmp_path / "fmu").iterdir()) == [demo.FMU_NAME, demo.FMU_NAME + ".json"]
 
 
 # --------------------------------------------------------------------------- tables
