@@ -9,6 +9,8 @@ table, the fixed-speed kernels at 40 m/s.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -58,6 +60,10 @@ def test_accelerating_run_positions_speed_and_roughness(fmus, tmp_path):
     coupled = slice(r.n_settle + 60, None)            # after the roughness' fade-in
     np.testing.assert_allclose(r.roughness_at_wheels[coupled], rough(r.wheel_x[coupled]), rtol=0, atol=1e-15)
     assert not s["diverged"] and s["dynamic_factor"] > 1.0
+    def no_constants(name):
+        raise AssertionError(f"accelerating.json holds {name}: not JSON")
+    stored = json.loads((tmp_path / "accelerating.json").read_text(), parse_constant=no_constants)
+    assert stored["summary"]["speed_m_per_s"] is None     # not one speed
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["accelerating.json", "accelerating_rail_displacement.png", "accelerating_soil_displacement.png"]
 

@@ -268,7 +268,8 @@ def _summary(r, law, S, n_done, wall_total, wall, iterations, max_residual, dive
     coupled = n_coupled > 0
     s = {
         "coupling": r.coupling, "contact": r.contact, "roughness": getattr(roughness, "label", "?"),
-        "rails": r.rails, "dt_s": r.dt, "speed_m_per_s": r.speed, "steps": int(n_done),
+        "rails": r.rails, "dt_s": r.dt, "speed_m_per_s": r.speed if math.isfinite(r.speed) else None,
+        "steps": int(n_done),
         "coupled_steps": int(n_coupled), "settle_s": n_settle * r.dt,
         "static_wheel_load_N": float(np.mean(F0)), "k_H_N_per_m": float(np.mean(law.kH)),
         "explicit_stability_number": float(np.max(law.kH * np.diag(S))),
