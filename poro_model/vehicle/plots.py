@@ -128,14 +128,14 @@ def _save(plt, fig, out_dir, name, title, paths):
     paths.append(p)
 
 
-def _soil_panels(plt, ref, xaxis, xlabel, passages=True):
-    """One panel per observer: the soil displacement against ``xaxis`` (n,)."""
+def _soil_panels(plt, ref, xaxis, xlabel, passages=True, steps=slice(None)):
+    """One panel per observer: the soil displacement against ``xaxis`` (n,), over ``steps``."""
     no = ref.soil.shape[1]
     fig, axes = plt.subplots(max(no, 1), 1, figsize=(9, 2.2 * max(no, 1) + 1), sharex=True, squeeze=False)
     axes = axes[:, 0]
     for j in range(no):
         ax = axes[j]
-        ax.plot(xaxis, ref.soil[:, j] * 1e6, lw=1.0)
+        ax.plot(xaxis[steps], ref.soil[steps, j] * 1e6, lw=1.0)
         ax.set_ylabel(f"observer {j + 1}\n[um]")
         ax.set_title(f"x = {ref.observer_x[j]:g} m, y = {ref.observer_y[j]:g} m"
                      + (" (left side)" if ref.rails == 2 and ref.observer_y[j] > 0 else
@@ -144,9 +144,9 @@ def _soil_panels(plt, ref, xaxis, xlabel, passages=True):
         if passages:    # where a wheelset passes the observer (a wheel's position = x_observer)
             nw = ref.wheel_positions.size
             for i in range(nw):
-                hit = np.flatnonzero(np.diff(np.sign(ref.wheel_x[:, i] - ref.observer_x[j])) != 0)
+                hit = np.flatnonzero(np.diff(np.sign(ref.wheel_x[steps, i] - ref.observer_x[j])) != 0)
                 for k in hit[:1]:
-                    ax.axvline(xaxis[k], color="0.7", lw=0.6, ls=":")
+                    ax.axvline(xaxis[steps][k], color="0.7", lw=0.6, ls=":")
     if no == 0:
         axes[0].text(0.5, 0.5, "no observers in this FMU", ha="center", transform=axes[0].transAxes)
     axes[-1].set_xlabel(xlabel + (" (dotted: a wheelset passes x_observer)" if passages and no else ""))
@@ -227,6 +227,6 @@ def write_speed_plots(result, out_dir, prefix="accelerating_"):
     for ax in axes:
         ax.grid(alpha=0.3)
     _save(plt, fig, out_dir, f"{prefix}rail_displacement", title, paths)
-    fig = _soil_panels(plt, r, v, "speed [m/s] (instantaneous)", passages=True)
+    fig = _soil_panels(plt, r, v, "speed [m/s] (instantaneous; coupled phase)", passages=True, steps=c)
     _save(plt, fig, out_dir, f"{prefix}soil_displacement", title, paths)
     return paths
