@@ -154,9 +154,10 @@ def _soil_panels(plt, ref, xaxis, xlabel, passages=True, steps=slice(None)):
 
 
 def write_two_rail_plots(results, out_dir, prefix=""):
-    """A full vehicle on two rails (``results``: SimResults of one roughness case): the left and
-    right contact forces and their difference against the wheelset position, the left and right
-    rail displacement under each wheelset, the soil at the observers. Returns the paths."""
+    """A full vehicle on two rails (``results``: SimResults of one roughness case; the implicit
+    run is plotted if there is one that did not diverge, else the first): the left and right
+    contact forces and their difference against the wheelset position, the left and right rail
+    displacement under each wheelset, the soil at the observers. Returns the paths."""
     plt = _pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
