@@ -28,12 +28,14 @@ maximum speed c_max [m/s], a maximum wheel spacing d_max [m] and the soil offset
 * Omega range: W = omega_band + K c_max, the largest Doppler-shifted frequency.
 * Both axes extend by 1/(1 - 0.15) so that the 15 % taper of the table edges lies outside the
   envelope.
-* Spacing: nodes uniform in u = x/d + 4 asinh(x/s), with d = dk = 0.1 rad/m, s = 0.01 rad/m in
-  kx and d = dW = 2 pi * 1.5 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about 9
-  nodes per decade near 0, where T has structure on ever smaller scales (the soil's ridges
+* Spacing: nodes uniform in u = x/d + 4 asinh(x/s), with d = dk = 0.05 rad/m, s = 0.01 rad/m
+  in kx and d = dW = 2 pi * 0.75 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about
+  9 nodes per decade near 0, where T has structure on ever smaller scales (the soil's ridges
   Omega = c kx meet at the origin, and a Biot soil passes from drained to undrained across
-  Omega ~ c_v kx^2). The benchmark (benchmarks/receptance_table.py) reports the change when both
-  spacings are halved.
+  Omega ~ c_v kx^2). The spacing (half of the first rule's 0.1 rad/m and 2 pi 1.5 Hz) is what
+  the seed's undamped 4.2 case needs for 1 % with the ridge treatment below (measured: worst
+  rail error 1.3 % on the old spacing, see tests/test_table_ridges.py). The benchmark
+  (benchmarks/receptance_table.py) reports the change when both spacings are halved.
 * Each entry's ky integral (the ground's A6) is converged to a relative tolerance of 1e-3.
 
 The static singularity at the origin
@@ -59,14 +61,38 @@ Interpolation: Catmull-Rom cubic in the mapped coordinates (u, v), with mirrored
 (the maps are odd; T even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the
 last 15 % of each axis (outside the validity envelope).
 
-File format (NumPy ``.npz``, no pickled objects), version 1
+The ridges of a lightly damped ground
+-------------------------------------
+Near a surface-wave mode of the ground, G(kr, Omega) ~ R / (kr - k_n(Omega)), so the line
+flexibility A6 = (1/2 pi) int G sinc(ky L) dky has an inverse-square-root edge where kx
+crosses k_n: A6 ~ a / sqrt(kx - k_n) + b (kr - k_n ~ (kx - k_n) + ky^2 / 2 k_n), as narrow as
+the mode's loss (Im k_n). T, a Moebius function of A6 (the Sheng algebra, w = (alpha + beta
+A6) / (gamma + delta A6) with closed-form coefficients), carries these ridges along
+Omega = c_n(kx) kx; interpolating T across them missed it by up to 40 % of its peak between
+nodes. The table therefore also stores A6 (and two-rail tables A_roll), and the track
+quantities are rebuilt at each query point: the ground's line stiffness K = 1/A6 goes like
+sqrt(kx - k_n) / a at an edge, so K^2 is linear across it (its next term ~ (kx - k_n)^(3/2));
+K and K^2 are interpolated (Catmull-Rom, K, K^2 extrapolated linearly past the last node),
+K = the root of the interpolated K^2 nearest the interpolated K (near a zero, where the
+two roots are close, either is within the interpolation error of K), and T = track algebra
+of A6 = 1/K in closed form: the track's own resonances (the coupled track-ground wave) are
+then exact, and only the ground's edges are interpolated, in the form where they are
+smooth. A passive ground has Im A6 != 0 (Omega > 0, lossy) or A6 > 0 (static), so K is
+finite. Within ORIGIN_BLEND mapped cells of the origin (K -> 0 like 1/ln there) the value
+blends into the interpolated nodes' dT - S. Measured (tests/test_table_ridges.py): the soft
+site at 30 m/s and 10 Hz, rail from 2.15 % to 0.28 % (default grid), 0.03 % (half spacing);
+the seed's 4.2 case within 1 % to 70 m/s and 100 Hz. The soil rows are still interpolated
+as T_soil (not rebuilt).
+
+File format (NumPy ``.npz``, no pickled objects), version 2
 ----------------------------------------------------------
 * ``meta``, 0-d str: JSON with ``format`` = "poro-model receptance table",
-  ``format_version`` = 1, ``package_version``, ``created`` (UTC ISO time), ``case_text`` (the
+  ``format_version`` = 2, ``package_version``, ``created`` (UTC ISO time), ``case_text`` (the
   case file as given), ``track`` (the track parameters), ``envelope`` (band_hz, max_speed,
   max_spacing, offsets), ``grid`` (n_kx, dk, map_k, kx_max, n_omega, domega, map_omega,
   omega_max, taper, tolerance, static_singular (C [m^2/N], optional, default 0)),
-  ``quantities``, ``seconds``, ``evaluations``;
+  ``quantities``, ``seconds``, ``evaluations``, ``store``, ``rigid_ground`` (true: no ground
+  entries, dT = 0);
 * ``kx``, (n_kx,) float: kx nodes >= 0 [rad/m];
 * ``omega``, (n_omega,) float: Omega nodes >= 0 [rad/s];
 * ``d_rail``, ``d_sleeper``, ``d_ballast``, (n_kx, n_omega) complex: T - T_rigid per unit rail
@@ -74,6 +100,11 @@ File format (NumPy ``.npz``, no pickled objects), version 1
 * ``soil``, (n_offsets, n_kx, n_omega) complex: soil surface u_z at the offsets per unit rail
   force [m/N];
 * ``offsets``, (n_offsets,) float: y of the soil rows [m].
+* ``a6``, (n_kx, n_omega) complex: the ground's line flexibility A6 at y = 0 [m^2/N] (new in
+  version 2; absent when ``rigid_ground``); two-rail tables also ``a_roll``, the roll
+  flexibility A_R [1/N] (poro_model.footprint.roll_flexibility).
+
+Version 1 files (no ``a6``) are refused with a message to rebuild the table.
 
 Two-rail tables (track rails = 2; meta ``quantities`` lists them): the track's heave and
 roll modes separately (poro_model.track.two_rail_modes), so that any left/right transfer is
@@ -134,7 +165,7 @@ def track_transfer(track: Track, kx, omega, a6, a_roll=0.0) -> dict:
             "ballast_roll": m["ballast_roll"] * d, "moment": m["moment"]}
 
 FORMAT = "poro-model receptance table"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 TRACK_QUANTITIES = ("rail", "sleeper", "ballast")
 ROLL_QUANTITIES = ("rail_roll", "sleeper_roll", "ballast_roll")
 TAPER = 0.15
@@ -142,8 +173,8 @@ TAPER = 0.15
 #: and ~9 per decade of Omega below dW, down to 1e-2 rad/m and 1e-3 rad/s
 MAP_K = (4.0, 0.01)
 MAP_W = (4.0, 1e-3)
-DEFAULT_DK = 0.1                     # [rad/m]
-DEFAULT_DW = 2 * math.pi * 1.5       # [rad/s]
+DEFAULT_DK = 0.05                    # [rad/m]
+DEFAULT_DW = 2 * math.pi * 0.75      # [rad/s]
 #: relative tolerance of each ky integral (against 1e-4 it saves 16 % of the evaluations and
 #: changes the moving rail receptance by 1.3e-5, far below the interpolation error of ~0.5 %)
 DEFAULT_TOLERANCE = 1e-3
@@ -263,12 +294,44 @@ def _taper(n):
     return w
 
 
-def _padded(a):
-    """Two ghost nodes on each side: mirrored (even in kx, conj in Omega) low, zeros high."""
+def _taper_at(u, n):
+    """The taper of :func:`_taper` at the mapped coordinate u (node index) of an n-node axis."""
+    x = np.asarray(u, float) / max(n - 1, 1)
+    t = np.clip((x - (1 - TAPER)) / TAPER, 0.0, 1.0)
+    return 0.5 * (1 + np.cos(np.pi * t))
+
+
+#: mapped radius (in cells) of the origin region where interp_regular blends from the
+#: reconstruction into the interpolated nodes' dT - S (weight 1 below 1, 0 beyond ORIGIN_BLEND)
+ORIGIN_BLEND = 3.0
+
+
+def _stiffness(k, k2):
+    """The line stiffness K = 1/A from the interpolants of K and of K^2: the root of K^2
+    nearest the interpolated K (K^2 is linear across a mode's edge, where K ~ sqrt(kx - k_n))."""
+    r = np.sqrt(np.asarray(k2, complex))
+    return np.where(np.abs(r - k) <= np.abs(r + k), r, -r)
+
+
+def _origin_weight(u, v):
+    r = np.hypot(u, v)
+    t = np.clip((r - 1.0) / (ORIGIN_BLEND - 1.0), 0.0, 1.0)
+    return 0.5 * (1 + np.cos(np.pi * t))
+
+
+def _padded(a, extend: bool = False):
+    """Two ghost nodes on each side: mirrored (even in kx, conj in Omega) low; zeros high, or
+    (``extend``) the linear extrapolation of the last two nodes."""
     nk, nw = a.shape
     p = np.zeros((nk + 4, nw + 4), complex)
     p[2:-2, 2:-2] = a
-    p[1, 2:-2], p[0, 2:-2] = a[1], a[2]
+    if extend and nk > 1 and nw > 1:
+        p[-2, 2:-2], p[-1, 2:-2] = 2 * a[-1] - a[-2], 3 * a[-1] - 2 * a[-2]
+        p[2:-2, -2], p[2:-2, -1] = 2 * a[:, -1] - a[:, -2], 3 * a[:, -1] - 2 * a[:, -2]
+        p[-2:, -2:] = p[-2:, -3:-2] + (p[-2:, -3:-2] - p[-2:, -4:-3]) * np.array([1.0, 2.0])
+        p[1], p[0] = p[3], p[4]
+    else:
+        p[1, 2:-2], p[0, 2:-2] = a[1], a[2]
     p[:, 1] = np.conj(p[:, 3])
     p[:, 0] = np.conj(p[:, 4])
     return p
@@ -334,7 +397,7 @@ class ReceptanceTable:
     (n_offsets, n_kx, n_omega) [m/N] at ``offsets`` [m], and ``meta`` (provenance, envelope,
     grid). Calling it interpolates T (see :meth:`__call__`)."""
 
-    def __init__(self, meta: dict, kx, omega, delta: dict, soil, offsets):
+    def __init__(self, meta: dict, kx, omega, delta: dict, soil, offsets, ground: dict | None = None):
         self.meta = meta
         self.kx = np.asarray(kx, float)
         self.omega = np.asarray(omega, float)
@@ -371,6 +434,27 @@ class ReceptanceTable:
         self._pad = {q: _padded((self._regular_nodes(self.delta[q]) if q in TRACK_QUANTITIES else self.delta[q])
                                 * taper) for q in self.quantities}
         self._pad_soil = [_padded(s * taper) for s in self.soil]
+        self.ground = self._ground_entries(ground, shape)
+        # the ground's line stiffnesses 1/A (no ridges: see "The ridges"), extrapolated past the edge
+        self._pad_stiff = {n: (_padded(1.0 / a, extend=True), _padded(1.0 / a ** 2, extend=True))
+                           for n, a in self.ground.items()}
+
+    def _ground_entries(self, ground, shape) -> dict:
+        """The ground line flexibilities ('a6', two rails also 'a_roll'), checked; {} when
+        absent (a rigid ground, where dT = 0, or a table made without them: then dT itself is
+        interpolated)."""
+        if not ground:
+            return {}
+        names = ("a6", "a_roll") if self.track.rails == 2 else ("a6",)
+        out = {}
+        for n in names:
+            a = np.asarray(ground.get(n) if n in ground else np.zeros(0))
+            if a.shape != shape:
+                raise TableFormatError(f"table ground entry {n!r} has shape {a.shape}, expected {shape}")
+            if a.dtype.kind not in "fc" or not np.all(np.isfinite(a) & (a != 0)):
+                raise TableFormatError(f"table ground entry {n!r} must be finite and nonzero")
+            out[n] = a.astype(complex)
+        return out
 
     # ---- computing -----------------------------------------------------------------------
     @classmethod
@@ -421,7 +505,8 @@ class ReceptanceTable:
         full = track_transfer(track, kf, wf, a6[0], a6[1 + n_off] if roll else 0.0)
         rigid = track_transfer(track, kf, wf, 0.0, 0.0)
         shape = K.shape
-        meta_store = {"store": bool(store)}
+        rigid_ground = isinstance(ground.base, Rigid) and not ground.layers
+        meta_store = {"store": bool(store), "rigid_ground": rigid_ground}
         delta = {q: (full[q] - rigid[q]).reshape(shape) for q in track_quantities(track)}
         rows = [(full["force"] * a6[1 + j]).reshape(shape) for j in range(n_off)]
         if roll:
@@ -447,7 +532,10 @@ class ReceptanceTable:
                 "soil": "rows 0..n-1: heave F K0(y); rows n..2n-1: roll M K1(y) at y = +offset [m/N]"},
             "seconds": time.perf_counter() - t0, "evaluations": int(evals), **meta_store,
         }
-        return cls(meta, kx, om, delta, soil, np.asarray(offsets, float))
+        flex = None if rigid_ground else {"a6": a6[0].reshape(shape)}
+        if roll and flex:
+            flex["a_roll"] = a6[1 + n_off].reshape(shape)
+        return cls(meta, kx, om, delta, soil, np.asarray(offsets, float), flex)
 
     # ---- file ------------------------------------------------------------------------------
     def save(self, path) -> str:
@@ -458,6 +546,8 @@ class ReceptanceTable:
                   "soil": self.soil, "offsets": self.offsets}
         for q in self.quantities:
             arrays["d_" + q] = self.delta[q]
+        for n, a in self.ground.items():
+            arrays[n] = a
         try:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **arrays)
@@ -481,6 +571,10 @@ class ReceptanceTable:
                 if not isinstance(meta, dict) or meta.get("format") != FORMAT:
                     got = meta.get("format") if isinstance(meta, dict) else meta
                     raise TableFormatError(f"{path}: format {got!r} is not {FORMAT!r}")
+                if meta.get("format_version") == 1:
+                    raise TableFormatError(f"{path}: format_version 1 (no ground line flexibility "
+                                           f"for the ridge treatment): rebuild the table with "
+                                           f"'poro-model table'")
                 if meta.get("format_version") != FORMAT_VERSION:
                     raise TableFormatError(f"{path}: format_version {meta.get('format_version')!r} "
                                            f"is not supported (this reader: {FORMAT_VERSION})")
@@ -488,7 +582,9 @@ class ReceptanceTable:
                     quantities = track_quantities(Track(**meta["track"]))
                 except (KeyError, TypeError, ValueError) as exc:
                     raise TableFormatError(f"{path}: table meta is incomplete or invalid ({exc})") from None
-                names = ["kx", "omega", "soil", "offsets"] + ["d_" + q for q in quantities]
+                rigid = bool(meta.get("rigid_ground", False))
+                ground_names = [] if rigid else ["a6"] + (["a_roll"] if "rail_roll" in quantities else [])
+                names = ["kx", "omega", "soil", "offsets"] + ["d_" + q for q in quantities] + ground_names
                 missing = [n for n in names if n not in z.files]
                 if missing:
                     raise TableFormatError(f"{path}: missing entries {', '.join(missing)}")
@@ -501,8 +597,9 @@ class ReceptanceTable:
             if a.dtype.kind not in "fc" or not np.all(np.isfinite(a)):
                 raise TableFormatError(f"{path}: entry {n!r} must hold finite numbers")
         delta = {q: arrays["d_" + q] for q in quantities}
+        ground = {n: arrays[n] for n in ground_names}
         try:
-            return cls(meta, arrays["kx"], arrays["omega"], delta, arrays["soil"], arrays["offsets"])
+            return cls(meta, arrays["kx"], arrays["omega"], delta, arrays["soil"], arrays["offsets"], ground)
         except TableFormatError as exc:
             raise TableFormatError(f"{path}: {exc}") from None
 
@@ -587,15 +684,13 @@ class ReceptanceTable:
         return r
 
     # ---- evaluation ------------------------------------------------------------------------
-    def interp_regular(self, q, kx, omega):
-        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
-        for an offset index (int). Zero outside the table."""
-        pad = self._pad_soil[int(q)] if isinstance(q, (int, np.integer)) else self._pad[q]
+    def _spline(self, pad, kx, omega):
+        """Catmull-Rom of a padded node array at (|kx|, |Omega|) (no conjugation); also the
+        mask of points inside the table and the mapped coordinates (u, v)."""
         kx = np.abs(np.asarray(kx, float))
-        om = np.asarray(omega, float)
-        neg = om < 0
+        om = np.abs(np.asarray(omega, float))
         u = axis_map(kx, *self.map_k)
-        v = axis_map(np.abs(om), *self.map_w)
+        v = axis_map(om, *self.map_w)
         nk, nw = pad.shape[0] - 4, pad.shape[1] - 4
         inside = (u <= nk - 1) & (v <= nw - 1)
         u = np.where(inside, u, 0.0)
@@ -608,8 +703,38 @@ class ReceptanceTable:
         for p in range(4):
             for r in range(4):
                 out = out + (wu[p] * wv[r]) * pad[i + 1 + p, j + 1 + r]
+        return out, inside, u, v
+
+    def interp_regular(self, q, kx, omega):
+        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
+        for an offset index (int). Zero outside the table.
+
+        Track quantities of a table with its ground entries: the track algebra in closed form
+        on the interpolated line stiffness 1/A6 (see "The ridges"), tapered like the nodes;
+        within ORIGIN_BLEND mapped cells of the origin blended into the interpolated nodes'
+        dT - S (1/A6 -> 0 there, like 1/ln)."""
+        soil = isinstance(q, (int, np.integer))
+        pad = self._pad_soil[int(q)] if soil else self._pad[q]
+        neg = np.asarray(omega, float) < 0
+        out, inside, u, v = self._spline(pad, kx, omega)
+        if not soil and self.ground:
+            rec = self._reconstructed(q, kx, omega, u, v)
+            b = _origin_weight(u, v)
+            out = b * out + (1.0 - b) * rec
         out = np.where(inside, out, 0.0)
         return np.where(neg, np.conj(out), out)
+
+    def _reconstructed(self, q, kx, omega, u, v):
+        """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
+        kx = np.abs(np.asarray(kx, float))
+        om = np.abs(np.asarray(omega, float))
+        a = {n: 1.0 / _stiffness(self._spline(p, kx, om)[0], self._spline(p2, kx, om)[0])
+             for n, (p, p2) in self._pad_stiff.items()}
+        full = track_transfer(self.track, kx, om, a["a6"], a.get("a_roll", 0.0))[q]
+        d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
+        if q in TRACK_QUANTITIES:
+            d = d - self.singular(kx, om)
+        return d
 
     def interp(self, q, kx, omega):
         """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
