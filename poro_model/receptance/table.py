@@ -306,11 +306,19 @@ def _taper_at(u, n):
 ORIGIN_BLEND = 3.0
 
 
+#: |cos| between the root of K^2 and the interpolated K above which the root is taken as is
+ROOT_SWITCH = 4.0
+
+
 def _stiffness(k, k2):
     """The line stiffness K = 1/A from the interpolants of K and of K^2: the root of K^2
     nearest the interpolated K (K^2 is linear across a mode's edge, where K ~ sqrt(kx - k_n))."""
     r = np.sqrt(np.asarray(k2, complex))
-    return np.where(np.abs(r - k) <= np.abs(r + k), r, -r)
+    # cos of the angle between r and K; where they are near perpendicular (K's interpolation
+    # error ~ |r|, next to a zero) the sign goes over continuously through K = 0 (T is a
+    # smooth function of K there), instead of jumping between the two roots
+    cos = (r.real * k.real + r.imag * k.imag) / np.maximum(np.abs(r) * np.abs(k), 1e-300)
+    return r * np.clip(ROOT_SWITCH * cos, -1.0, 1.0)
 
 
 def _origin_weight(u, v):

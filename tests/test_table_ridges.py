@@ -1,0 +1,131 @@
+"""The receptance table across the ridges of lightly damped grounds (issues 16 and 12).
+
+Near a surface-wave mode the ground's line flexibility A6 has an inverse-square-root edge
+(kx -> k_n(Omega)); the table rebuilds T from the interpolated line stiffness K = 1/A6 and K^2
+(linear across the edge) with the track algebra in closed form (ReceptanceTable, "The ridges").
+References: the direct moving-load solution (adaptive line path, tolerance 1e-4; against 1e-6
+it moves by 1e-5 on the seed case at 70 m/s, 50 Hz), point-like rail load (a = 1 cm) against
+the table's unit point force.
+
+Cases: tests/cases/soft_site_track.toml (ours: soft layered site, soil losses 0.02-0.04, the
+seed's hysteretic track) and examples/cases/seed_4_2_track_K1e-9.toml (the seed's undamped
+Biot soil: its modes' widths come from the Biot dissipation alone).
+"""
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from poro_model.case import load_case
+from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance
+from poro_model.receptance.table import DEFAULT_DK, DEFAULT_DW, _stiffness
+from poro_model.response import moving_load_response
+from poro_model.track import track_response
+from poro_model.transforms import line_flexibility
+
+HERE = Path(__file__).parent
+SOFT = load_case(HERE / "cases" / "soft_site_track.toml")
+SEED = load_case(HERE.parent / "examples" / "cases" / "seed_4_2_track_K1e-9.toml")
+SOFT_ENV = Envelope(12.0, 30.0, 5.0, ())
+
+
+def _direct(case, f, c):
+    load = replace(case.load, frequency=f, speed=c, half_length=0.01)
+    return complex(moving_load_response(case.ground, load, track=case.track, x=[0.0]).rail[0])
+
+
+def _soft_table(scale=1.0):
+    return ReceptanceTable.compute(SOFT.ground, SOFT.track, SOFT_ENV, dk=DEFAULT_DK * scale,
+                                   dw=DEFAULT_DW * scale, workers=1)
+
+
+@pytest.fixture(scope="module")
+def soft_table():
+    return _soft_table()
+
+
+def test_stiffness_root_follows_the_interpolated_stiffness():
+    # the root of K^2 nearest K, on both sides of a zero of K ~ sqrt(kx - k_n) (K real beyond
+    # the edge, imaginary before it)
+    k = np.array([2.0 + 0.1j, -0.5 + 3.0j, 1e-3j, -2.0 - 0.01j])
+    got = _stiffness(k * 1.01, (k * 1.0001) ** 2)
+    assert np.allclose(got, k * 1.0001, rtol=1e-12)
+
+
+def test_ridge_between_nodes_soft_site(soft_table):
+    # the fundamental mode's edge of the soft site crosses the moving line of 30 m/s, 10 Hz
+    # at kx ~ 0.36-0.39 rad/m, Omega ~ 51 rad/s (features ~0.02 rad/m wide, under the
+    # 0.05 rad/m spacing). Over that stretch of the line the integral of the rebuilt dT
+    # against the exact one (A6 by the direct ky integral, tolerance 1e-4), and against
+    # interpolating dT itself on the same nodes (the table without its ground entries):
+    # measured 1.4 % and 3.2 % of the stretch's integral.
+    w, c = 2 * math.pi * 10.0, 30.0
+    k = np.linspace(0.25, 0.5, 126)
+    om = w - c * k
+    a6, _ = line_flexibility(SOFT.ground, k, om, SOFT.track.ballast_half_width, tolerance=1e-4)
+    exact = track_response(SOFT.track, k, om, a6)["rail"] - track_response(SOFT.track, k, om, 0.0)["rail"]
+    t = soft_table
+    plain = ReceptanceTable(t.meta, t.kx, t.omega, t.delta, t.soil, t.offsets)
+    ref = abs(np.trapezoid(exact, k))
+    err = abs(np.trapezoid(t.interp("rail", k, om) - exact, k)) / ref
+    err_plain = abs(np.trapezoid(plain.interp("rail", k, om) - exact, k)) / ref
+    assert err < 0.02 and err < 0.5 * err_plain, (err, err_plain)
+
+
+@pytest.mark.parametrize("f", [0.0, 10.0])
+def test_soft_site_rail_within_half_percent(soft_table, f):
+    # issue 16: the soft site at 30 m/s, within 0.5 % of the direct solution at 0 and 10 Hz
+    # (before the ridge treatment 2.15 % at 10 Hz; measured now: see tests/README.md)
+    ref = _direct(SOFT, f, 30.0)
+    h = moving_receptance(soft_table, 30.0, [2 * math.pi * f], 0.0, "rail")[0]
+    assert abs(h - ref) < 5e-3 * abs(ref)
+
+
+@pytest.mark.slow
+def test_soft_site_converges_monotonically():
+    # default, half and quarter spacing at 10 Hz: each within 0.5 % and each error smaller
+    # than the last (the 0 Hz errors sit at the ky tolerance's floor, ~1e-4: not monotone)
+    ref = _direct(SOFT, 10.0, 30.0)
+    errs = []
+    for scale in (1.0, 0.5, 0.25):
+        h = moving_receptance(_soft_table(scale), 30.0, [2 * math.pi * 10.0], 0.0, "rail")[0]
+        errs.append(abs(h / ref - 1))
+    assert max(errs) < 5e-3, errs
+    assert errs[0] > errs[1] > errs[2], errs
+
+
+def test_old_format_is_refused_with_rebuild(soft_table, tmp_path):
+    path = soft_table.save(tmp_path / "t.npz")
+    back = ReceptanceTable.load(path)
+    k, om = np.array([0.37, 1.3]), np.array([51.7, 20.0])
+    assert np.array_equal(back.interp("rail", k, om), soft_table.interp("rail", k, om))
+    z = dict(np.load(path))
+    meta = json.loads(str(z["meta"]))
+    meta["format_version"] = 1
+    z["meta"] = np.array(json.dumps(meta))
+    del z["a6"]
+    old = tmp_path / "v1.npz"
+    np.savez(old, **z)
+    with pytest.raises(TableFormatError, match="rebuild"):
+        ReceptanceTable.load(old)
+
+
+@pytest.mark.slow
+def test_seed_4_2_rail_within_one_percent():
+    # issue 12: the seed's undamped Biot soil with its hysteretic track, envelope 100 Hz and
+    # 70 m/s: the rail within 1 % of the direct solution on a grid of speeds and frequencies
+    # (before: 3.5 % at 50 Hz, 70 m/s; on the old default spacing with the ridge treatment
+    # 1.3 %). About 2 min on 2 cores.
+    tab = ReceptanceTable.compute(SEED.ground, SEED.track, Envelope(100.0, 70.0, 5.0, ()))
+    freqs = np.array([0.0, 10.0, 25.0, 50.0, 75.0, 100.0])
+    worst = 0.0
+    for c in (10.0, 30.0, 50.0, 70.0):
+        h = moving_receptance(tab, c, 2 * math.pi * freqs, 0.0, "rail")
+        for f, v in zip(freqs, h):
+            ref = _direct(SEED, float(f), c)
+            worst = max(worst, abs(v / ref - 1))
+    assert worst < 1e-2, worst
