@@ -27,7 +27,7 @@ SPEED = 30.0
 
 @pytest.fixture(scope="module")
 def table():
-    # band 2 Hz, c <= 30 m/s: the default grid rule (113 x 73 nodes)
+    # band 2 Hz, c <= 30 m/s: the default grid rule (196 x 110 nodes)
     return ReceptanceTable.compute(CASE.ground, CASE.track, Envelope(2.0, SPEED, 5.0, ()), workers=1)
 
 
