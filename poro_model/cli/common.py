@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import glob
 import json
 import math
 import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Sequence
 
@@ -34,7 +36,7 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def add_case_options(p, frequency=True):
+def add_case_options(p, frequency=True) -> argparse.ArgumentParser:
     """CASE, --frequency and --json, the options of the solver commands."""
     p.add_argument("case", metavar="CASE", help="case file (TOML), see README 'Case file'")
     if frequency:
@@ -142,7 +144,7 @@ def observers_option(text: str) -> list[tuple[float, float]]:
 
 # --- output helpers --------------------------------------------------------------------------
 
-def real(value):
+def real(value) -> float | None:
     """JSON-safe float (non-finite -> null)."""
     if value is None:
         return None
@@ -150,12 +152,12 @@ def real(value):
     return value if math.isfinite(value) else None
 
 
-def cplx(value):
+def cplx(value) -> list:
     value = complex(value)
     return [real(value.real), real(value.imag)]
 
 
-def jsonable(obj):
+def jsonable(obj) -> object:
     """Recursively convert numpy scalars/arrays and complex numbers for json.dumps."""
     import numpy as np
     if isinstance(obj, dict):
@@ -189,7 +191,7 @@ def text_table(header: Sequence[str], rows: Sequence[Sequence[str]], left: int =
     """Aligned columns; the first ``left`` columns (text) left-aligned, the others right-aligned."""
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
 
-    def line(cells):
+    def line(cells) -> str:
         return "  ".join(c.ljust(w) if i < left else c.rjust(w)
                          for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
 
@@ -231,7 +233,7 @@ def quiet(args) -> bool:
                                                    and not sys.stdout.isatty())
 
 
-def progress(label: str, args=None):
+def progress(label: str, args=None) -> Callable[[int, int], None] | None:
     """A progress(done, total) callback drawing a tqdm bar on stderr, or None when quiet."""
     if args is not None and quiet(args):
         return None
@@ -239,7 +241,7 @@ def progress(label: str, args=None):
 
     bar = {}
 
-    def update(done, total):
+    def update(done, total) -> None:
         if "bar" not in bar:
             bar["bar"] = tqdm(total=total, desc=label, file=sys.stderr, leave=False, mininterval=1.0,
                               dynamic_ncols=True)
@@ -304,12 +306,34 @@ def check_output_dir(path: str, option: str) -> Path:
     return p
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:   # exists, another user's
+        return True
+    return True
+
+
+def _remove_stale_parts(path: Path) -> None:
+    """Remove the part folders of ``path`` whose writer is gone (a SIGKILL cannot be caught, so
+    the writer's own clean-up never ran): ``.<name>.<pid>.<random>.part`` with a dead pid."""
+    for d in path.parent.glob(f".{glob.escape(path.name)}.*.part"):
+        pid = d.name[len(path.name) + 2:].split(".", 1)[0]
+        if d.is_dir() and pid.isdigit() and not _pid_alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+
+
 @contextlib.contextmanager
-def atomic_output(path: Path):
+def atomic_output(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on any error
-    (Ctrl-C included) it is removed: nothing half-written is left."""
+    (Ctrl-C included) it is removed: nothing half-written is left. A part folder left by a
+    writer that was killed (SIGKILL) is removed by the next write of the same path."""
     path = Path(path)
-    tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent))
+    _remove_stale_parts(path)
+    tmpdir = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".part",
+                                   dir=path.parent))
     try:
         tmp = tmpdir / path.name
         yield tmp
