@@ -22,7 +22,7 @@ import pytest
 
 from poro_model.case import load_case
 from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance
-from poro_model.receptance.table import DEFAULT_DK, DEFAULT_DW, _stiffness
+from poro_model.receptance.table import _stiffness, lightly_damped, table_grid
 from poro_model.response import moving_load_response
 from poro_model.track import track_response
 from poro_model.transforms import line_flexibility
@@ -39,8 +39,9 @@ def _direct(case, f, c):
 
 
 def _soft_table(scale=1.0):
-    return ReceptanceTable.compute(SOFT.ground, SOFT.track, SOFT_ENV, dk=DEFAULT_DK * scale,
-                                   dw=DEFAULT_DW * scale, workers=1)
+    dk, dw = table_grid(SOFT.ground, SOFT.track, SOFT_ENV)[2]    # the rule's spacing
+    return ReceptanceTable.compute(SOFT.ground, SOFT.track, SOFT_ENV, dk=dk * scale, dw=dw * scale,
+                                   workers=1)
 
 
 @pytest.fixture(scope="module")
@@ -59,10 +60,11 @@ def test_stiffness_root_follows_the_interpolated_stiffness():
 def test_ridge_between_nodes_soft_site(soft_table):
     # the fundamental mode's edge of the soft site crosses the moving line of 30 m/s, 10 Hz
     # at kx ~ 0.36-0.39 rad/m, Omega ~ 51 rad/s (features ~0.02 rad/m wide, under the
-    # 0.05 rad/m spacing). Over that stretch of the line the integral of the rebuilt dT
+    # 0.1 rad/m spacing). Over that stretch of the line the integral of the rebuilt dT
     # against the exact one (A6 by the direct ky integral, tolerance 1e-4), and against
     # interpolating dT itself on the same nodes (the table without its ground entries):
-    # measured 1.4 % and 3.2 % of the stretch's integral.
+    # measured 1.6 % and 11 % of the stretch's integral (pointwise 18 % and 43 % of the
+    # peak |dT|: the edge stays sharper than the grid).
     w, c = 2 * math.pi * 10.0, 30.0
     k = np.linspace(0.25, 0.5, 126)
     om = w - c * k
@@ -79,7 +81,7 @@ def test_ridge_between_nodes_soft_site(soft_table):
 @pytest.mark.parametrize("f", [0.0, 10.0])
 def test_soft_site_rail_within_half_percent(soft_table, f):
     # issue 16: the soft site at 30 m/s, within 0.5 % of the direct solution at 0 and 10 Hz
-    # (before the ridge treatment 2.15 % at 10 Hz; measured now: see tests/README.md)
+    # (before the ridge treatment 2.15 % at 10 Hz; measured now 1.1e-5 and 3.4e-3)
     ref = _direct(SOFT, f, 30.0)
     h = moving_receptance(soft_table, 30.0, [2 * math.pi * f], 0.0, "rail")[0]
     assert abs(h - ref) < 5e-3 * abs(ref)
@@ -88,7 +90,8 @@ def test_soft_site_rail_within_half_percent(soft_table, f):
 @pytest.mark.slow
 def test_soft_site_converges_monotonically():
     # default, half and quarter spacing at 10 Hz: each within 0.5 % and each error smaller
-    # than the last (the 0 Hz errors sit at the ky tolerance's floor, ~1e-4: not monotone)
+    # than the last (measured 3.4e-3, 2.75e-3, 3.0e-4; the 0 Hz errors sit at the floor of the
+    # entries' ky tolerance, 1e-5 to 2e-4, and are not monotone)
     ref = _direct(SOFT, 10.0, 30.0)
     errs = []
     for scale in (1.0, 0.5, 0.25):
@@ -96,6 +99,14 @@ def test_soft_site_converges_monotonically():
         errs.append(abs(h / ref - 1))
     assert max(errs) < 5e-3, errs
     assert errs[0] > errs[1] > errs[2], errs
+
+
+def test_light_damping_halves_the_spacing():
+    # the seed's soil (loss 0) is lightly damped, the soft site (losses 0.02-0.04) is not
+    assert lightly_damped(SEED.ground) and not lightly_damped(SOFT.ground)
+    full = table_grid(SOFT.ground, SOFT.track, SOFT_ENV)[2]
+    half = table_grid(SEED.ground, SEED.track, SOFT_ENV)[2]
+    assert np.allclose(half, np.array(full) / 2)
 
 
 def test_old_format_is_refused_with_rebuild(soft_table, tmp_path):
@@ -118,8 +129,9 @@ def test_old_format_is_refused_with_rebuild(soft_table, tmp_path):
 def test_seed_4_2_rail_within_one_percent():
     # issue 12: the seed's undamped Biot soil with its hysteretic track, envelope 100 Hz and
     # 70 m/s: the rail within 1 % of the direct solution on a grid of speeds and frequencies
-    # (before: 3.5 % at 50 Hz, 70 m/s; on the old default spacing with the ridge treatment
-    # 1.3 %). About 2 min on 2 cores.
+    # (before: 3.5 % at 50 Hz, 70 m/s; measured now 0.43 % at worst, 50 Hz and 50 m/s, on the
+    # lightly damped ground's half spacing; on the full spacing it would be 1.5 %). About
+    # 2 min on 2 cores.
     tab = ReceptanceTable.compute(SEED.ground, SEED.track, Envelope(100.0, 70.0, 5.0, ()))
     freqs = np.array([0.0, 10.0, 25.0, 50.0, 75.0, 100.0])
     worst = 0.0

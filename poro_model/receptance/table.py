@@ -28,14 +28,16 @@ maximum speed c_max [m/s], a maximum wheel spacing d_max [m] and the soil offset
 * Omega range: W = omega_band + K c_max, the largest Doppler-shifted frequency.
 * Both axes extend by 1/(1 - 0.15) so that the 15 % taper of the table edges lies outside the
   envelope.
-* Spacing: nodes uniform in u = x/d + 4 asinh(x/s), with d = dk = 0.05 rad/m, s = 0.01 rad/m
-  in kx and d = dW = 2 pi * 0.75 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about
+* Spacing: nodes uniform in u = x/d + 4 asinh(x/s), with d = dk = 0.1 rad/m, s = 0.01 rad/m
+  in kx and d = dW = 2 pi * 1.5 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about
   9 nodes per decade near 0, where T has structure on ever smaller scales (the soil's ridges
   Omega = c kx meet at the origin, and a Biot soil passes from drained to undrained across
-  Omega ~ c_v kx^2). The spacing (half of the first rule's 0.1 rad/m and 2 pi 1.5 Hz) is what
-  the seed's undamped 4.2 case needs for 1 % with the ridge treatment below (measured: worst
-  rail error 1.3 % on the old spacing, see tests/test_table_ridges.py). The benchmark
-  (benchmarks/receptance_table.py) reports the change when both spacings are halved.
+  Omega ~ c_v kx^2). A lightly damped ground (a medium with loss factor < LIGHT_LOSS = 0.01)
+  gets half these spacings: its mode edges are sharper than any grid, and the error of the
+  ridge treatment below comes from where the moving lines pass them between nodes (the seed's
+  undamped 4.2 case, rail: 1.5 % at worst on the full spacing, 0.43 % on the half; damped
+  grounds are within 0.3 % on the full spacing; tests/test_table_ridges.py and
+  benchmarks/receptance_table.py).
 * Each entry's ky integral (the ground's A6) is converged to a relative tolerance of 1e-3.
 
 The static singularity at the origin
@@ -173,8 +175,11 @@ TAPER = 0.15
 #: and ~9 per decade of Omega below dW, down to 1e-2 rad/m and 1e-3 rad/s
 MAP_K = (4.0, 0.01)
 MAP_W = (4.0, 1e-3)
-DEFAULT_DK = 0.05                    # [rad/m]
-DEFAULT_DW = 2 * math.pi * 0.75      # [rad/s]
+DEFAULT_DK = 0.1                     # [rad/m]
+DEFAULT_DW = 2 * math.pi * 1.5       # [rad/s]
+#: a ground with a medium of smaller loss factor is lightly damped: its default spacing is
+#: halved (its mode edges are sharper than any grid; see "The ridges")
+LIGHT_LOSS = 0.01
 #: relative tolerance of each ky integral (against 1e-4 it saves 16 % of the evaluations and
 #: changes the moving rail receptance by 1.3e-5, far below the interpolation error of ~0.5 %)
 DEFAULT_TOLERANCE = 1e-3
@@ -275,9 +280,15 @@ def _grid_extent(ground, track, envelope, dk, dw):
     W = wb + K * cmax
     K /= (1 - TAPER)
     W /= (1 - TAPER)
-    dk = float(dk) if dk else DEFAULT_DK
-    dw = float(dw) if dw else DEFAULT_DW
+    refine = 0.5 if lightly_damped(ground) else 1.0
+    dk = float(dk) if dk else DEFAULT_DK * refine
+    dw = float(dw) if dw else DEFAULT_DW * refine
     return K, W, dk, dw
+
+
+def lightly_damped(ground: Ground) -> bool:
+    """True if a medium of the ground (Biot or elastic) has a loss factor below LIGHT_LOSS."""
+    return any(m.loss_factor < LIGHT_LOSS for m in ground.media if isinstance(m, (BiotMedium, ElasticMedium)))
 
 
 def _catmull_rom(s):
