@@ -81,9 +81,12 @@ of A6 = 1/K in closed form: the track's own resonances (the coupled track-ground
 then exact, and only the ground's edges are interpolated, in the form where they are
 smooth. A passive ground has Im A6 != 0 (Omega > 0, lossy) or A6 > 0 (static), so K is
 finite. Within ORIGIN_BLEND mapped cells of the origin (K -> 0 like 1/ln there) the value
-blends into the interpolated nodes' dT - S. Measured (tests/test_table_ridges.py): the soft
-site at 30 m/s and 10 Hz, rail from 2.15 % to 0.28 % (default grid), 0.03 % (half spacing);
-the seed's 4.2 case within 1 % to 70 m/s and 100 Hz. The soil rows are still interpolated
+blends into the interpolated nodes' dT - S. The kernels integrate the rebuilt T with a kx
+step dk/8: it keeps sqrt-type cusps at the edges, where the trapezoid rule converges like
+h^1.5. Measured against the direct moving-load solution (tests/test_table_ridges.py): the
+soft site at 30 m/s and 10 Hz, rail from 2.15 % to 0.34 % (default grid), 0.28 % (half),
+0.030 % (quarter spacing); the seed's 4.2 case (lightly damped: half spacing) within 0.43 %
+at 10-70 m/s and 0-100 Hz (1.5 % on the full spacing). The soil rows are still interpolated
 as T_soil (not rebuilt).
 
 File format (NumPy ``.npz``, no pickled objects), version 2
