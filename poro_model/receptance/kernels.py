@@ -35,9 +35,10 @@ def _rigid_kmax(table, wmax):
 
 def _kx_rules(table, speed, wmax, dmax):
     """Trapezoid nodes and weights for the dT part (|kx| <= table range) and T_rigid part."""
-    # dk / 8: T has sqrt-type cusps at the ground's mode edges (see ReceptanceTable,
-    # "The ridges"), where the trapezoid rule converges like h^1.5
-    h = min(table.dk / 8, 2 * math.pi / max(8 * dmax, 1e-9))
+    # dk / 8 on a lightly damped ground: T has sqrt-type cusps at its mode edges (see
+    # ReceptanceTable, "The ridges"), where the trapezoid rule converges like h^1.5 (the seed's
+    # 4.2 case: 0.9 % at dk / 4, 0.43 % at dk / 8); a damped ground's are resolved at dk / 4
+    h = min(table.dk / (8 if table.lightly_damped else 4), 2 * math.pi / max(8 * dmax, 1e-9))
     n = int(math.ceil(table.kx_max / h))
     kd = h * np.arange(-n, n + 1)          # symmetric nodes: H(d, 0) real, H(d) = H(-d) at c = 0
     kr_max = _rigid_kmax(table, wmax + table.kx_max * speed)

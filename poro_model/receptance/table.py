@@ -95,7 +95,8 @@ File format (NumPy ``.npz``, no pickled objects), version 2
   ``format_version`` = 2, ``package_version``, ``created`` (UTC ISO time), ``case_text`` (the
   case file as given), ``track`` (the track parameters), ``envelope`` (band_hz, max_speed,
   max_spacing, offsets), ``grid`` (n_kx, dk, map_k, kx_max, n_omega, domega, map_omega,
-  omega_max, taper, tolerance, static_singular (C [m^2/N], optional, default 0)),
+  omega_max, taper, tolerance, static_singular (C [m^2/N], optional, default 0),
+  lightly_damped (bool, optional, default false: the ground has a loss factor < LIGHT_LOSS)),
   ``quantities``, ``seconds``, ``evaluations``, ``store``, ``rigid_ground`` (true: no ground
   entries, dT = 0);
 * ``kx``, (n_kx,) float: kx nodes >= 0 [rad/m];
@@ -447,6 +448,7 @@ class ReceptanceTable:
             self.map_k = (self.dk, *g.get("map_k", [0.0, 1.0]))
             self.map_w = (self.dw, *g.get("map_omega", [0.0, 1.0]))
             self.static_singular = float(g.get("static_singular", 0.0))
+            self.lightly_damped = bool(g.get("lightly_damped", False))
         except (KeyError, TypeError, ValueError) as exc:
             raise TableFormatError(f"table meta is incomplete or invalid ({exc})") from None
         if not math.isfinite(self.static_singular):
@@ -541,7 +543,8 @@ class ReceptanceTable:
             "grid": {"n_kx": int(kx.size), "dk": dk, "map_k": list(MAP_K), "kx_max": float(kx[-1]),
                      "n_omega": int(om.size), "domega": dw, "map_omega": list(MAP_W),
                      "omega_max": float(om[-1]), "taper": TAPER, "tolerance": tolerance,
-                     "static_singular": static_singular_coefficient(ground)},
+                     "static_singular": static_singular_coefficient(ground),
+                     "lightly_damped": lightly_damped(ground)},
             "quantities": {"rail": "w_R per unit rail point force [m/N], stored as T - T_rigid",
                            "sleeper": "w_S, same", "ballast": "w_B, same",
                            "soil": "soil surface u_z at offsets y per unit rail force [m/N]"}
@@ -706,26 +709,30 @@ class ReceptanceTable:
         return r
 
     # ---- evaluation ------------------------------------------------------------------------
-    def _spline(self, pad, kx, omega):
-        """Catmull-Rom of a padded node array at (|kx|, |Omega|) (no conjugation); also the
-        mask of points inside the table and the mapped coordinates (u, v)."""
-        kx = np.abs(np.asarray(kx, float))
-        om = np.abs(np.asarray(omega, float))
-        u = axis_map(kx, *self.map_k)
-        v = axis_map(om, *self.map_w)
-        nk, nw = pad.shape[0] - 4, pad.shape[1] - 4
+    def _weights(self, kx, omega):
+        """Catmull-Rom cells and weights at (|kx|, |Omega|): (i, j, wu, wv), the mask of points
+        inside the table and the mapped coordinates (u, v)."""
+        u = axis_map(np.abs(np.asarray(kx, float)), *self.map_k)
+        v = axis_map(np.abs(np.asarray(omega, float)), *self.map_w)
+        nk, nw = self.kx.size, self.omega.size
         inside = (u <= nk - 1) & (v <= nw - 1)
         u = np.where(inside, u, 0.0)
         v = np.where(inside, v, 0.0)
         i = np.minimum(np.floor(u).astype(int), nk - 2)
         j = np.minimum(np.floor(v).astype(int), nw - 2)
-        wu = _catmull_rom(u - i)
-        wv = _catmull_rom(v - j)
+        return (i, j, _catmull_rom(u - i), _catmull_rom(v - j)), inside, u, v
+
+    @staticmethod
+    def _spline(pad, weights):
+        """The Catmull-Rom sum of a padded node array (flat gathers: one index per tap)."""
+        i, j, wu, wv = weights
+        flat = pad.ravel()
+        base = i * pad.shape[1] + j
         out = 0
         for p in range(4):
             for r in range(4):
-                out = out + (wu[p] * wv[r]) * pad[i + 1 + p, j + 1 + r]
-        return out, inside, u, v
+                out = out + (wu[p] * wv[r]) * flat.take(base + ((1 + p) * pad.shape[1] + 1 + r))
+        return out
 
     def interp_regular(self, q, kx, omega):
         """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
@@ -737,21 +744,25 @@ class ReceptanceTable:
         dT - S (1/A6 -> 0 there, like 1/ln)."""
         soil = isinstance(q, (int, np.integer))
         pad = self._pad_soil[int(q)] if soil else self._pad[q]
-        neg = np.asarray(omega, float) < 0
-        out, inside, u, v = self._spline(pad, kx, omega)
+        kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
+        neg = omega < 0
+        weights, inside, u, v = self._weights(kx, omega)
         if not soil and self.ground:
-            rec = self._reconstructed(q, kx, omega, u, v)
-            b = _origin_weight(u, v)
-            out = b * out + (1.0 - b) * rec
+            out = self._reconstructed(q, kx, omega, weights, u, v)
+            b = np.where(inside, _origin_weight(u, v), 0.0)
+            if np.any(b > 0):
+                out = b * self._spline(pad, weights) + (1.0 - b) * out
+        else:
+            out = self._spline(pad, weights)
         out = np.where(inside, out, 0.0)
         return np.where(neg, np.conj(out), out)
 
-    def _reconstructed(self, q, kx, omega, u, v):
+    def _reconstructed(self, q, kx, omega, weights, u, v):
         """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
-        kx = np.abs(np.asarray(kx, float))
-        om = np.abs(np.asarray(omega, float))
-        a = {n: 1.0 / _stiffness(self._spline(p, kx, om)[0], self._spline(p2, kx, om)[0])
-             for n, (p, p2) in self._pad_stiff.items()}
+        kx = np.abs(kx)
+        om = np.abs(omega)
+        a = {n: 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
+             for n, (pk, pk2) in self._pad_stiff.items()}
         full = track_transfer(self.track, kx, om, a["a6"], a.get("a_roll", 0.0))[q]
         d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
         if q in TRACK_QUANTITIES:
