@@ -81,7 +81,7 @@ def test_ridge_between_nodes_soft_site(soft_table):
 @pytest.mark.parametrize("f", [0.0, 10.0])
 def test_soft_site_rail_within_half_percent(soft_table, f):
     # issue 16: the soft site at 30 m/s, within 0.5 % of the direct solution at 0 and 10 Hz
-    # (before the ridge treatment 2.15 % at 10 Hz; measured now 1.1e-5 and 3.4e-3)
+    # (before the ridge treatment 2.15 % at 10 Hz; measured now 2.1e-4 and 3.0e-3)
     ref = _direct(SOFT, f, 30.0)
     h = moving_receptance(soft_table, 30.0, [2 * math.pi * f], 0.0, "rail")[0]
     assert abs(h - ref) < 5e-3 * abs(ref)
@@ -90,7 +90,7 @@ def test_soft_site_rail_within_half_percent(soft_table, f):
 @pytest.mark.slow
 def test_soft_site_converges_monotonically():
     # default, half and quarter spacing at 10 Hz: each within 0.5 % and each error smaller
-    # than the last (measured 3.4e-3, 2.75e-3, 3.0e-4; the 0 Hz errors sit at the floor of the
+    # than the last (measured 3.0e-3, 2.76e-3, 2.95e-4; the 0 Hz errors sit at the floor of the
     # entries' ky tolerance, 1e-5 to 2e-4, and are not monotone)
     ref = _direct(SOFT, 10.0, 30.0)
     errs = []

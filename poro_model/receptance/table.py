@@ -75,19 +75,19 @@ nodes. The table therefore also stores A6 (and two-rail tables A_roll), and the 
 quantities are rebuilt at each query point: the ground's line stiffness K = 1/A6 goes like
 sqrt(kx - k_n) / a at an edge, so K^2 is linear across it (its next term ~ (kx - k_n)^(3/2));
 K and K^2 are interpolated (Catmull-Rom, K, K^2 extrapolated linearly past the last node),
-K = the root of the interpolated K^2 nearest the interpolated K (near a zero, where the
-two roots are close, either is within the interpolation error of K), and T = track algebra
+K = the root of the interpolated K^2 on the side of the interpolated K (near a zero, where
+the two roots are close, it goes over continuously through K = 0), and T = track algebra
 of A6 = 1/K in closed form: the track's own resonances (the coupled track-ground wave) are
 then exact, and only the ground's edges are interpolated, in the form where they are
 smooth. A passive ground has Im A6 != 0 (Omega > 0, lossy) or A6 > 0 (static), so K is
 finite. Within ORIGIN_BLEND mapped cells of the origin (K -> 0 like 1/ln there) the value
 blends into the interpolated nodes' dT - S. The kernels integrate the rebuilt T with a kx
-step dk/8: it keeps sqrt-type cusps at the edges, where the trapezoid rule converges like
-h^1.5. Measured against the direct moving-load solution (tests/test_table_ridges.py): the
-soft site at 30 m/s and 10 Hz, rail from 2.15 % to 0.34 % (default grid), 0.28 % (half),
-0.030 % (quarter spacing); the seed's 4.2 case (lightly damped: half spacing) within 0.43 %
-at 10-70 m/s and 0-100 Hz (1.5 % on the full spacing). The soil rows are still interpolated
-as T_soil (not rebuilt).
+step dk/8 on a lightly damped ground (dk/4 otherwise): it keeps sqrt-type cusps at the
+edges, where the trapezoid rule converges like h^1.5. Measured against the direct moving-load
+solution (tests/test_table_ridges.py): the soft site at 30 m/s and 10 Hz, rail from 2.15 %
+to 0.30 % (default grid), 0.28 % (half), 0.030 % (quarter spacing); the seed's 4.2 case
+(lightly damped: half spacing) within 0.43 % at 10-70 m/s and 0-100 Hz (1.5 % on the full
+spacing). The soil rows are still interpolated as T_soil (not rebuilt).
 
 File format (NumPy ``.npz``, no pickled objects), version 2
 ----------------------------------------------------------
