@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from poro_model.case import load_case
+from poro_model.fmu.build import DEFAULT_CASE
 from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance
 from poro_model.receptance.table import _stiffness, lightly_damped, table_grid
 from poro_model.response import moving_load_response
@@ -102,8 +103,10 @@ def test_soft_site_converges_monotonically():
 
 
 def test_light_damping_halves_the_spacing():
-    # the seed's soil (loss 0) is lightly damped, the soft site (losses 0.02-0.04) is not
+    # the seed's soil (loss 0) is lightly damped; the soft site (losses 0.02-0.04) and the
+    # default case (layer loss 0.03 on a lossless stiff base) are not
     assert lightly_damped(SEED.ground) and not lightly_damped(SOFT.ground)
+    assert not lightly_damped(load_case(DEFAULT_CASE).ground)
     full = table_grid(SOFT.ground, SOFT.track, SOFT_ENV)[2]
     half = table_grid(SEED.ground, SEED.track, SOFT_ENV)[2]
     assert np.allclose(half, np.array(full) / 2)

@@ -32,7 +32,7 @@ maximum speed c_max [m/s], a maximum wheel spacing d_max [m] and the soil offset
   in kx and d = dW = 2 pi * 1.5 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about
   9 nodes per decade near 0, where T has structure on ever smaller scales (the soil's ridges
   Omega = c kx meet at the origin, and a Biot soil passes from drained to undrained across
-  Omega ~ c_v kx^2). A lightly damped ground (a medium with loss factor < LIGHT_LOSS = 0.01)
+  Omega ~ c_v kx^2). A lightly damped ground (a layer with loss factor < LIGHT_LOSS = 0.01)
   gets half these spacings: its mode edges are sharper than any grid, and the error of the
   ridge treatment below comes from where the moving lines pass them between nodes (the seed's
   undamped 4.2 case, rail: 1.5 % at worst on the full spacing, 0.43 % on the half; damped
@@ -291,8 +291,11 @@ def _grid_extent(ground, track, envelope, dk, dw):
 
 
 def lightly_damped(ground: Ground) -> bool:
-    """True if a medium of the ground (Biot or elastic) has a loss factor below LIGHT_LOSS."""
-    return any(m.loss_factor < LIGHT_LOSS for m in ground.media if isinstance(m, (BiotMedium, ElasticMedium)))
+    """True if a layer's medium (Biot or elastic; a half-space alone: its own) has a loss
+    factor below LIGHT_LOSS: the layers carry the surface-wave modes whose edges are the
+    ridges (the default case's lossless stiff base does not make its modes undamped)."""
+    media = [lay.medium for lay in ground.layers] or [ground.base]
+    return any(m.loss_factor < LIGHT_LOSS for m in media if isinstance(m, (BiotMedium, ElasticMedium)))
 
 
 def _catmull_rom(s):
