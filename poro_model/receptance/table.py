@@ -28,12 +28,16 @@ maximum speed c_max [m/s], a maximum wheel spacing d_max [m] and the soil offset
 * Omega range: W = omega_band + K c_max, the largest Doppler-shifted frequency.
 * Both axes extend by 1/(1 - 0.15) so that the 15 % taper of the table edges lies outside the
   envelope.
-* Spacing: nodes uniform in u = x/d + 4 asinh(x/s), with d = dk = 0.1 rad/m, s = 0.01 rad/m in
-  kx and d = dW = 2 pi * 1.5 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about 9
-  nodes per decade near 0, where T has structure on ever smaller scales (the soil's ridges
+* Spacing: nodes uniform in u = x/d + 4 asinh(x/s), with d = dk = 0.1 rad/m, s = 0.01 rad/m
+  in kx and d = dW = 2 pi * 1.5 Hz, s = 1e-3 rad/s in Omega by default: uniform far out, about
+  9 nodes per decade near 0, where T has structure on ever smaller scales (the soil's ridges
   Omega = c kx meet at the origin, and a Biot soil passes from drained to undrained across
-  Omega ~ c_v kx^2). The benchmark (benchmarks/receptance_table.py) reports the change when both
-  spacings are halved.
+  Omega ~ c_v kx^2). A lightly damped ground (a layer with loss factor < LIGHT_LOSS = 0.01)
+  gets half these spacings: its mode edges are sharper than any grid, and the error of the
+  ridge treatment below comes from where the moving lines pass them between nodes (the seed's
+  undamped 4.2 case, rail: 1.5 % at worst on the full spacing, 0.43 % on the half; damped
+  grounds are within 0.3 % on the full spacing; tests/test_table_ridges.py and
+  benchmarks/receptance_table.py).
 * Each entry's ky integral (the ground's A6) is converged to a relative tolerance of 1e-3.
 
 The static singularity at the origin
@@ -59,14 +63,42 @@ Interpolation: Catmull-Rom cubic in the mapped coordinates (u, v), with mirrored
 (the maps are odd; T even in kx, conjugate in Omega); dT and T_soil are tapered to zero over the
 last 15 % of each axis (outside the validity envelope).
 
-File format (NumPy ``.npz``, no pickled objects), version 1
+The ridges of a lightly damped ground
+-------------------------------------
+Near a surface-wave mode of the ground, G(kr, Omega) ~ R / (kr - k_n(Omega)), so the line
+flexibility A6 = (1/2 pi) int G sinc(ky L) dky has an inverse-square-root edge where kx
+crosses k_n: A6 ~ a / sqrt(kx - k_n) + b (kr - k_n ~ (kx - k_n) + ky^2 / 2 k_n), as narrow as
+the mode's loss (Im k_n). T, a Moebius function of A6 (the Sheng algebra, w = (alpha + beta
+A6) / (gamma + delta A6) with closed-form coefficients), carries these ridges along
+Omega = c_n(kx) kx; interpolating T across them missed it by up to 40 % of its peak between
+nodes. The table therefore also stores A6 (and two-rail tables A_roll), and the track
+quantities are rebuilt at each query point: the ground's line stiffness K = 1/A6 goes like
+sqrt(kx - k_n) / a at an edge, so K^2 is linear across it (its next term ~ (kx - k_n)^(3/2));
+K and K^2 are interpolated (Catmull-Rom, K, K^2 extrapolated linearly past the last node),
+K = the root of the interpolated K^2 on the side of the interpolated K (near a zero, where
+the two roots are close, it goes over continuously through K = 0), and T = track algebra
+of A6 = 1/K in closed form: the track's own resonances (the coupled track-ground wave) are
+then exact, and only the ground's edges are interpolated, in the form where they are
+smooth. A passive ground has Im A6 != 0 (Omega > 0, lossy) or A6 > 0 (static), so K is
+finite. Within ORIGIN_BLEND mapped cells of the origin (K -> 0 like 1/ln there) the value
+blends into the interpolated nodes' dT - S. The kernels integrate the rebuilt T with a kx
+step dk/8 on a lightly damped ground (dk/4 otherwise): it keeps sqrt-type cusps at the
+edges, where the trapezoid rule converges like h^1.5. Measured against the direct moving-load
+solution (tests/test_table_ridges.py): the soft site at 30 m/s and 10 Hz, rail from 2.15 %
+to 0.30 % (default grid), 0.28 % (half), 0.030 % (quarter spacing); the seed's 4.2 case
+(lightly damped: half spacing) within 0.43 % at 10-70 m/s and 0-100 Hz (1.5 % on the full
+spacing). The soil rows are still interpolated as T_soil (not rebuilt).
+
+File format (NumPy ``.npz``, no pickled objects), version 2
 ----------------------------------------------------------
 * ``meta``, 0-d str: JSON with ``format`` = "poro-model receptance table",
-  ``format_version`` = 1, ``package_version``, ``created`` (UTC ISO time), ``case_text`` (the
+  ``format_version`` = 2, ``package_version``, ``created`` (UTC ISO time), ``case_text`` (the
   case file as given), ``track`` (the track parameters), ``envelope`` (band_hz, max_speed,
   max_spacing, offsets), ``grid`` (n_kx, dk, map_k, kx_max, n_omega, domega, map_omega,
-  omega_max, taper, tolerance, static_singular (C [m^2/N], optional, default 0)),
-  ``quantities``, ``seconds``, ``evaluations``;
+  omega_max, taper, tolerance, static_singular (C [m^2/N], optional, default 0),
+  lightly_damped (bool, optional, default false: the ground has a loss factor < LIGHT_LOSS)),
+  ``quantities``, ``seconds``, ``evaluations``, ``store``, ``rigid_ground`` (true: no ground
+  entries, dT = 0);
 * ``kx``, (n_kx,) float: kx nodes >= 0 [rad/m];
 * ``omega``, (n_omega,) float: Omega nodes >= 0 [rad/s];
 * ``d_rail``, ``d_sleeper``, ``d_ballast``, (n_kx, n_omega) complex: T - T_rigid per unit rail
@@ -74,6 +106,11 @@ File format (NumPy ``.npz``, no pickled objects), version 1
 * ``soil``, (n_offsets, n_kx, n_omega) complex: soil surface u_z at the offsets per unit rail
   force [m/N];
 * ``offsets``, (n_offsets,) float: y of the soil rows [m].
+* ``a6``, (n_kx, n_omega) complex: the ground's line flexibility A6 at y = 0 [m^2/N] (new in
+  version 2; absent when ``rigid_ground``); two-rail tables also ``a_roll``, the roll
+  flexibility A_R [1/N] (poro_model.footprint.roll_flexibility).
+
+Version 1 files (no ``a6``) are refused with a message to rebuild the table.
 
 Two-rail tables (track rails = 2; meta ``quantities`` lists them): the track's heave and
 roll modes separately (poro_model.track.two_rail_modes), so that any left/right transfer is
@@ -134,7 +171,7 @@ def track_transfer(track: Track, kx, omega, a6, a_roll=0.0) -> dict:
             "ballast_roll": m["ballast_roll"] * d, "moment": m["moment"]}
 
 FORMAT = "poro-model receptance table"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 TRACK_QUANTITIES = ("rail", "sleeper", "ballast")
 ROLL_QUANTITIES = ("rail_roll", "sleeper_roll", "ballast_roll")
 TAPER = 0.15
@@ -144,6 +181,9 @@ MAP_K = (4.0, 0.01)
 MAP_W = (4.0, 1e-3)
 DEFAULT_DK = 0.1                     # [rad/m]
 DEFAULT_DW = 2 * math.pi * 1.5       # [rad/s]
+#: a ground with a medium of smaller loss factor is lightly damped: its default spacing is
+#: halved (its mode edges are sharper than any grid; see "The ridges")
+LIGHT_LOSS = 0.01
 #: relative tolerance of each ky integral (against 1e-4 it saves 16 % of the evaluations and
 #: changes the moving rail receptance by 1.3e-5, far below the interpolation error of ~0.5 %)
 DEFAULT_TOLERANCE = 1e-3
@@ -244,9 +284,18 @@ def _grid_extent(ground, track, envelope, dk, dw):
     W = wb + K * cmax
     K /= (1 - TAPER)
     W /= (1 - TAPER)
-    dk = float(dk) if dk else DEFAULT_DK
-    dw = float(dw) if dw else DEFAULT_DW
+    refine = 0.5 if lightly_damped(ground) else 1.0
+    dk = float(dk) if dk else DEFAULT_DK * refine
+    dw = float(dw) if dw else DEFAULT_DW * refine
     return K, W, dk, dw
+
+
+def lightly_damped(ground: Ground) -> bool:
+    """True if a layer's medium (Biot or elastic; a half-space alone: its own) has a loss
+    factor below LIGHT_LOSS: the layers carry the surface-wave modes whose edges are the
+    ridges (the default case's lossless stiff base does not make its modes undamped)."""
+    media = [lay.medium for lay in ground.layers] or [ground.base]
+    return any(m.loss_factor < LIGHT_LOSS for m in media if isinstance(m, (BiotMedium, ElasticMedium)))
 
 
 def _catmull_rom(s):
@@ -263,12 +312,52 @@ def _taper(n):
     return w
 
 
-def _padded(a):
-    """Two ghost nodes on each side: mirrored (even in kx, conj in Omega) low, zeros high."""
+def _taper_at(u, n):
+    """The taper of :func:`_taper` at the mapped coordinate u (node index) of an n-node axis."""
+    x = np.asarray(u, float) / max(n - 1, 1)
+    t = np.clip((x - (1 - TAPER)) / TAPER, 0.0, 1.0)
+    return 0.5 * (1 + np.cos(np.pi * t))
+
+
+#: mapped radius (in cells) of the origin region where interp_regular blends from the
+#: reconstruction into the interpolated nodes' dT - S (weight 1 below 1, 0 beyond ORIGIN_BLEND)
+ORIGIN_BLEND = 3.0
+
+
+#: |cos| between the root of K^2 and the interpolated K above which the root is taken as is
+ROOT_SWITCH = 4.0
+
+
+def _stiffness(k, k2):
+    """The line stiffness K = 1/A from the interpolants of K and of K^2: the root of K^2
+    nearest the interpolated K (K^2 is linear across a mode's edge, where K ~ sqrt(kx - k_n))."""
+    r = np.sqrt(np.asarray(k2, complex))
+    # cos of the angle between r and K; where they are near perpendicular (K's interpolation
+    # error ~ |r|, next to a zero) the sign goes over continuously through K = 0 (T is a
+    # smooth function of K there), instead of jumping between the two roots
+    cos = (r.real * k.real + r.imag * k.imag) / np.maximum(np.abs(r) * np.abs(k), 1e-300)
+    return r * np.clip(ROOT_SWITCH * cos, -1.0, 1.0)
+
+
+def _origin_weight(u, v):
+    r = np.hypot(u, v)
+    t = np.clip((r - 1.0) / (ORIGIN_BLEND - 1.0), 0.0, 1.0)
+    return 0.5 * (1 + np.cos(np.pi * t))
+
+
+def _padded(a, extend: bool = False):
+    """Two ghost nodes on each side: mirrored (even in kx, conj in Omega) low; zeros high, or
+    (``extend``) the linear extrapolation of the last two nodes."""
     nk, nw = a.shape
     p = np.zeros((nk + 4, nw + 4), complex)
     p[2:-2, 2:-2] = a
-    p[1, 2:-2], p[0, 2:-2] = a[1], a[2]
+    if extend and nk > 1 and nw > 1:
+        p[-2, 2:-2], p[-1, 2:-2] = 2 * a[-1] - a[-2], 3 * a[-1] - 2 * a[-2]
+        p[2:-2, -2], p[2:-2, -1] = 2 * a[:, -1] - a[:, -2], 3 * a[:, -1] - 2 * a[:, -2]
+        p[-2:, -2:] = p[-2:, -3:-2] + (p[-2:, -3:-2] - p[-2:, -4:-3]) * np.array([1.0, 2.0])
+        p[1], p[0] = p[3], p[4]
+    else:
+        p[1, 2:-2], p[0, 2:-2] = a[1], a[2]
     p[:, 1] = np.conj(p[:, 3])
     p[:, 0] = np.conj(p[:, 4])
     return p
@@ -334,7 +423,7 @@ class ReceptanceTable:
     (n_offsets, n_kx, n_omega) [m/N] at ``offsets`` [m], and ``meta`` (provenance, envelope,
     grid). Calling it interpolates T (see :meth:`__call__`)."""
 
-    def __init__(self, meta: dict, kx, omega, delta: dict, soil, offsets):
+    def __init__(self, meta: dict, kx, omega, delta: dict, soil, offsets, ground: dict | None = None):
         self.meta = meta
         self.kx = np.asarray(kx, float)
         self.omega = np.asarray(omega, float)
@@ -362,6 +451,7 @@ class ReceptanceTable:
             self.map_k = (self.dk, *g.get("map_k", [0.0, 1.0]))
             self.map_w = (self.dw, *g.get("map_omega", [0.0, 1.0]))
             self.static_singular = float(g.get("static_singular", 0.0))
+            self.lightly_damped = bool(g.get("lightly_damped", False))
         except (KeyError, TypeError, ValueError) as exc:
             raise TableFormatError(f"table meta is incomplete or invalid ({exc})") from None
         if not math.isfinite(self.static_singular):
@@ -371,6 +461,27 @@ class ReceptanceTable:
         self._pad = {q: _padded((self._regular_nodes(self.delta[q]) if q in TRACK_QUANTITIES else self.delta[q])
                                 * taper) for q in self.quantities}
         self._pad_soil = [_padded(s * taper) for s in self.soil]
+        self.ground = self._ground_entries(ground, shape)
+        # the ground's line stiffnesses 1/A (no ridges: see "The ridges"), extrapolated past the edge
+        self._pad_stiff = {n: (_padded(1.0 / a, extend=True), _padded(1.0 / a ** 2, extend=True))
+                           for n, a in self.ground.items()}
+
+    def _ground_entries(self, ground, shape) -> dict:
+        """The ground line flexibilities ('a6', two rails also 'a_roll'), checked; {} when
+        absent (a rigid ground, where dT = 0, or a table made without them: then dT itself is
+        interpolated)."""
+        if not ground:
+            return {}
+        names = ("a6", "a_roll") if self.track.rails == 2 else ("a6",)
+        out = {}
+        for n in names:
+            a = np.asarray(ground.get(n) if n in ground else np.zeros(0))
+            if a.shape != shape:
+                raise TableFormatError(f"table ground entry {n!r} has shape {a.shape}, expected {shape}")
+            if a.dtype.kind not in "fc" or not np.all(np.isfinite(a) & (a != 0)):
+                raise TableFormatError(f"table ground entry {n!r} must be finite and nonzero")
+            out[n] = a.astype(complex)
+        return out
 
     # ---- computing -----------------------------------------------------------------------
     @classmethod
@@ -421,7 +532,8 @@ class ReceptanceTable:
         full = track_transfer(track, kf, wf, a6[0], a6[1 + n_off] if roll else 0.0)
         rigid = track_transfer(track, kf, wf, 0.0, 0.0)
         shape = K.shape
-        meta_store = {"store": bool(store)}
+        rigid_ground = isinstance(ground.base, Rigid) and not ground.layers
+        meta_store = {"store": bool(store), "rigid_ground": rigid_ground}
         delta = {q: (full[q] - rigid[q]).reshape(shape) for q in track_quantities(track)}
         rows = [(full["force"] * a6[1 + j]).reshape(shape) for j in range(n_off)]
         if roll:
@@ -434,7 +546,8 @@ class ReceptanceTable:
             "grid": {"n_kx": int(kx.size), "dk": dk, "map_k": list(MAP_K), "kx_max": float(kx[-1]),
                      "n_omega": int(om.size), "domega": dw, "map_omega": list(MAP_W),
                      "omega_max": float(om[-1]), "taper": TAPER, "tolerance": tolerance,
-                     "static_singular": static_singular_coefficient(ground)},
+                     "static_singular": static_singular_coefficient(ground),
+                     "lightly_damped": lightly_damped(ground)},
             "quantities": {"rail": "w_R per unit rail point force [m/N], stored as T - T_rigid",
                            "sleeper": "w_S, same", "ballast": "w_B, same",
                            "soil": "soil surface u_z at offsets y per unit rail force [m/N]"}
@@ -447,7 +560,10 @@ class ReceptanceTable:
                 "soil": "rows 0..n-1: heave F K0(y); rows n..2n-1: roll M K1(y) at y = +offset [m/N]"},
             "seconds": time.perf_counter() - t0, "evaluations": int(evals), **meta_store,
         }
-        return cls(meta, kx, om, delta, soil, np.asarray(offsets, float))
+        flex = None if rigid_ground else {"a6": a6[0].reshape(shape)}
+        if roll and flex:
+            flex["a_roll"] = a6[1 + n_off].reshape(shape)
+        return cls(meta, kx, om, delta, soil, np.asarray(offsets, float), flex)
 
     # ---- file ------------------------------------------------------------------------------
     def save(self, path) -> str:
@@ -458,6 +574,8 @@ class ReceptanceTable:
                   "soil": self.soil, "offsets": self.offsets}
         for q in self.quantities:
             arrays["d_" + q] = self.delta[q]
+        for n, a in self.ground.items():
+            arrays[n] = a
         try:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **arrays)
@@ -481,6 +599,10 @@ class ReceptanceTable:
                 if not isinstance(meta, dict) or meta.get("format") != FORMAT:
                     got = meta.get("format") if isinstance(meta, dict) else meta
                     raise TableFormatError(f"{path}: format {got!r} is not {FORMAT!r}")
+                if meta.get("format_version") == 1:
+                    raise TableFormatError(f"{path}: format_version 1 (no ground line flexibility "
+                                           f"for the ridge treatment): rebuild the table with "
+                                           f"'poro-model table'")
                 if meta.get("format_version") != FORMAT_VERSION:
                     raise TableFormatError(f"{path}: format_version {meta.get('format_version')!r} "
                                            f"is not supported (this reader: {FORMAT_VERSION})")
@@ -488,7 +610,9 @@ class ReceptanceTable:
                     quantities = track_quantities(Track(**meta["track"]))
                 except (KeyError, TypeError, ValueError) as exc:
                     raise TableFormatError(f"{path}: table meta is incomplete or invalid ({exc})") from None
-                names = ["kx", "omega", "soil", "offsets"] + ["d_" + q for q in quantities]
+                rigid = bool(meta.get("rigid_ground", False))
+                ground_names = [] if rigid else ["a6"] + (["a_roll"] if "rail_roll" in quantities else [])
+                names = ["kx", "omega", "soil", "offsets"] + ["d_" + q for q in quantities] + ground_names
                 missing = [n for n in names if n not in z.files]
                 if missing:
                     raise TableFormatError(f"{path}: missing entries {', '.join(missing)}")
@@ -501,8 +625,9 @@ class ReceptanceTable:
             if a.dtype.kind not in "fc" or not np.all(np.isfinite(a)):
                 raise TableFormatError(f"{path}: entry {n!r} must hold finite numbers")
         delta = {q: arrays["d_" + q] for q in quantities}
+        ground = {n: arrays[n] for n in ground_names}
         try:
-            return cls(meta, arrays["kx"], arrays["omega"], delta, arrays["soil"], arrays["offsets"])
+            return cls(meta, arrays["kx"], arrays["omega"], delta, arrays["soil"], arrays["offsets"], ground)
         except TableFormatError as exc:
             raise TableFormatError(f"{path}: {exc}") from None
 
@@ -587,29 +712,65 @@ class ReceptanceTable:
         return r
 
     # ---- evaluation ------------------------------------------------------------------------
-    def interp_regular(self, q, kx, omega):
-        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
-        for an offset index (int). Zero outside the table."""
-        pad = self._pad_soil[int(q)] if isinstance(q, (int, np.integer)) else self._pad[q]
-        kx = np.abs(np.asarray(kx, float))
-        om = np.asarray(omega, float)
-        neg = om < 0
-        u = axis_map(kx, *self.map_k)
-        v = axis_map(np.abs(om), *self.map_w)
-        nk, nw = pad.shape[0] - 4, pad.shape[1] - 4
+    def _weights(self, kx, omega):
+        """Catmull-Rom cells and weights at (|kx|, |Omega|): (i, j, wu, wv), the mask of points
+        inside the table and the mapped coordinates (u, v)."""
+        u = axis_map(np.abs(np.asarray(kx, float)), *self.map_k)
+        v = axis_map(np.abs(np.asarray(omega, float)), *self.map_w)
+        nk, nw = self.kx.size, self.omega.size
         inside = (u <= nk - 1) & (v <= nw - 1)
         u = np.where(inside, u, 0.0)
         v = np.where(inside, v, 0.0)
         i = np.minimum(np.floor(u).astype(int), nk - 2)
         j = np.minimum(np.floor(v).astype(int), nw - 2)
-        wu = _catmull_rom(u - i)
-        wv = _catmull_rom(v - j)
+        return (i, j, _catmull_rom(u - i), _catmull_rom(v - j)), inside, u, v
+
+    @staticmethod
+    def _spline(pad, weights):
+        """The Catmull-Rom sum of a padded node array (flat gathers: one index per tap)."""
+        i, j, wu, wv = weights
+        flat = pad.ravel()
+        base = i * pad.shape[1] + j
         out = 0
         for p in range(4):
             for r in range(4):
-                out = out + (wu[p] * wv[r]) * pad[i + 1 + p, j + 1 + r]
+                out = out + (wu[p] * wv[r]) * flat.take(base + ((1 + p) * pad.shape[1] + 1 + r))
+        return out
+
+    def interp_regular(self, q, kx, omega):
+        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
+        for an offset index (int). Zero outside the table.
+
+        Track quantities of a table with its ground entries: the track algebra in closed form
+        on the interpolated line stiffness 1/A6 (see "The ridges"), tapered like the nodes;
+        within ORIGIN_BLEND mapped cells of the origin blended into the interpolated nodes'
+        dT - S (1/A6 -> 0 there, like 1/ln)."""
+        soil = isinstance(q, (int, np.integer))
+        pad = self._pad_soil[int(q)] if soil else self._pad[q]
+        kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
+        neg = omega < 0
+        weights, inside, u, v = self._weights(kx, omega)
+        if not soil and self.ground:
+            out = self._reconstructed(q, kx, omega, weights, u, v)
+            b = np.where(inside, _origin_weight(u, v), 0.0)
+            if np.any(b > 0):
+                out = b * self._spline(pad, weights) + (1.0 - b) * out
+        else:
+            out = self._spline(pad, weights)
         out = np.where(inside, out, 0.0)
         return np.where(neg, np.conj(out), out)
+
+    def _reconstructed(self, q, kx, omega, weights, u, v):
+        """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
+        kx = np.abs(kx)
+        om = np.abs(omega)
+        a = {n: 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
+             for n, (pk, pk2) in self._pad_stiff.items()}
+        full = track_transfer(self.track, kx, om, a["a6"], a.get("a_roll", 0.0))[q]
+        d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
+        if q in TRACK_QUANTITIES:
+            d = d - self.singular(kx, om)
+        return d
 
     def interp(self, q, kx, omega):
         """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
