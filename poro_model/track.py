@@ -97,6 +97,7 @@ from .ground.dispersion import DispersionCurves
 from .ground.materials import ParameterError, _check
 
 __all__ = ["Track", "track_springs", "track_coefficients", "track_response", "whole_track",
+           "two_rail_heave", "two_rail_roll",
            "two_rail_modes", "two_rail_sides", "track_wavenumber", "track_dispersion",
            "track_branch"]
 
@@ -336,20 +337,32 @@ def two_rail_modes(track: Track, kx, omega, a6, a_roll) -> dict:
     """
     if track.rails != 2:
         raise ValueError("two_rail_modes needs a two-rail track (rails = 2)")
+    return {**two_rail_heave(track, kx, omega, a6), **two_rail_roll(track, kx, omega, a_roll)}
+
+
+def two_rail_heave(track: Track, kx, omega, a6) -> dict:
+    """The heave half of :func:`two_rail_modes`: 'rail', 'sleeper', 'ballast', 'force' per unit
+    symmetric rail load q_s."""
     A1, A3, A4, A5, kp = track_coefficients(track, kx, omega)
-    _, kb = track_springs(track, omega)
-    w2 = np.asarray(omega, float) ** 2
-    d = 0.5 * track.rail_spacing
-    r2 = track.ballast_half_width ** 2 / 3.0
     a6 = np.asarray(a6, complex)
-    ar = np.asarray(a_roll, complex)
     # heave per unit q_s: A3' = A3 - k_P (two pads on the sleeper)
     one = 1.0 - A5 * a6
     F = -2.0 * kp * A4 / (A1 * A4 ** 2 * a6 + one * (A1 * (A3 - kp) + 2.0 * kp ** 2))
     w_b = a6 * F
     w_s = one * F / A4
     w_h = (1.0 + kp * w_s) / A1
-    # roll per unit q_a
+    return {"rail": w_h, "sleeper": w_s, "ballast": w_b, "force": F}
+
+
+def two_rail_roll(track: Track, kx, omega, a_roll) -> dict:
+    """The roll half of :func:`two_rail_modes`: 'rail_roll', 'sleeper_roll', 'ballast_roll',
+    'moment' per unit antisymmetric rail load q_a."""
+    A1, _, A4, A5, kp = track_coefficients(track, kx, omega)
+    _, kb = track_springs(track, omega)
+    w2 = np.asarray(omega, float) ** 2
+    d = 0.5 * track.rail_spacing
+    r2 = track.ballast_half_width ** 2 / 3.0
+    ar = np.asarray(a_roll, complex)
     B3 = track.roll_inertia * w2 + r2 * (track.ballast_mass * w2 / 3.0 - kb) - 2.0 * kp * d ** 2
     B4, B5 = r2 * A4, r2 * A5
     oner = 1.0 - B5 * ar
@@ -357,8 +370,7 @@ def two_rail_modes(track: Track, kx, omega, a6, a_roll) -> dict:
     psi = ar * M
     theta = oner * M / B4
     w_a = (1.0 + kp * d * theta) / A1
-    return {"rail": w_h, "sleeper": w_s, "ballast": w_b, "force": F,
-            "rail_roll": w_a, "sleeper_roll": theta, "ballast_roll": psi, "moment": M}
+    return {"rail_roll": w_a, "sleeper_roll": theta, "ballast_roll": psi, "moment": M}
 
 
 def two_rail_sides(track: Track, modes: dict, q_left, q_right) -> dict:

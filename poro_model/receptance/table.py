@@ -146,7 +146,7 @@ import numpy as np
 from ..ground.layers import Ground, Rigid
 from ..ground.materials import BiotMedium, ElasticMedium
 from ..parallel import parallel_map
-from ..track import Track, track_response, two_rail_modes
+from ..track import Track, track_response, two_rail_heave, two_rail_roll
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "ROLL_QUANTITIES", "TableFormatError",
            "Envelope", "ReceptanceTable", "table_grid", "track_quantities", "track_transfer"]
@@ -158,17 +158,22 @@ def track_quantities(track: Track) -> tuple:
     return TRACK_QUANTITIES + (ROLL_QUANTITIES if track.rails == 2 else ())
 
 
-def track_transfer(track: Track, kx, omega, a6, a_roll=0.0) -> dict:
+def track_transfer(track: Track, kx, omega, a6, a_roll=0.0, quantity: str | None = None) -> dict:
     """The table's track quantities at (kx, Omega) for given ground flexibilities; with two
     rails the heave (per q_L = q_R = 1) and the roll at the left rail (per q_L = -q_R = 1),
-    and 'force' (F) and 'moment' (M) of the ground loads."""
+    and 'force' (F) and 'moment' (M) of the ground loads. ``quantity``: only the half (heave
+    or roll) that holds it is computed (the kernels ask for one quantity at a time)."""
     if track.rails != 2:
         return track_response(track, kx, omega, a6)
-    m = two_rail_modes(track, kx, omega, a6, a_roll)
-    d = 0.5 * track.rail_spacing
-    return {"rail": m["rail"], "sleeper": m["sleeper"], "ballast": m["ballast"], "force": m["force"],
-            "rail_roll": m["rail_roll"], "sleeper_roll": m["sleeper_roll"] * d,
-            "ballast_roll": m["ballast_roll"] * d, "moment": m["moment"]}
+    out = {}
+    if quantity is None or quantity not in ROLL_QUANTITIES:
+        out.update(two_rail_heave(track, kx, omega, a6))
+    if quantity is None or quantity in ROLL_QUANTITIES:
+        m = two_rail_roll(track, kx, omega, a_roll)
+        d = 0.5 * track.rail_spacing
+        out.update({"rail_roll": m["rail_roll"], "sleeper_roll": m["sleeper_roll"] * d,
+                    "ballast_roll": m["ballast_roll"] * d, "moment": m["moment"]})
+    return out
 
 FORMAT = "poro-model receptance table"
 FORMAT_VERSION = 2
@@ -388,13 +393,13 @@ def _a6_chunk(args):
     One FlexibilityStore serves the chunk: G(kr, Omega) is sampled once per Omega of the
     chunk and interpolated for every kx node and every offset (``store``: False for the
     direct path)."""
-    from ..footprint import roll_flexibility, roll_line_flexibility
+    from ..footprint import _ky_max, roll_flexibility, roll_line_flexibility
     from ..ground.flexibility_store import FlexibilityStore
     from ..transforms import _half_pi_truncation, _truncation_number, line_flexibility
 
     ground, kx, om, L, offsets, tol, store, roll = args
-    if store:
-        kym = _half_pi_truncation(_truncation_number(tol), L)
+    if store:   # kr range: the heave integrals' ky range, and the roll integrals' (twice it)
+        kym = _ky_max(L, tol) if roll else _half_pi_truncation(_truncation_number(tol), L)
         store = FlexibilityStore(ground, 1.001 * math.hypot(float(np.max(np.abs(kx))), kym), tol,
                                  size_scale=L)
     out = []
@@ -404,13 +409,13 @@ def _a6_chunk(args):
         out.append(v)
         evals += info["evaluations"]
     if roll:
-        v, info = roll_flexibility(ground, kx, om, L, tolerance=tol)
-        out.append(v)
-        evals += info["evaluations"]
-        for y in offsets:
-            v, info = roll_line_flexibility(ground, kx, om, L, y, tolerance=tol)
-            out.append(v)
-            evals += info["evaluations"]
+        flex = store if store else None     # the roll weights integrate the same G(kr, Omega)
+        ev0 = store.evaluations if store else 0
+        rolls = [roll_flexibility(ground, kx, om, L, tolerance=tol, flexibility=flex)]
+        rolls += [roll_line_flexibility(ground, kx, om, L, y, tolerance=tol, flexibility=flex)
+                  for y in offsets]
+        out += [v for v, _ in rolls]
+        evals += store.evaluations - ev0 if store else sum(info["evaluations"] for _, info in rolls)
     return np.array(out), evals
 
 
@@ -764,9 +769,10 @@ class ReceptanceTable:
         """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
         kx = np.abs(kx)
         om = np.abs(omega)
+        need = "a_roll" if q in ROLL_QUANTITIES else "a6"     # the half of the algebra that holds q
         a = {n: 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
-             for n, (pk, pk2) in self._pad_stiff.items()}
-        full = track_transfer(self.track, kx, om, a["a6"], a.get("a_roll", 0.0))[q]
+             for n, (pk, pk2) in self._pad_stiff.items() if n == need}
+        full = track_transfer(self.track, kx, om, a.get("a6", 0.0), a.get("a_roll", 0.0), q)[q]
         d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
         if q in TRACK_QUANTITIES:
             d = d - self.singular(kx, om)
@@ -782,7 +788,7 @@ class ReceptanceTable:
 
     def rigid(self, q, kx, omega):
         """T_rigid: the track on rigid ground (closed form) for q in the table's quantities."""
-        return track_transfer(self.track, kx, omega, 0.0, 0.0)[q]
+        return track_transfer(self.track, kx, omega, 0.0, 0.0, q)[q]
 
     def soil_row(self, j: int, roll: bool = False) -> int:
         """Soil row of offset index j: the heave row, or (two rails, ``roll``) the roll row."""
