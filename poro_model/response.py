@@ -54,7 +54,8 @@ class MovingLoadResponse:
     sleeper: np.ndarray | None = None
     ballast: np.ndarray | None = None
     #: located maxima {name: (max |value| [m], x [m])} for 'u_z', 'rail', 'sleeper',
-    #: 'ballast' over the window (line path); empty: the maxima are read on x (fft2)
+    #: 'ballast' (two rails: the side lines 'rail_left', ...) over the window (line path);
+    #: empty: the maxima are read on x (fft2)
     maxima: dict = field(default_factory=dict)
     #: the line path's result (its ``evaluate(x)`` gives every line at any x); None for fft2
     line_result: object = field(default=None, repr=False, compare=False)
@@ -72,7 +73,10 @@ class MovingLoadResponse:
         return None if v is None else float(np.max(np.abs(v)))
 
     def side_max(self, key: str) -> float:
-        """max over x of |line| [m] of a two-rail side line ('rail_left', ..., 'ballast_right')."""
+        """max over x of |line| [m] of a two-rail side line ('rail_left', ..., 'ballast_right'):
+        located like the other maxima (line path on its window), else read on x."""
+        if key in self.maxima:
+            return float(self.maxima[key][0])
         return float(np.max(np.abs(self.sides[key])))
 
     @property
@@ -464,7 +468,7 @@ def moving_load_response(ground, load, *, method: str = "auto", x=None, numerics
         # worth of direct sums, large for point-like loads)
         maxima = {}
         if xs is None:
-            names = ("u_z",) + (TRACK_LINES if track is not None else ())
+            names = ("u_z",) + (SIDE_LINES if two else TRACK_LINES if track is not None else ())
             samples = np.stack([res.u] + [res.lines[n] for n in names[1:]]) \
                 if res.x.size == MAX_SAMPLES else None
             maxima = dict(zip(names, locate_maxima(res.evaluate, float(res.info["window"]), samples)))

@@ -71,3 +71,24 @@ def test_line_result_evaluates_any_x():
     r1 = T.line_response(CASE.ground, load, x=[0.0, 1.3, -2.7], window=12.0)
     r2 = T.line_response(CASE.ground, load, x=[0.0], window=12.0)
     assert np.allclose(r2.evaluate([1.3, -2.7])[0], r1.u[1:], rtol=1e-12, atol=0)
+
+
+def test_two_rail_side_maxima_located():
+    # two rails, load on the left rail only (the sides differ): every side line's maximum is
+    # located like the single rail's (never below its samples, no denser search exceeds it),
+    # and rail_max is the larger side's located maximum
+    two = load_case(Path(__file__).parents[1] / "examples" / "cases" / "two_rail_default.toml")
+    res = moving_load_response(two.ground, replace(two.load, speed=30.0), track=two.track, rails="left")
+    X = res.grid["window"]
+    dx = 2 * X / 800
+    names = ("u_z",) + tuple(res.sides)
+    pts = np.concatenate([np.linspace(res.maxima[n][1] - 2 * dx, res.maxima[n][1] + 2 * dx, 801)
+                          for n in names])
+    dense = np.abs(res.line_result.evaluate(pts)).reshape(-1, len(names), 801)
+    for i, name in enumerate(names):
+        sampled = float(np.max(np.abs(res.u_z if name == "u_z" else res.sides[name])))
+        located = res.maxima[name][0]
+        assert located >= sampled
+        assert located * (1 - 1e-7) <= dense[i, i].max() <= located * (1 + 1e-10)
+    assert res.side_max("rail_left") == res.maxima["rail_left"][0] > res.side_max("rail_right")
+    assert res.rail_max == res.maxima["rail_left"][0]
