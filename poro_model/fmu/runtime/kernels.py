@@ -332,6 +332,18 @@ def _plane_floats(planes, n):
     return np.ascontiguousarray(planes.reshape(4, n).T).view("<f4").reshape(n)
 
 
+def _taker(buf, offset):
+    """take(dtype, n): the next n values of ``dtype`` in ``buf`` from ``offset`` on (a
+    read-only view; the file's sections follow each other)."""
+    pos = [offset]
+
+    def take(dtype, n):
+        a = np.frombuffer(buf, dtype, count=n, offset=pos[0])
+        pos[0] += a.nbytes
+        return a
+    return take
+
+
 def decode_kernels(buf, path="kernels"):
     """The in-memory arrays (full float64 kernels) of a format-v2 file's bytes ``buf``."""
     buf = memoryview(buf).cast("B")
@@ -369,13 +381,7 @@ def decode_kernels(buf, path="kernels"):
     size = header_size + 8 * (nw + 2 * no + n_xi) + 4 * n_side + 8 * rails * no * n_xi + 4 * n_f
     if len(buf) != size:
         raise KernelFileError(f"{path}: file size {len(buf)} bytes does not match its header ({size} bytes)")
-    o = header_size
-
-    def take(dtype, n):
-        nonlocal o
-        a = np.frombuffer(buf, dtype, count=n, offset=o)
-        o += a.nbytes
-        return a
+    take = _taker(buf, header_size)
 
     wheel, obs_x, obs_y, xi = (take("<f8", n).astype(np.float64) for n in (nw, no, no, n_xi))
     side = take("<i4", n_side).astype(np.int64)
@@ -457,13 +463,7 @@ def decode_variable_kernels(buf, path="kernels"):
             + 4 * (2 * n_track + 2 * n_rows) + 4 * n_f)
     if len(buf) != size:
         raise KernelFileError(f"{path}: file size {len(buf)} bytes does not match its header ({size} bytes)")
-    o = VS_HEADER_SIZE
-
-    def take(dtype, n):
-        nonlocal o
-        a = np.frombuffer(buf, dtype, count=n, offset=o)
-        o += a.nbytes
-        return a
+    take = _taker(buf, VS_HEADER_SIZE)
 
     out = {"format_version": VS_FORMAT_VERSION, "n_mem": n_mem, "tolerance": float(h["tolerance"])}
     for key in ("dt", "speed_min", "speed_max", "xi_step", "soil_xi_step"):

@@ -893,6 +893,17 @@ static void vs_soil_pulse(Instance *c, int j, int i, double f, double X, double 
 }
 
 /* One kernel step at the current speed input with the current forces (format v3). */
+/* The soil accumulators' slide after W steps: each observer's future half becomes its present half */
+static void slide_soil(Instance *c)
+{
+    const int W = c->W;
+    for (int j = 0; j < c->K.no; j++) {
+        double *sa = c->sacc + (size_t)j * 2 * W;
+        memcpy(sa, sa + W, sizeof(double) * W);
+        memset(sa + W, 0, sizeof(double) * W);
+    }
+}
+
 static void vs_step(Instance *c)
 {
     const Kernels *K = &c->K;
@@ -926,11 +937,7 @@ static void vs_step(Instance *c)
     c->pred_valid = 0;
     p += 1;
     if (p == W) {
-        for (int j = 0; j < no; j++) {
-            double *sa = c->sacc + (size_t)j * 2 * W;
-            memcpy(sa, sa + W, sizeof(double) * W);
-            memset(sa + W, 0, sizeof(double) * W);
-        }
+        slide_soil(c);
         p = 0;
     }
     s->p = p;
@@ -1049,11 +1056,7 @@ static void kernel_step(Instance *c, double t)
     if (p == W) { /* slide: the future half becomes the present half */
         memcpy(c->acc, c->acc + (size_t)W * q2, sizeof(double) * (size_t)W * q2);
         memset(c->acc + (size_t)W * q2, 0, sizeof(double) * (size_t)W * q2);
-        for (int j = 0; j < no; j++) {
-            double *sa = c->sacc + (size_t)j * 2 * W;
-            memcpy(sa, sa + W, sizeof(double) * W);
-            memset(sa + W, 0, sizeof(double) * W);
-        }
+        slide_soil(c);
         p = 0;
     }
     s->p = p;
