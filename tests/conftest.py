@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -64,3 +65,16 @@ def small_table_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("tables") / "small.npz"
     tab.save(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def host(tmp_path_factory):
+    """Our C test host (tests/fmu_host.c), compiled once: it loads an FMU's binary with dlopen
+    and drives it without Python."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path_factory.mktemp("host") / "fmu_host"
+    src = Path(__file__).resolve().parent / "fmu_host.c"
+    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-o", str(exe), str(src), "-ldl", "-lm"], check=True)
+    return exe

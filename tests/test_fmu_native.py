@@ -33,7 +33,6 @@ from poro_model.fmu.runtime.kernels import decode_kernels
 from poro_model.fmu.variables import UNITS, fmu_variables
 
 NW, NO, N_MEM, DT, SPEED = 4, 2, 300, 1e-3, 25.0
-HOST_SRC = Path(__file__).resolve().parent / "fmu_host.c"
 # the FMI Compliance Checker and fmusim: shared/tools beside the checkout, or PORO_MODEL_FMI_TOOLS;
 # CI sets PORO_MODEL_REQUIRE_TOOLS=1 so that a missing checker fails instead of skipping
 TOOLS = Path(os.environ.get("PORO_MODEL_FMI_TOOLS",
@@ -241,14 +240,6 @@ def test_binary_needs_no_python(fmus, tmp_path):
 
 
 # --------------------------------------------------------------------------- a C host without Python
-@pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    exe = tmp_path_factory.mktemp("host") / "fmu_host"
-    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-o", str(exe), str(HOST_SRC), "-ldl", "-lm"], check=True)
-    return exe
 
 
 def unpack(fmu, dest):

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
-from test_fmu_native import HOST_SRC, TOOLS, _require_tool
+from test_fmu_native import TOOLS, _require_tool
 from test_variable_speed import DT, FORCE, SOFT, T_HOLD, T_RAMP, _history, _td_params
 from timedomain_track import moving_force_response
 
@@ -267,16 +267,6 @@ def test_fmu_state_holds_the_speed_history(vs_fmus):
 
 
 # --------------------------------------------------------------------------- C host and checkers
-@pytest.fixture(scope="module")
-def host(tmp_path_factory):
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    exe = tmp_path_factory.mktemp("host") / "fmu_host"
-    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-o", str(exe), str(HOST_SRC), "-ldl", "-lm"], check=True)
-    return exe
-
-
 def _host(host, fmu, dest, *args):
     with zipfile.ZipFile(fmu) as z:
         z.extractall(dest)
