@@ -400,7 +400,10 @@ def _lossless(track):
 
 
 def track_wavenumber(track, omega) -> np.ndarray:
-    """Real kx [rad/m] of the track's free wave on rigid ground at Omega [rad/s] (NaN: none)."""
+    """Real kx [rad/m] of the track's free wave on rigid ground at Omega [rad/s] (NaN: none);
+    two rails: the heave wave (both rails in phase), that of :func:`whole_track`."""
+    if track.rails == 2:
+        track = whole_track(track)
     omega = np.atleast_1d(np.asarray(omega, float))
     lossless = _lossless(track)
     A1_0, A3, _, _, kp = track_coefficients(lossless, 0.0 * omega, omega)   # A1 at kx = 0
@@ -425,8 +428,11 @@ def track_branch(track) -> tuple[float, float]:
 
     With x = Omega^2, the cut-on solves (m_R x - k_P)(M x - k_P - k_B) = k_P^2,
     M = m_S + m_B / 3 (the root below the resonance); the branch ends at the sleeper-ballast
-    resonance x = (k_P + k_B) / M (inf without sleeper and ballast mass).
+    resonance x = (k_P + k_B) / M (inf without sleeper and ballast mass). Two rails: the heave
+    branch, that of :func:`whole_track`.
     """
+    if track.rails == 2:
+        track = whole_track(track)
     kp, kb = track.pad_stiffness, track.ballast_stiffness
     mr, M = track.rail_mass, track.sleeper_mass + track.ballast_mass / 3.0
     if M == 0:

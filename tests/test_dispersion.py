@@ -9,7 +9,7 @@ from poro_model.case import load_case
 from poro_model.ground.dispersion import ground_dispersion
 from poro_model.ground.layers import Ground, Layer
 from poro_model.ground.materials import ElasticMedium
-from poro_model.track import track_branch, track_dispersion, track_response
+from poro_model.track import track_branch, track_dispersion, track_response, two_rail_modes, whole_track
 
 disba = pytest.importorskip("disba")   # the independent code (test extra); never our own modules
 
@@ -113,6 +113,22 @@ def test_track_branch_and_poles():
     eps = np.array([1e-6, 1e-4, 1e-2])
     w = np.abs(track_response(lossless, kx * (1 + eps), 2 * np.pi * fi, 0.0)["rail"])
     np.testing.assert_allclose(w * eps, (w * eps)[0], rtol=2e-2)   # simple pole: |w_R| ~ 1/|kx - k0|
+
+
+def test_two_rail_track_wave_is_the_heave_pole():
+    # two rails: the free wave is the heave one (rails in phase), a pole of the two-rail heave
+    # rail response on rigid ground; the per-rail values with whole-track sleeper and ballast
+    # (what the single-rail formula would see) give another, wrong branch
+    two = load_case(f"{CASES}/two_rail_default.toml").track
+    f_on, f_res = track_branch(two)
+    assert (f_on, f_res) == track_branch(whole_track(two))
+    assert track_branch(replace(two, rails=1, rail_spacing=None, sleeper_roll_inertia=None)) != pytest.approx((f_on, f_res), rel=1e-2)
+    fi = 0.5 * (f_on + f_res)
+    kx = 2 * np.pi * fi / track_dispersion(two, [fi]).phase_velocity[0, 0]
+    lossless = replace(two, pad_loss=0.0, ballast_loss=0.0)
+    eps = np.array([1e-6, 1e-4, 1e-2])
+    w = np.abs(two_rail_modes(lossless, kx * (1 + eps), 2 * np.pi * fi, 0.0, 0.0)["rail"])
+    np.testing.assert_allclose(w * eps, (w * eps)[0], rtol=2e-2)   # simple pole at kx
 
 
 def test_track_without_sleepers_is_the_winkler_beam():
