@@ -122,7 +122,8 @@ def test_two_rail_track_wave_is_the_heave_pole():
     two = load_case(f"{CASES}/two_rail_default.toml").track
     f_on, f_res = track_branch(two)
     assert (f_on, f_res) == track_branch(whole_track(two))
-    assert track_branch(replace(two, rails=1, rail_spacing=None, sleeper_roll_inertia=None)) != pytest.approx((f_on, f_res), rel=1e-2)
+    per_rail = replace(two, rails=1, rail_spacing=None, sleeper_roll_inertia=None)
+    assert track_branch(per_rail) != pytest.approx((f_on, f_res), rel=1e-2)
     fi = 0.5 * (f_on + f_res)
     kx = 2 * np.pi * fi / track_dispersion(two, [fi]).phase_velocity[0, 0]
     lossless = replace(two, pad_loss=0.0, ballast_loss=0.0)

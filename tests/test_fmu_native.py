@@ -289,6 +289,22 @@ def test_c_runtime_refuses_a_bad_kernel_file(host, fmus, tmp_path):
         assert r.returncode != 0 and needle in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_c_runtime_refuses_another_fmus_token(host, fmus, tmp_path, fmi):
+    # a host that pairs these binaries with another build's modelDescription passes another
+    # GUID / instantiation token: instantiation fails (NULL) with the reason logged; the
+    # right token instantiates
+    so, res, token = unpack(fmus["native", fmi], tmp_path)
+    assert (res / "token.txt").read_text().strip() == token
+    other = "{00000000-0000-0000-0000-000000000000}"
+    r = subprocess.run(["env", "-i", str(host), str(fmi), str(so), f"{res}/", other, str(NW), str(NO), "run", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and f"token {other} is not this FMU's ({token})" in r.stderr, r.stderr
+    r = subprocess.run(["env", "-i", str(host), str(fmi), str(so), f"{res}/", token, str(NW), str(NO), "run", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+
 # --------------------------------------------------------------------------- external checkers
 def test_fmucheck_under_empty_environment(fmus, tmp_path):
     exe = TOOLS / "fmuCheck.linux64"

@@ -64,6 +64,8 @@ DEFAULT_SPEED = 30.0
 #: table envelope of the default build: band [Hz], max speed [m/s], max spacing [m]
 DEFAULT_ENVELOPE = {"band_hz": 120.0, "max_speed": 40.0, "max_spacing": 20.0}
 VARIABLES_FILE_NAME = "variables.json"
+#: the native FMU's GUID / instantiation token, which its runtime compares with the host's
+TOKEN_FILE_NAME = "token.txt"
 TEMPLATE_CLASS = "PoroTrackSlave"
 KERNELS_IMPORT_MARK = "# @@KERNELS@@"
 
@@ -381,7 +383,7 @@ def build_fmu(kernel_file_path, out_fmu_path, *, model_name=None, extra_resource
     for p in extras:
         if not p.exists():
             raise FileNotFoundError(f"extra resource not found: {p}")
-        if p.name in (KERNEL_FILE_NAME, VARIABLES_FILE_NAME):
+        if p.name in (KERNEL_FILE_NAME, VARIABLES_FILE_NAME, TOKEN_FILE_NAME):
             raise ValueError(f"extra resource {p} would replace the FMU's {p.name}")
     if not out_fmu_path.parent.is_dir():
         raise FileNotFoundError(f"the folder of the FMU does not exist: {out_fmu_path.parent}")
@@ -394,7 +396,8 @@ def build_fmu(kernel_file_path, out_fmu_path, *, model_name=None, extra_resource
     if runtime == "python":
         return _build_python_fmu(kernel_file_path, out_fmu_path, ident, table, xml, extras)
     files = {"modelDescription.xml": xml, f"resources/{KERNEL_FILE_NAME}": kernel_bytes,
-             f"resources/{VARIABLES_FILE_NAME}": table}
+             f"resources/{VARIABLES_FILE_NAME}": table,
+             f"resources/{TOKEN_FILE_NAME}": token + "\n"}   # the C runtime checks the host's token
     for p in extras:
         for f in ([p] if p.is_file() else sorted(q for q in p.rglob("*") if q.is_file())):
             rel = f.name if f == p else f"{p.name}/{f.relative_to(p).as_posix()}"

@@ -41,6 +41,7 @@
 #include "poro_fmi.h"
 
 #define KERNEL_FILE_NAME "kernels.bin"
+#define TOKEN_FILE_NAME "token.txt"   /* the GUID / instantiation token of the modelDescription */
 #define KERNEL_MAGIC "POROKRN"
 #define KERNEL_FORMAT_VERSION 2u
 #define HEADER_SIZE 64u
@@ -590,9 +591,34 @@ static void reset_state(Instance *c)
     c->pred_valid = 0;
 }
 
+/* 1 if ``token`` (the GUID / instantiation token the host read from the modelDescription)
+   is the one this FMU's resources were built with (resources/token.txt); else 0, logged:
+   a host must not run these kernels under another FMU's description */
+static int token_matches(Instance *c, const char *resource_dir, const char *token)
+{
+    char path[4096], stored[256];
+    size_t L = strlen(resource_dir), n;
+    FILE *f;
+    int sep = L > 0 && (resource_dir[L - 1] == '/' || resource_dir[L - 1] == '\\');
+    if (!token) { logf_(c, 1, "instantiate: no GUID / instantiation token given"); return 0; }
+    snprintf(path, sizeof path, "%s%s%s", resource_dir, sep ? "" : "/", TOKEN_FILE_NAME);
+    f = fopen(path, "rb");
+    if (!f) { logf_(c, 1, "instantiate: cannot read %s", path); return 0; }
+    n = fread(stored, 1, sizeof stored - 1, f);
+    fclose(f);
+    stored[n] = '\0';
+    while (n > 0 && (stored[n - 1] == '\n' || stored[n - 1] == '\r')) stored[--n] = '\0';
+    if (strcmp(stored, token) != 0) {
+        logf_(c, 1, "instantiate: the GUID / instantiation token %s is not this FMU's (%s): "
+              "the modelDescription belongs to another build", token, stored);
+        return 0;
+    }
+    return 1;
+}
+
 static Instance *instantiate(int fmi, const char *name, const char *resource_dir, int logging_on,
                              const fmi2CallbackFunctions *cb2, fmi3InstanceEnvironment env3,
-                             fmi3LogMessageCallback log3)
+                             fmi3LogMessageCallback log3, const char *token)
 {
     Instance tmp, *c;
     char path[4096];
@@ -609,6 +635,7 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         logf_(&tmp, 1, "instantiate: resource path too long");
         return NULL;
     }
+    if (!token_matches(&tmp, resource_dir, token)) return NULL;
     c = (Instance *)mem_alloc(&tmp, sizeof *c);
     if (!c) { logf_(&tmp, 1, "instantiate: out of memory"); return NULL; }
     *c = tmp;
@@ -1348,7 +1375,7 @@ PORO_EXPORT fmi2Component FMI2_NAME(fmi2Instantiate)(fmi2String name, fmi2Type t
 {
     char path[4096];
     Instance tmp;
-    (void)guid; (void)visible;
+    (void)visible;
     memset(&tmp, 0, sizeof tmp);
     tmp.fmi = 2;
     tmp.name = (char *)(name ? name : "poro");
@@ -1358,7 +1385,7 @@ PORO_EXPORT fmi2Component FMI2_NAME(fmi2Instantiate)(fmi2String name, fmi2Type t
         logf_(&tmp, 1, "fmi2Instantiate: no usable fmuResourceLocation");
         return NULL;
     }
-    return instantiate(2, name, path, loggingOn, cb, NULL, NULL);
+    return instantiate(2, name, path, loggingOn, cb, NULL, NULL, guid);
 }
 
 PORO_EXPORT void FMI2_NAME(fmi2FreeInstance)(fmi2Component c) { free_instance(C2); }
@@ -1537,7 +1564,7 @@ PORO_EXPORT fmi3Instance FMI3_NAME(fmi3InstantiateCoSimulation)(
     fmi3InstanceEnvironment env, fmi3LogMessageCallback log, fmi3IntermediateUpdateCallback update)
 {
     char path[4096];
-    (void)token; (void)visible; (void)earlyReturnAllowed; (void)required; (void)nRequired; (void)update;
+    (void)visible; (void)earlyReturnAllowed; (void)required; (void)nRequired; (void)update;
     if (eventModeUsed) {
         if (log) log(env, fmi3Error, "logStatusError", "fmi3InstantiateCoSimulation: event mode is not supported");
         return NULL;
@@ -1546,7 +1573,7 @@ PORO_EXPORT fmi3Instance FMI3_NAME(fmi3InstantiateCoSimulation)(
         if (log) log(env, fmi3Error, "logStatusError", "fmi3InstantiateCoSimulation: no usable resourcePath");
         return NULL;
     }
-    return instantiate(3, name, path, loggingOn, NULL, env, log);
+    return instantiate(3, name, path, loggingOn, NULL, env, log, token);
 }
 
 PORO_EXPORT fmi3Instance FMI3_NAME(fmi3InstantiateScheduledExecution)(
