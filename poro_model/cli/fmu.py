@@ -96,7 +96,6 @@ def check_table_matches_case(table_path, case) -> None:
 
 def cmd_build_fmu(args) -> str:
     import math
-    import re
     from pathlib import Path
 
     case = load_case_with_overrides(args)
@@ -176,13 +175,9 @@ def cmd_build_fmu(args) -> str:
                 Path(built).replace(tmp)
     except (ValueError, TableFormatError, FileNotFoundError, RuntimeError) as exc:
         raise UsageError(str(exc)) from None
-    pre = None
-    for msg in out["messages"]:
-        m = re.search(r"precursor energy fraction ([0-9.eE+-]+)", msg)
-        if m:
-            pre = float(m.group(1))
+    pre = built.precursor
     out["precursor"] = pre
-    if pre is not None and pre > PRECURSOR_WARN:
+    if pre > PRECURSOR_WARN:
         damping = getattr(case.track, "damping", None)
         cause = (f"the case's track damping '{damping}' is not causal (use damping = \"viscous\" or "
                  "\"constant-loss\"), and " if damping == "hysteretic" else "")

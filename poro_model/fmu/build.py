@@ -31,6 +31,7 @@ import tempfile
 import time
 import uuid
 import zipfile
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Literal
@@ -47,7 +48,7 @@ from .kernel_file import (
 )
 from .variables import UNITS, fmu_variables
 
-__all__ = ["check_speed_range", "DEFAULT_CASE", "DEFAULT_WHEELS",
+__all__ = ["BuiltFMU", "check_speed_range", "DEFAULT_CASE", "DEFAULT_WHEELS",
            "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
            "build_fmu", "build_case_fmu", "runtime_source", "model_description", "fmu_identity",
            "VARIABLES_FILE_NAME", "RUNTIMES"]
@@ -470,12 +471,37 @@ def check_speed_range(speed_range) -> tuple[float, float]:
     return lo, hi
 
 
+@dataclass(frozen=True)
+class BuiltFMU:
+    """What :func:`build_case_fmu` made: the FMU's ``path`` (the object is path-like) and the
+    numbers a caller checks or reports.
+
+    Parameters
+    ----------
+    path : Path
+        The FMU written.
+    precursor : float
+        Largest precursor energy fraction of the kernels [-]: the share of a response's energy
+        before its force (folded into the first step; non-causal loss laws, coarse steps).
+    seconds : float
+        Build time [s], table included.
+    """
+
+    path: Path
+    precursor: float
+    seconds: float
+
+    def __fspath__(self) -> str:
+        return str(self.path)
+
+
 def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAULT_OBSERVERS,
                    dt: float = 1e-3, memory: float = 2.0, speed: float | None = None, table=None,
                    envelope: dict | None = None, workers=None, log=print, runtime: Runtime = "native",
                    fmi: int = 2, tolerance: float | None = None, progress=None,
-                   speed_range=None) -> Path:
-    """Build the FMU of a track case: table (computed, or read from ``table``), kernels, FMU.
+                   speed_range=None) -> BuiltFMU:
+    """Build the FMU of a track case: table (computed, or read from ``table``), kernels, FMU;
+    returns a path-like :class:`BuiltFMU` (the path, the kernels' precursor, the build time).
 
     Parameters
     ----------
@@ -532,16 +558,17 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
             arrays, info = make_variable_speed_kernels(t, speed_range, dt, wheels, obs, memory)
             write_kernel_file(kpath, arrays, **tol)
             g = info["grid"]
+            pre = float(max(info["precursor"]))
             log(f"kernels: Green's function of {g.n_mem} steps of {dt:g} s for speeds {speed_range[0]:g} to "
                 f"{speed_range[1]:g} m/s (xi step {g.xi_step:.3g} m, series order {g.order}) in "
-                f"{info['seconds']:.1f} s; largest precursor energy fraction {max(info['precursor']):.2e}")
+                f"{info['seconds']:.1f} s; largest precursor energy fraction {pre:.2e}")
             kb = load_kernels(kpath)
             log(f"kernel file: {kpath.stat().st_size / 1e6:.2f} MB (format v3, float32; track {kb.n_track} of "
                 f"{kb.n_mem} lags, band width up to {kb.rail.shape[2]} nodes, trimmed at {kb.tolerance:g})")
         else:
             arrays, info = make_kernels(t, float(speed), dt, wheels, obs, memory)
             write_kernel_file(kpath, arrays, **tol)
-            pre = max(max(v["precursor"]) for v in info.values())
+            pre = float(max(max(v["precursor"]) for v in info.values()))
             log(f"kernels: {arrays['rail'].shape[0]} steps of {dt:g} s at {speed:g} m/s; "
                 f"largest precursor energy fraction {pre:.2e}")
             kb = load_kernels(kpath)
@@ -550,6 +577,7 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
         if runtime == "python" and fmi != 2:
             raise ValueError("--fmi 3 needs the native runtime (pythonfmu makes FMI 2.0 FMUs only)")
         out = build_fmu(kpath, out_fmu, model_name="PoroTrack", runtime=runtime, fmi=fmi, log=log)
+    seconds = time.perf_counter() - t0
     log(f"FMU: {out} ({Path(out).stat().st_size / 1e6:.2f} MB, {runtime} runtime, FMI {fmi}.0; "
-        f"{time.perf_counter() - t0:.1f} s)")
-    return Path(out)
+        f"{seconds:.1f} s)")
+    return BuiltFMU(Path(out), pre, seconds)
