@@ -192,7 +192,7 @@ def _real(v):
     return None if v is None or not math.isfinite(v) else float(v)
 
 
-def critical_speed(case, workers=None, n_scan: int = 13, progress=None):
+def critical_speed(case, workers=None, n_scan: int = 13, progress=None) -> tuple:
     """Both estimates for a case with a track: (JSON-ready dict, Intersection, MovingLoadPeak).
 
     The moving-load scan runs up to 1.5 x the intersection speed (or, when the curves do not

@@ -200,7 +200,7 @@ def _damage(fmu: Path) -> str | None:
 
 
 def ensure_fmu(out_dir, *, which="two_rail", speed=None, speed_range=None, rebuild=False, log=None,
-               progress=None):
+               progress=None) -> tuple[Path, bool, float]:
     """One of the demo's FMUs in ``<out_dir>/fmu/``: (path, reused?, seconds spent).
 
     ``which`` = "two_rail": the fixed-speed FMU of TWO_RAIL_CASE at ``speed`` (observers

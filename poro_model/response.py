@@ -217,7 +217,7 @@ MAX_SAMPLES, MAX_ZOOM_POINTS, MAX_ZOOMS, MAX_CANDIDATES = 801, 9, 8, 3
 MAX_MARGIN = 0.05
 
 
-def locate_maxima(evaluate, X: float, samples=None):
+def locate_maxima(evaluate, X: float, samples=None) -> list:
     """max over [-X, X] of |f_i(x)| and where, for functions given by evaluate(x) ->
     (n_out, len(x)) (the line path's direct sum, exact at any x).
 
@@ -345,7 +345,7 @@ def line_response(ground, load, x=None, y=0.0, *, track=None, rails: str = "both
 
 
 def fft2_response(ground, load, n, kmax, *, flexibility=None, track=None,
-                  tolerance: float = T.DEFAULT_TOLERANCE, rails: str = "both"):
+                  tolerance: float = T.DEFAULT_TOLERANCE, rails: str = "both") -> tuple:
     """The 2-D FFT field (:func:`poro_model.transforms.fft2_surface_field`), through a track.
 
     With a ``track`` the track equations need A6(kx, Omega) on every kx of the grid, taken

@@ -236,7 +236,7 @@ def fft1_line(k: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def fft2_surface_field(ground: Ground, load, n: int, kmax: float, flexibility=None,
-                       rows_per_batch: int | None = None, kx_factor=None):
+                       rows_per_batch: int | None = None, kx_factor=None) -> tuple:
     """Surface displacement u_z(x, y) by one n x n inverse 2-D FFT (seed paper, section 4).
 
     The grid is k_j = (j - n/2) dk, j = 0..n-1, dk = 2 kmax / n (so |kx|, |ky| <= kmax and
@@ -293,7 +293,7 @@ def fft2_surface_field(ground: Ground, load, n: int, kmax: float, flexibility=No
     return x, x.copy(), u, info
 
 
-def auto_fft2_grid(ground: Ground, load, tolerance: float = DEFAULT_TOLERANCE, window=None):
+def auto_fft2_grid(ground: Ground, load, tolerance: float = DEFAULT_TOLERANCE, window=None) -> tuple[int, float]:
     """(n, kmax) for the 2-D FFT: kmax = N/min(a, b) with the sinc-tail rule, dk from the window.
 
     The spatial period 2 pi / dk must hold the window twice (the field of the neighbouring
@@ -678,7 +678,7 @@ STORE_MIN_SHARE = 16
 
 def line_flexibility(ground: Ground, kx, omega, half_width: float, y: float = 0.0, *,
                      tolerance: float = DEFAULT_TOLERANCE, ky_max: float | None = None,
-                     flexibility=None, store=None):
+                     flexibility=None, store=None) -> tuple[np.ndarray, dict]:
     """Line flexibility A(kx, Omega) = (1/2 pi) int G(sqrt(kx^2 + ky^2), Omega) sinc(ky L) e^{i ky y} dky.
 
     The ground's vertical displacement on the line y [m] per unit line force [N/m]
@@ -837,7 +837,7 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePla
 def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
                   tolerance: float = DEFAULT_TOLERANCE, window: float | None = None,
                   nx: int = 801, ky_max=None, integrand=None, n_out: int = 1,
-                  needs_y0: bool = False, names=None, store=None, check=None, aux=None):
+                  needs_y0: bool = False, names=None, store=None, check=None, aux=None) -> LineResult:
     """u_z(x, y0) along a line y = y0 by ky quadrature and a direct kx sum (see module doc).
 
     By default the kx integrand is the soil's, I(kx) = J(kx) sinc(kx a). A coupling (the

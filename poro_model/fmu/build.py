@@ -277,7 +277,7 @@ def build_description(model_identifier: str) -> str:
 
 
 def fmu_identity(kernel_bytes: bytes, nw: int, no: int, runtime: str, fmi: int, model_name=None,
-                 speed_input: bool = False):
+                 speed_input: bool = False) -> tuple[str, str]:
     """(model identifier, GUID / instantiation token): a hash of the kernels, the variable table,
     the runtime and the FMI version, so that the same inputs give the same FMU identity."""
     h = hashlib.sha256()
@@ -292,7 +292,7 @@ def fmu_identity(kernel_bytes: bytes, nw: int, no: int, runtime: str, fmi: int, 
     return f"{base[:40]}_{digest[:12]}", "{" + str(uuid.UUID(digest[:32])) + "}"
 
 
-def find_zig():
+def find_zig() -> list[str] | None:
     """The command that runs zig's C compiler (``python -m ziglang``), or None."""
     try:
         import ziglang  # noqa: F401
@@ -301,7 +301,7 @@ def find_zig():
     return [sys.executable, "-m", "ziglang"]
 
 
-def find_cc():
+def find_cc() -> str | None:
     """The system C compiler: $CC, cc, gcc or clang (None if there is none)."""
     for cand in ([os.environ["CC"]] if os.environ.get("CC") else []) + ["cc", "gcc", "clang"]:
         exe = shutil.which(cand)
@@ -352,7 +352,7 @@ def _write_zip(path: Path, files: dict):
 
 def build_fmu(kernel_file_path, out_fmu_path, *, model_name=None, extra_resources=(),
               runtime: Runtime = "python", fmi: int = 2, platforms=None, license: str = DEFAULT_LICENSE,
-              log=None):
+              log=None) -> Path:
     """Build the FMU; return the path of the written ``.fmu`` file.
 
     kernel_file_path: kernel file (``write_kernel_file``, format v2), validated before building;

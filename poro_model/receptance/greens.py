@@ -161,7 +161,7 @@ def greens_grid(table: ReceptanceTable, dt: float, memory: float, speed_range, s
 # ----------------------------------------------------------------------------------------
 # building blocks
 # ----------------------------------------------------------------------------------------
-def pulse_moments(omega, dt: float, order: int):
+def pulse_moments(omega, dt: float, order: int) -> np.ndarray:
     """M_p(W) / p! = (1/p!) int_0^dt (s - dt/2)^p e^{-i W s} ds for p = 0..order: (order+1, n).
 
     Gauss-Legendre with 48 nodes (exact to round-off for |W| dt <= 8 pi: the phase over the
@@ -179,7 +179,7 @@ def _support_stiffness(track, omega):
     return A1 + kp ** 2 / A3
 
 
-def rigid_rail_line(track, xi, omega, p: int = 0):
+def rigid_rail_line(track, xi, omega, p: int = 0) -> np.ndarray:
     """(1/2 pi) int (-i k)^p e^{i k xi} T_rigid(k, W) dk for xi >= 0: (n_omega, n_xi) complex.
 
     T_rigid = 1 / (EI k^4 + s(W)); residues at the two roots of k^4 = -s/EI in Im k > 0."""
@@ -255,7 +255,7 @@ class GreensFunction:
     ballast_pre: np.ndarray | None = None
     info: dict = field(default_factory=dict)
 
-    def rows(self, q):
+    def rows(self, q) -> tuple:
         """(order+1, n_mem, n_xi) rows of 'rail', 'ballast' or a soil offset index, and their step."""
         if isinstance(q, (int, np.integer)):
             return self.soil[int(q)], self.grid.soil_xi_step
@@ -274,7 +274,7 @@ class GreensFunction:
         return np.where(ok, out, 0.0)
 
 
-def interp_lag_rows(rows, h: float, xi, lags, parity: int):
+def interp_lag_rows(rows, h: float, xi, lags, parity: int) -> np.ndarray:
     """rows[lags, :] (rows: (n_mem, n_xi) at xi_k = k h) interpolated at xi (same shape as
     lags): cubic Catmull-Rom, ghost nodes by the parity g(-xi) = parity g(xi), zero beyond
     the last node."""

@@ -120,7 +120,7 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
     return out
 
 
-def moving_receptance(table: ReceptanceTable, speed: float, omegas, distance=0.0, quantity="rail"):
+def moving_receptance(table: ReceptanceTable, speed: float, omegas, distance=0.0, quantity="rail") -> np.ndarray:
     """Moving-frame receptance H(d, w) [m/N]: displacement at d = x_j - x_i ahead (d > 0) of
     a unit harmonic rail force moving at ``speed`` [m/s], at frequencies ``omegas`` [rad/s]
     (any sign). ``quantity``: 'rail', 'sleeper', 'ballast' or a soil offset index."""
@@ -160,7 +160,7 @@ def _series(H_pos, omegas, dt, dw, n_fold):
 
 def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_mem: int,
                 quantity="rail", oversample: int = 8, period_factor: float = 2.0,
-                keep_static: bool = True):
+                keep_static: bool = True) -> tuple[np.ndarray, dict]:
     """Zero-order-hold responses r[l, d] for l = 0..n_mem-1 (see the module docstring).
 
     Two frequency grids: a long one (period period_factor * n_mem * dt) for |w| up to
@@ -230,7 +230,7 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
 
 
 def observer_kernels(table: ReceptanceTable, speed: float, dt: float, offset_index: int,
-                     xi, n_mem: int, period_factor: float = 8.0):
+                     xi, n_mem: int, period_factor: float = 8.0) -> np.ndarray:
     """Fixed-observer kernel soil[k, l]: soil displacement at the observer (offset y of
     the table's ``offset_index``) at the end of step n + l per unit force held during step n
     by a wheel whose mid-step position is x_obs - xi[k] (the wheel moves at ``speed`` during

@@ -109,7 +109,7 @@ def _g_track(greens: GreensFunction, q, xi, lags, speed):
     return out
 
 
-def precursor_fold(greens: GreensFunction, q: str, speeds, distances):
+def precursor_fold(greens: GreensFunction, q: str, speeds, distances) -> np.ndarray:
     """Q(c, d) = sum_{m >= 0} g_c,pre(d - c (m + 1/2) dt, t = -m dt): the response at the end
     of the current step to the pulses of the steps still to come along the path at speed c
     (the precursor of a non-causal law), folded into the current step: (n_c, n_d) [m/N]."""
@@ -129,7 +129,7 @@ def precursor_fold(greens: GreensFunction, q: str, speeds, distances):
     return out
 
 
-def static_residual(table: ReceptanceTable, greens: GreensFunction, q: str, speeds, distances):
+def static_residual(table: ReceptanceTable, greens: GreensFunction, q: str, speeds, distances) -> np.ndarray:
     """R(c, d) = H_c(d, 0) - sum_l g_c(d + c (l + 1/2) dt, l) - Q(c, d): (n_c, n_d) [m/N]."""
     g = greens.grid
     lags = np.arange(g.n_mem)

@@ -241,12 +241,12 @@ class Envelope:
 # ----------------------------------------------------------------------------------------
 # grid
 # ----------------------------------------------------------------------------------------
-def axis_map(x, d, a, s):
+def axis_map(x, d, a, s) -> np.ndarray:
     """Mapped coordinate u = x/d + a asinh(x/s) (odd, increasing)."""
     return np.asarray(x, float) / d + a * np.arcsinh(np.asarray(x, float) / s)
 
 
-def axis_nodes(x_max, d, a, s):
+def axis_nodes(x_max, d, a, s) -> np.ndarray:
     """Nodes x_j with axis_map(x_j) = j, j = 0..N-1, N - 1 = ceil(axis_map(x_max))."""
     n = int(math.ceil(float(axis_map(x_max, d, a, s)))) + 1
     u = np.arange(n, dtype=float)
@@ -271,7 +271,7 @@ def table_grid_size(ground: Ground, track: Track, envelope: Envelope, dk=None, d
             int(math.ceil(float(axis_map(W, dw, *MAP_W)))) + 1)
 
 
-def table_grid(ground: Ground, track: Track, envelope: Envelope, dk=None, dw=None):
+def table_grid(ground: Ground, track: Track, envelope: Envelope, dk=None, dw=None) -> tuple[np.ndarray, np.ndarray]:
     """The table's axes (kx [rad/m], omega [rad/s]) and spacings for an envelope (the rule in
     the module docstring)."""
     K, W, dk, dw = _grid_extent(ground, track, envelope, dk, dw)
@@ -665,7 +665,7 @@ class ReceptanceTable:
         """(l [m], tau [s]) of S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2))."""
         return SINGULAR_DECAY / self.kx_max, SINGULAR_DECAY / self.omega_max
 
-    def singular(self, kx, omega, floor: bool = True):
+    def singular(self, kx, omega, floor: bool = True) -> np.ndarray:
         """S(kx, Omega) [m/N], the logarithmic part of dT at the origin (0 without C).
 
         With ``floor`` (for :meth:`interp`) r is floored at l kx_1 (the first kx node), so a
@@ -684,7 +684,7 @@ class ReceptanceTable:
         with np.errstate(divide="ignore"):
             return self.static_singular / math.pi * k0(r)
 
-    def singular_transfer(self, speed, omegas, distances):
+    def singular_transfer(self, speed, omegas, distances) -> np.ndarray:
         """(1/2 pi) int S(kx, w - kx c) e^{i kx d} dkx in closed form, (n_w, n_d) [m/N].
 
         Along the path, (l kx)^2 + tau^2 (w - kx c)^2 = A ((kx - k0)^2 + b^2) with
@@ -742,7 +742,7 @@ class ReceptanceTable:
                 out = out + (wu[p] * wv[r]) * flat.take(base + ((1 + p) * pad.shape[1] + 1 + r))
         return out
 
-    def interp_regular(self, q, kx, omega):
+    def interp_regular(self, q, kx, omega) -> np.ndarray:
         """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
         for an offset index (int). Zero outside the table.
 
@@ -778,7 +778,7 @@ class ReceptanceTable:
             d = d - self.singular(kx, om)
         return d
 
-    def interp(self, q, kx, omega):
+    def interp(self, q, kx, omega) -> np.ndarray:
         """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
         'ballast' (the interpolated remainder plus S); T_soil for an offset index (int)."""
         out = self.interp_regular(q, kx, omega)
@@ -786,7 +786,7 @@ class ReceptanceTable:
             return out
         return out + self.singular(kx, omega)
 
-    def rigid(self, q, kx, omega):
+    def rigid(self, q, kx, omega) -> np.ndarray:
         """T_rigid: the track on rigid ground (closed form) for q in the table's quantities."""
         return track_transfer(self.track, kx, omega, 0.0, 0.0, q)[q]
 

@@ -153,7 +153,7 @@ class _LinearVehicle:
         trans = self.f_gravity != 0
         self.total_weight = float(np.sum(self.masses[trans]) * self.params.gravity)
 
-    def static_state(self, contact_displacements):
+    def static_state(self, contact_displacements) -> np.ndarray:
         """q of the static equilibrium with the contacts at the given displacements [m]
         (the unsprung DOFs from ``P_u q_u = z``, the suspended ones from their equilibrium)."""
         z = np.asarray(contact_displacements, dtype=float)
@@ -163,14 +163,14 @@ class _LinearVehicle:
         q[:ns] = self._Kss_inv @ (self.f_gravity[:ns] - self.K[:ns, ns:] @ q[ns:])
         return q
 
-    def static_forces(self, contact_displacements):
+    def static_forces(self, contact_displacements) -> np.ndarray:
         """The contact forces [N] that hold :meth:`static_state` in equilibrium
         (``P_u^T F = f_u - K_u q``)."""
         q = self.static_state(contact_displacements)
         ns = self.n_s
         return np.linalg.solve(self._Pu.T, self.f_gravity[ns:] - self.K[ns:] @ q)
 
-    def zoh(self, dt):
+    def zoh(self, dt) -> tuple:
         """Exact discretization for inputs held over a step: x+ = Phi x + G_F F + g_g.
 
         State x = [q, q']; returns (Phi (2n, 2n), G_F (2n, nc), g_g (2n,)).
@@ -188,7 +188,7 @@ class _LinearVehicle:
         return (np.ascontiguousarray(E[:2 * n, :2 * n]), np.ascontiguousarray(E[:2 * n, 2 * n:2 * n + nc]),
                 np.ascontiguousarray(E[:2 * n, 2 * n + nc]))
 
-    def contact_receptance(self, omega):
+    def contact_receptance(self, omega) -> np.ndarray:
         """Continuous-time (nc, nc) receptance of the contact points to the contact forces
         (negative at low frequency: a force pushes its wheel up)."""
         Z = self.K - omega ** 2 * self.M + 1j * omega * self.C
@@ -252,7 +252,7 @@ class Vehicle(_LinearVehicle):
         self.n_s = 6
         self._finish()
 
-    def describe(self):
+    def describe(self) -> dict:
         p = self.params
         return {
             "model": "half vehicle (one rail)", "share": p.share, "car_mass_kg": p.share * p.car_mass,
@@ -328,7 +328,7 @@ class FullVehicle(_LinearVehicle):
         self.n_s = 9
         self._finish()
 
-    def describe(self):
+    def describe(self) -> dict:
         p = self.params
         return {
             "model": "full vehicle (two rails)", "car_mass_kg": p.car_mass,

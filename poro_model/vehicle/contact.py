@@ -50,7 +50,7 @@ def _lapack_solve():
 _solve = _lapack_solve()   # small dense solves: LAPACK directly (numpy's solve costs ~15 us)
 
 
-def solve_contact(law, a, S, guess, tol=1e-13, max_iter=60):
+def solve_contact(law, a, S, guess, tol=1e-13, max_iter=60) -> tuple:
     """Solve ``delta + S F(delta) = a`` for the compressions (Newton from ``guess``).
 
     Converged when the residual is below ``tol * max(delta_0)``; returns (delta, F, iterations).

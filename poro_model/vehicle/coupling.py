@@ -74,7 +74,7 @@ def _fade(t, t0, ramp):
     return 0.5 - 0.5 * np.cos(np.pi * s)
 
 
-def speed_history(n_steps, dt, speed):
+def speed_history(n_steps, dt, speed) -> np.ndarray:
     """(n_steps,) speeds held over each step [m/s] from ``speed``: a number, an array of n_steps
     values, or a callable c(t) [m/s] of the time t [s], evaluated at each step's mid-time."""
     if callable(speed):
@@ -88,7 +88,7 @@ def speed_history(n_steps, dt, speed):
 
 def simulate(fmu, *, coupling="implicit", duration=2.0, roughness=None, contact="hertz",
              params: VehicleParams | None = None, settle=0.2, ramp=0.1, diverge_factor=20.0,
-             iter_tol=1e-11, max_iter=30, speed=None, vehicle=None):
+             iter_tol=1e-11, max_iter=30, speed=None, vehicle=None) -> dict:
     """Run the vehicle on the FMU; returns a :class:`SimResult` (with ``summary``).
 
     fmu: path of the track FMU, or a :class:`TrackFMU` (not initialized yet; closed by the caller).

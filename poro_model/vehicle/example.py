@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from .car import FullVehicle, Vehicle
@@ -20,7 +21,7 @@ __all__ = ["default_roughness_cases", "run_example", "run_accelerating", "ramp_s
            "main"]
 
 
-def default_roughness_cases(seed=1, rails=1):
+def default_roughness_cases(seed=1, rails=1) -> dict:
     """One rail: a sinusoid (0.1 mm, 1 m) and the random profile. Two rails: the random common
     profile with an independent left/right difference (``RailProfiles.random``) and, as the
     check, the same common profile on both rails (then left and right forces are equal)."""
@@ -45,7 +46,7 @@ def _rails(fmu_path):
 
 def run_example(fmu_path, out_dir, *, duration=2.0, couplings=("explicit", "implicit"),
                 cases=None, contact="hertz", settle=0.2, ramp=0.1, seed=1, plots=True,
-                verbose=True):
+                verbose=True) -> dict:
     """Run the vehicle on the FMU for each roughness case and coupling; write plots and
     ``summary.json`` to out_dir. A two-rail FMU runs the full vehicle (default cases: different
     and equal rail profiles; plots ``<case>_*.png`` of both sides). Returns
@@ -82,7 +83,7 @@ def run_example(fmu_path, out_dir, *, duration=2.0, couplings=("explicit", "impl
     return report
 
 
-def ramp_speed(v_start, v_end, t_start, t_end):
+def ramp_speed(v_start, v_end, t_start, t_end) -> Callable[[float], float]:
     """c(t) [m/s]: v_start until t_start, linear to v_end at t_end (constant acceleration), then v_end."""
     def c(t):
         u = min(max((t - t_start) / (t_end - t_start), 0.0), 1.0)
@@ -92,7 +93,7 @@ def ramp_speed(v_start, v_end, t_start, t_end):
 
 def run_accelerating(fmu_path, out_dir, *, v_start=20.0, v_end=70.0, duration=4.0, roughness=None,
                      coupling="implicit", contact="hertz", settle=0.2, ramp=0.1, seed=1, plots=True,
-                     verbose=True):
+                     verbose=True) -> dict:
     """The vehicle accelerating from ``v_start`` to ``v_end`` [m/s] at a constant rate over the
     coupled phase (after ``settle`` s at v_start) on a variable-speed FMU; the wheels are at
     wheel_position + train_position(t), the roughness (default: the random profile) is read at
@@ -123,7 +124,7 @@ def run_accelerating(fmu_path, out_dir, *, v_start=20.0, v_end=70.0, duration=4.
     return report
 
 
-def format_summary(s, title=""):
+def format_summary(s, title="") -> str:
     lines = [f"{title}:" if title else ""]
     if s.get("diverged"):
         lines.append(f"  DIVERGED at t = {s['diverged_at_s']:.4f} s (explicit stability number "
@@ -173,7 +174,7 @@ def _parser():
     return p
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     couplings = tuple(c.strip() for c in args.couplings.split(",") if c.strip())
     bad = [c for c in couplings if c not in COUPLINGS]

@@ -9,7 +9,7 @@ __all__ = ["frequency_domain_force"]
 
 
 def frequency_domain_force(kernels_rail, dt, vehicle, k_H, wheel_positions, speed,
-                           amplitude, wavelength, phase=0.0, discrete=True):
+                           amplitude, wavelength, phase=0.0, discrete=True) -> np.ndarray:
     """Steady contact-force phasors (nc,) [N] for r_i(x) = amplitude_i sin(2 pi x / wavelength +
     phase_i) with the linearised contact F - F0 = k_H (z - w - r).
 

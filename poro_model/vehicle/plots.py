@@ -10,7 +10,7 @@ import numpy as np
 __all__ = ["write_plots", "write_two_rail_plots", "write_speed_plots"]
 
 
-def write_plots(results, out_dir, prefix=""):
+def write_plots(results, out_dir, prefix="") -> list:
     """contact forces (vs time and vs wheel position), rail displacement under each wheel, soil
     displacement at the observers; one PNG each; ``results``: SimResults of one roughness case
     (several couplings). Returns the written paths."""
@@ -153,7 +153,7 @@ def _soil_panels(plt, ref, xaxis, xlabel, passages=True, steps=slice(None)):
     return fig
 
 
-def write_two_rail_plots(results, out_dir, prefix=""):
+def write_two_rail_plots(results, out_dir, prefix="") -> list:
     """A full vehicle on two rails (``results``: SimResults of one roughness case; the implicit
     run is plotted if there is one that did not diverge, else the first): the left and right
     contact forces and their difference against the wheelset position, the left and right rail
@@ -200,7 +200,7 @@ def write_two_rail_plots(results, out_dir, prefix=""):
     return paths
 
 
-def write_speed_plots(result, out_dir, prefix="accelerating_"):
+def write_speed_plots(result, out_dir, prefix="accelerating_") -> list:
     """A run at varying speed: the speed history, the rail displacement under each wheel and the
     soil at the observers against the instantaneous speed. Returns the paths."""
     plt = _pyplot()

@@ -20,7 +20,7 @@ class NoRoughness:
     def __call__(self, x):
         return np.zeros_like(np.asarray(x, dtype=float))
 
-    def describe(self):
+    def describe(self) -> dict:
         return {"kind": "none"}
 
 
@@ -34,7 +34,7 @@ class SineRoughness:
     def __call__(self, x):
         return self.amplitude * np.sin(2 * np.pi * np.asarray(x, dtype=float) / self.wavelength + self.phase)
 
-    def describe(self):
+    def describe(self) -> dict:
         return {"kind": "sine", "amplitude_m": self.amplitude, "wavelength_m": self.wavelength,
                 "phase_rad": self.phase}
 
@@ -87,7 +87,7 @@ class RandomRoughness:
                              f"{self.x_start + (self.n - 1) * self.dx}] m only")
         return np.interp(u, np.arange(self.n, dtype=float), self.profile)
 
-    def describe(self):
+    def describe(self) -> dict:
         return {"kind": "random", "S0_m3": self.S0, "k0_rad_per_m": self.k0, "w": self.w,
                 "lambda_min_m": self.lambda_min, "lambda_max_m": self.lambda_max, "seed": self.seed,
                 "rms_m": self.rms_theory}
@@ -122,18 +122,18 @@ class RailProfiles:
         kw = dict(kwargs, S0=difference_ratio * kwargs.get("S0", common.S0))
         return cls(common, RandomRoughness(seed=seed + 1000, **kw))
 
-    def left(self, x):
+    def left(self, x) -> np.ndarray:
         return self.common(x) + 0.5 * self.difference(x)
 
-    def right(self, x):
+    def right(self, x) -> np.ndarray:
         return self.common(x) - 0.5 * self.difference(x)
 
-    def describe(self):
+    def describe(self) -> dict:
         return {"kind": "two rails", "common": self.common.describe(),
                 "left_minus_right": self.difference.describe()}
 
 
-def roughness_at(roughness, x, sides=None):
+def roughness_at(roughness, x, sides=None) -> np.ndarray:
     """r [m] at the contact positions ``x`` (..., nc); ``sides`` (nc,) 0 left / 1 right (two
     rails): a :class:`RailProfiles` reads each contact's rail, a single profile serves both."""
     x = np.asarray(x, dtype=float)

@@ -53,7 +53,7 @@ def synthetic_track_kernels(path, *, dt=1e-3, speed=25.0, wheel_positions=DEFAUL
                             observer_x=(30.0, 45.0), observer_y=(0.0, 5.0), memory=0.3,
                             rail_mass=150.0, track_stiffness=80e6, damping_ratio=0.5,
                             coupling_stiffness=10e6, soil_ratio=0.1, rails=1, roll_stiffness=140e6,
-                            scale=1.0, tolerance=None):
+                            scale=1.0, tolerance=None) -> tuple:
     """Write a kernel file of a SYNTHETIC track (for tests and trials, not physics).
 
     One rail mass per wheel on a spring-damper to the ground (m_t, k_t, c_t = 2 zeta sqrt(k_t m_t)),

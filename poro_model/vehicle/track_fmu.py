@@ -95,7 +95,7 @@ class TrackFMU:
         """The FMU's ``train_position`` [m] after the last step (NaN if the FMU has none)."""
         return float(self._tp[0]) if self._tp.size else float("nan")
 
-    def initialize(self):
+    def initialize(self) -> None:
         f = self.fmu
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
@@ -105,10 +105,10 @@ class TrackFMU:
         self.t, self.n = 0.0, 0
         self.read()
 
-    def read(self):
+    def read(self) -> None:
         self.fmu.fmi2GetReal(self.fmu.component, self._vr_out, self._n_out, self._out)
 
-    def set_speed(self, speed):
+    def set_speed(self, speed) -> None:
         """Variable-speed FMU: the speed [m/s] of the next step (set now, so that the free
         displacement and compliance outputs read afterwards refer to it)."""
         if not self.variable_speed:
@@ -135,7 +135,7 @@ class TrackFMU:
         return (f" (speed = {self.inputs[self.nc]:g} m/s: outside its speed range?)" if self.variable_speed
                 else "")
 
-    def step(self, forces, no_rollback=True):
+    def step(self, forces, no_rollback=True) -> None:
         """One communication step with the forces (and speed) held over it; refreshes the output views."""
         self.inputs[:self.nc] = forces
         self._set_inputs()
@@ -152,18 +152,18 @@ class TrackFMU:
         self.n += 1
         self.t = self.n * self.dt
 
-    def get_state(self):
+    def get_state(self) -> tuple:
         return self.fmu.getFMUstate(), self.n
 
-    def set_state(self, saved):
+    def set_state(self, saved) -> None:
         state, n = saved
         self.fmu.setFMUstate(state)
         self.n, self.t = n, n * self.dt
 
-    def free_state(self, saved):
+    def free_state(self, saved) -> None:
         self.fmu.freeFMUstate(saved[0])
 
-    def close(self):
+    def close(self) -> None:
         try:
             self.fmu.terminate()
         finally:

@@ -143,12 +143,12 @@ _REQUIRED_KEYS = (
 )
 
 
-def choose_block(n_mem):
+def choose_block(n_mem) -> int:
     """Block length B of the runtime's head/tail split (the head is applied at every step)."""
     return n_mem if n_mem <= 128 else 64
 
 
-def fft_size(n):
+def fft_size(n) -> int:
     """The smallest 2^a 3^b 5^c >= n."""
     best = 1 << max(0, int(n - 1).bit_length())
     p5 = 1
@@ -344,7 +344,7 @@ def _taker(buf, offset):
     return take
 
 
-def decode_kernels(buf, path="kernels"):
+def decode_kernels(buf, path="kernels") -> dict:
     """The in-memory arrays (full float64 kernels) of a format-v2 file's bytes ``buf``."""
     buf = memoryview(buf).cast("B")
     if bytes(buf[:2]) == b"PK":
@@ -411,7 +411,7 @@ def decode_kernels(buf, path="kernels"):
     return out
 
 
-def load_kernels(path):
+def load_kernels(path) -> "Kernels | VariableSpeedKernels":
     """Read and validate a kernel file; return a :class:`Kernels` (v2, fixed speed) or a
     :class:`VariableSpeedKernels` (v3). Raises :class:`KernelFileError`."""
     try:
@@ -440,7 +440,7 @@ _VS_RESIDUALS = ("residual_rail", "residual_ballast", "precursor_rail", "precurs
 SPEED_RANGE_RTOL = 1e-12
 
 
-def decode_variable_kernels(buf, path="kernels"):
+def decode_variable_kernels(buf, path="kernels") -> dict:
     """The in-memory arrays of a format-v3 file's bytes (track rows trimmed per lag: ``track_lo``,
     ``track_count`` and rail/ballast (P, n_track, max count); soil (no, P, n_xs, n_mem))."""
     buf = memoryview(buf).cast("B")
@@ -558,25 +558,25 @@ class VariableSpeedKernels:
                   self.distances, self.compliance, *(getattr(self, k) for k in _VS_RESIDUALS)):
             a.setflags(write=False)
 
-    def speed_ok(self, c):
+    def speed_ok(self, c) -> bool:
         """True when c is a finite speed inside [speed_min, speed_max] (relative slack 1e-12)."""
         return (self.speed_min * (1 - SPEED_RANGE_RTOL) <= c <= self.speed_max * (1 + SPEED_RANGE_RTOL))
 
-    def speed_weights(self, speeds):
+    def speed_weights(self, speeds) -> tuple:
         """(i, f): linear interpolation on residual_speed at each speed: value = (1-f) T[i] + f T[i+1]."""
         cs = self.residual_speed
         u = np.clip(np.interp(speeds, cs, np.arange(cs.size, dtype=np.float64)), 0, cs.size - 1)
         i = np.minimum(np.floor(u).astype(np.intp), cs.size - 2)
         return i, u - i
 
-    def table_at(self, key, speeds):
+    def table_at(self, key, speeds) -> np.ndarray:
         """residual / precursor table ``key`` at an array of speeds: (..., nw, nw)."""
         i, f = self.speed_weights(np.asarray(speeds, np.float64))
         T = getattr(self, key)
         f = np.asarray(f)[..., None, None]
         return (1.0 - f) * T[i] + f * T[i + 1]
 
-    def track_values(self, xi, lags, speeds):
+    def track_values(self, xi, lags, speeds) -> np.ndarray:
         """g_c(xi, l) of rail and ballast at xi (k, m) [m], lags (k,) int < n_track and speeds (k,):
         (2, k, m) by Catmull-Rom over the stored nodes (zero outside them)."""
         h = self.xi_step
@@ -605,11 +605,11 @@ class VariableSpeedKernels:
             cp = cp * c
         return out
 
-    def compliance_at(self, c):
+    def compliance_at(self, c) -> np.ndarray:
         """Rail compliance C[j, k] for a step at speed c [m/N] (the implicit contact's matrix)."""
         return self.step_matrices(c)[0]
 
-    def step_matrices(self, c):
+    def step_matrices(self, c) -> tuple:
         """(rail, ballast) (nw, nw) [m/N]: the end-of-step response to the step's own forces at
         speed c (lag 0 at d + c dt / 2, the precursor fold and the window's lag-0 share)."""
         d = self.distances
