@@ -120,7 +120,7 @@ def _pyplot():
 
 def _save(plt, fig, out_dir, name, title, paths):
     import textwrap
-    fig.suptitle("\n".join(textwrap.wrap(title, 140)), fontsize=8)
+    fig.suptitle("\n".join(textwrap.wrap(title, 110)), fontsize=8)
     fig.tight_layout()
     p = Path(out_dir) / f"{name}.png"
     fig.savefig(p, dpi=110)
