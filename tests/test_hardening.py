@@ -122,7 +122,8 @@ def test_demo_rebuilds_a_damaged_cached_fmu(tmp_path, monkeypatch):
         with zipfile.ZipFile(out, "w") as z:
             z.writestr("modelDescription.xml", "<fmiModelDescription/>")
         built.append(out)
-        return out
+        from poro_model.fmu.build import BuiltFMU
+        return BuiltFMU(Path(out), precursor=0.0, seconds=0.0)
 
     monkeypatch.setattr("poro_model.fmu.build.build_case_fmu", fake_build)
     fmu, reused, _ = demo.ensure_fmu(tmp_path)
@@ -212,9 +213,10 @@ def test_far_observer_is_warned_before_the_build(tmp_path, monkeypatch, capsys):
     calls = []
 
     def fake_build(case, out, **kw):   # stands for the 50-90 s build
+        from poro_model.fmu.build import BuiltFMU
         calls.append(out)
         Path(out).write_bytes(b"x")
-        return out
+        return BuiltFMU(Path(out), precursor=0.0, seconds=0.0)
 
     monkeypatch.setattr("poro_model.fmu.build.build_case_fmu", fake_build)
     code = cli.main(["build-fmu", str(DEFAULT_CASE), "-o", str(tmp_path / "x.fmu"), "--observers",
