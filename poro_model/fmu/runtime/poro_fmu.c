@@ -1317,6 +1317,13 @@ static int free_state(Instance *c, void **state)
     return ST_OK;
 }
 
+static int serialize(Instance *c, const void *state, void *bytes, size_t size, const char *fn)
+{
+    if (!state || size < c->state_bytes) { logf_(c, 1, "%s: buffer too small", fn); return ST_ERROR; }
+    memcpy(bytes, state, c->state_bytes);
+    return ST_OK;
+}
+
 static int deserialize(Instance *c, const void *bytes, size_t size, void **state)
 {
     if (!state_fits(c, bytes, size, "deserializeFMUstate")) return ST_ERROR;
@@ -1468,10 +1475,7 @@ PORO_EXPORT fmi2Status FMI2_NAME(fmi2SerializedFMUstateSize)(fmi2Component c, fm
 }
 PORO_EXPORT fmi2Status FMI2_NAME(fmi2SerializeFMUstate)(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
-    if (!c) return fmi2Error;
-    if (!state || size < C2->state_bytes) { logf_(C2, 1, "fmi2SerializeFMUstate: buffer too small"); return fmi2Error; }
-    memcpy(bytes, state, C2->state_bytes);
-    return fmi2OK;
+    return c ? ST2(serialize(C2, state, bytes, size, "fmi2SerializeFMUstate")) : fmi2Error;
 }
 PORO_EXPORT fmi2Status FMI2_NAME(fmi2DeSerializeFMUstate)(fmi2Component c, const fmi2Byte bytes[], size_t size,
                                                         fmi2FMUstate *state)
@@ -1698,10 +1702,7 @@ PORO_EXPORT fmi3Status FMI3_NAME(fmi3SerializedFMUStateSize)(fmi3Instance c, fmi
 }
 PORO_EXPORT fmi3Status FMI3_NAME(fmi3SerializeFMUState)(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size)
 {
-    if (!c) return fmi3Error;
-    if (!state || size < C3->state_bytes) { logf_(C3, 1, "fmi3SerializeFMUState: buffer too small"); return fmi3Error; }
-    memcpy(bytes, state, C3->state_bytes);
-    return fmi3OK;
+    return c ? ST3(serialize(C3, state, bytes, size, "fmi3SerializeFMUState")) : fmi3Error;
 }
 PORO_EXPORT fmi3Status FMI3_NAME(fmi3DeserializeFMUState)(fmi3Instance c, const fmi3Byte bytes[], size_t size,
                                                         fmi3FMUState *state)
