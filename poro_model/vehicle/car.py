@@ -135,8 +135,21 @@ class _LinearVehicle:
     """The common algebra: ``M q'' + C q' + K q = f_g - P^T F`` with the first ``n_s`` DOFs
     suspended (car body, bogies) and the others unsprung, ``P = [0 | P_u]``, P_u invertible.
 
-    Subclasses set masses, K, C, f_gravity, P, n_s, contact_positions and call ``_finish``.
+    Subclasses call ``_start`` (parameters and geometry), set masses, K, C, f_gravity, P, n_s,
+    contact_positions and call ``_finish``.
     """
+
+    def _start(self, wheel_positions, params):
+        """Parameters and the geometry along the track (:func:`_geometry`): (params, wheel
+        positions, bogie of each wheel, bogie centres, car body centre)."""
+        p = params or VehicleParams()
+        self.params = p
+        x, _, bogie, xb, xc, wheelbase = _geometry(wheel_positions)
+        self.wheel_positions = x
+        self.wheel_bogie = bogie
+        self.bogie_wheelbase = wheelbase
+        self.bogie_distance = float(xb[1] - xb[0])
+        return p, x, bogie, xb, xc
 
     def _finish(self):
         self.ndof = self.masses.size
@@ -216,14 +229,8 @@ class Vehicle(_LinearVehicle):
     rails = 1
 
     def __init__(self, wheel_positions=DEFAULT_WHEEL_POSITIONS, params: VehicleParams | None = None):
-        p = params or VehicleParams()
-        self.params = p
-        x, order, bogie, xb, xc, wheelbase = _geometry(wheel_positions)
-        self.wheel_positions = x
+        p, x, bogie, xb, xc = self._start(wheel_positions, params)
         self.contact_positions = x.copy()
-        self.wheel_bogie = bogie
-        self.bogie_wheelbase = wheelbase
-        self.bogie_distance = float(xb[1] - xb[0])
         s = p.share
         mw = s * p.wheelset_mass
         self.masses = np.array([s * p.car_mass, s * p.car_pitch_inertia,
@@ -286,15 +293,9 @@ class FullVehicle(_LinearVehicle):
     rails = 2
 
     def __init__(self, wheel_positions=DEFAULT_WHEEL_POSITIONS, params: VehicleParams | None = None):
-        p = params or VehicleParams()
-        self.params = p
-        x, order, bogie, xb, xc, wheelbase = _geometry(wheel_positions)
-        self.wheel_positions = x
+        p, x, bogie, xb, xc = self._start(wheel_positions, params)
         self.contact_positions = np.concatenate([x, x])
         self.contact_side = np.repeat([0, 1], 4)
-        self.wheel_bogie = bogie
-        self.bogie_wheelbase = wheelbase
-        self.bogie_distance = float(xb[1] - xb[0])
         mw, Jw = p.wheelset_mass, p.wheelset_roll_inertia
         self.masses = np.array([p.car_mass, p.car_pitch_inertia, p.car_roll_inertia,
                                 p.bogie_mass, p.bogie_pitch_inertia, p.bogie_roll_inertia,
