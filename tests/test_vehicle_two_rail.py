@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_vehicle import _fit_amplitude
 
 from poro_model import vehicle as V
 from poro_model.fmu.build import build_fmu
@@ -37,12 +38,6 @@ def fmus(tmp_path_factory):
                                                 scale=scale, tolerance=0.0)
         out[tag] = (build_fmu(d / f"k{tag}.npz", d / f"track_{tag}.fmu", model_name="VehTwo"), data, track)
     return out
-
-
-def _fit_amplitude(t, y, omega):
-    A = np.stack([np.cos(omega * t), np.sin(omega * t), np.ones_like(t)], axis=1)
-    c = np.linalg.lstsq(A, y, rcond=None)[0]
-    return np.hypot(c[0], c[1])
 
 
 # ------------------------------------------------------------------------------ the model
