@@ -28,18 +28,14 @@ OBSERVER_WARN_S = 3600.0         # an observer first reached later than this get
 
 
 def speed_range_option(text: str) -> tuple[float, float]:
-    """--speed-range MIN:MAX [m/s]: finite, 0 <= MIN < MAX."""
+    """--speed-range MIN:MAX [m/s]: finite, 0 <= MIN < MAX (the FMU builder's rule)."""
     import argparse
-    import math
 
-    parts = text.split(":")
+    from ..fmu.kernel_file import check_speed_range
     try:
-        lo, hi = (float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be MIN:MAX (two speeds in m/s), got {text!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
-        raise argparse.ArgumentTypeError(f"must satisfy 0 <= MIN < MAX (finite, m/s), got {text!r}")
-    return lo, hi
+        return check_speed_range(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def kernel_bytes(n_wheels: int, n_observers: int, n_mem: int) -> float:

@@ -41,6 +41,7 @@ import numpy as np
 
 from .kernel_file import (
     KERNEL_FILE_NAME,
+    check_speed_range,
     load_kernels,
     make_kernels,
     make_variable_speed_kernels,
@@ -458,17 +459,6 @@ def _build_python_fmu(kernel_file_path, out_fmu_path, class_name, table, xml, ex
         files["modelDescription.xml"] = xml
         _write_zip(out_fmu_path, files)
     return out_fmu_path
-
-
-def check_speed_range(speed_range) -> tuple[float, float]:
-    """(MIN, MAX) [m/s] of a variable-speed FMU, checked: finite, 0 <= MIN < MAX (ValueError)."""
-    try:
-        lo, hi = (float(v) for v in speed_range)
-    except (TypeError, ValueError):
-        raise ValueError(f"--speed-range {speed_range!r} must be two speeds MIN:MAX [m/s]") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
-        raise ValueError(f"--speed-range {lo:g}:{hi:g} m/s must satisfy 0 <= MIN < MAX (finite)")
-    return lo, hi
 
 
 @dataclass(frozen=True)

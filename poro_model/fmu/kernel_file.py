@@ -41,7 +41,7 @@ from .runtime.kernels import (
     load_kernels,
 )
 
-__all__ = ["make_kernels", "make_variable_speed_kernels", "write_kernel_file",
+__all__ = ["check_speed_range", "make_kernels", "make_variable_speed_kernels", "write_kernel_file",
            "encode_kernels", "load_kernels", "Kernels", "KernelFileError",
            "KERNEL_FILE_NAME", "KERNEL_FORMAT_VERSION", "DEFAULT_TOLERANCE", "VS_DEFAULT_TOLERANCE"]
 
@@ -251,6 +251,18 @@ def _make_two_rail_kernels(table, speed, dt, wheels, observers, memory, xi_range
 # ---------------------------------------------------------------------------------------------
 # variable speed (format v3)
 # ---------------------------------------------------------------------------------------------
+def check_speed_range(speed_range) -> tuple[float, float]:
+    """(MIN, MAX) [m/s] of a variable-speed FMU, checked: two finite speeds, 0 <= MIN < MAX
+    (ValueError); ``speed_range`` a pair or the text 'MIN:MAX'."""
+    try:
+        lo, hi = (float(v) for v in (speed_range.split(":") if isinstance(speed_range, str) else speed_range))
+    except (TypeError, ValueError):
+        raise ValueError(f"speed range {speed_range!r} must be two speeds MIN:MAX [m/s]") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo < hi):
+        raise ValueError(f"speed range {lo:g}:{hi:g} m/s must satisfy 0 <= MIN < MAX (finite)")
+    return lo, hi
+
+
 def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, wheels, observers,
                                 memory: float, order: int = 2, period_factor: float | None = None,
                                 progress=None) -> tuple[dict, dict]:
@@ -286,9 +298,7 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     from ..receptance.greens import greens_function, greens_grid
     from ..receptance.moving import VariableSpeedTrack
 
-    c_min, c_max = (float(v) for v in speed_range)
-    if not (np.isfinite(c_min) and np.isfinite(c_max) and 0.0 <= c_min < c_max):
-        raise ValueError(f"speed range {c_min:g}:{c_max:g} m/s must satisfy 0 <= MIN < MAX")
+    c_min, c_max = check_speed_range(speed_range)
     wheels, d, obs, n_mem, uniq, inv = _layout(table, c_max, dt, wheels, observers, memory)
     t0 = time.perf_counter()
     d_max = float(np.max(np.abs(d)))
