@@ -256,16 +256,13 @@ def ensure_fmu(out_dir, *, which="two_rail", speed=None, speed_range=None, rebui
 
 
 def _check_out_dir(out: Path) -> None:
-    """--out: an existing writable folder or a new one in an existing writable folder."""
-    import os
-    parent = out.parent if str(out.parent) else Path(".")
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a directory")
-    where = out if out.exists() else parent
-    if not where.is_dir():
-        raise ValueError(f"--out {out}: directory {parent} does not exist (it is not created)")
-    if not os.access(where, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {out}: directory {where} is not writable")
+    """--out: the CLI's output-folder rule (an existing writable folder or a new one in an
+    existing writable folder), and its fmu/ cache a folder if it exists (ValueError)."""
+    from .cli.common import UsageError, check_output_dir
+    try:
+        check_output_dir(str(out), "--out")
+    except UsageError as exc:
+        raise ValueError(str(exc)) from None
     sub = out / "fmu"
     if sub.exists() and not sub.is_dir():
         raise ValueError(f"--out {out}: {sub} exists and is not a directory")
