@@ -62,21 +62,6 @@ _NOISE = 1e-11       # interpolation cannot beat the round-off of the samples th
 _FIRST_DIV = 6.0     # first panels below K_dyn: width <= K_dyn / _FIRST_DIV
 
 
-def _bary(t_nodes, w, f, t):
-    """Barycentric interpolation: nodes (n,), weights (n,), values (P, n) at t (P, m)."""
-    d = t[:, :, None] - t_nodes[None, None, :]
-    exact = d == 0.0
-    d = np.where(exact, 1.0, d)
-    c = w[None, None, :] / d
-    num = np.einsum("pmn,pn->pm", c, f)
-    val = num / c.sum(axis=2)
-    if exact.any():
-        hit = exact.any(axis=2)
-        p, m = np.nonzero(hit)
-        val[p, m] = f[p, np.argmax(exact[p, m], axis=1)]
-    return val
-
-
 # Chebyshev coefficients from the values at the 17 points: c = _CHEB @ f (f ascending in t)
 _CHEB = np.linalg.inv(np.cos(np.outer(np.arccos(_T), np.arange(_N))))
 
