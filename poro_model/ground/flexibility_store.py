@@ -26,15 +26,17 @@ Sampling (per Omega, all panels of a pass in one batched G call):
   thereby located: bisection concentrates there, down to a width comparable to the distance
   of the pole from the real axis; ``poles(omega)`` lists the deepest-refined panels.
 
-Evaluation: the panel by ``searchsorted``, then the barycentric formula on its 17 nodes
-(weights (-1)^j, halved at the ends), G = g / kr. Points outside [0, kr_max] and kr = 0 are
+Evaluation: the panel by ``searchsorted``, then the panel's Chebyshev series (its 17
+coefficients from the samples) by Clenshaw's recurrence, G = g / kr. Points outside [0, kr_max] and kr = 0 are
 evaluated directly (counted in ``direct``). The store is a drop-in ``flexibility`` callable,
 flex(ground, kr, omega) -> G, for the ground it was made for.
 
 References
 ----------
-L. N. Trefethen (2013), Approximation Theory and Approximation Practice, SIAM (chapters 2, 5:
-Chebyshev points and barycentric interpolation).
+L. N. Trefethen (2013), Approximation Theory and Approximation Practice, SIAM (chapters 2-4:
+Chebyshev points, series and their coefficients' decay).
+C. W. Clenshaw (1955), A note on the summation of Chebyshev series, Mathematical Tables and
+Other Aids to Computation 9, 118-120.
 S. Heimann et al. (2019), On the use of Green's function databases for the computation of
 seismograms, Solid Earth 10, 1921-1935 (pyrocko's stores).
 """
@@ -54,8 +56,6 @@ __all__ = ["FlexibilityStore", "STORE_SAFETY"]
 STORE_SAFETY = 0.1
 _N = 17                                               # Chebyshev points per panel
 _T = -np.cos(np.pi * np.arange(_N) / (_N - 1))         # ascending on [-1, 1]
-_W = (-1.0) ** np.arange(_N)
-_W[[0, -1]] *= 0.5
 _MAX_LEVEL = 48
 _MAX_PANELS = 4000   # per Omega; beyond it the column is left to direct evaluation
 _NOISE = 1e-11       # interpolation cannot beat the round-off of the samples themselves
@@ -68,27 +68,28 @@ _CHEB = np.linalg.inv(np.cos(np.outer(np.arccos(_T), np.arange(_N))))
 
 class _Column:
     """The panels of one Omega: left edges ``lo`` (sorted), ``hi``, samples g (P, 17), their
-    refinement ``levels``, and the error scale ``scale``."""
+    refinement ``levels``, and the error scale ``scale``; evaluated from the Chebyshev
+    coefficients of each panel (``coef``, (17, P)) by Clenshaw's recurrence."""
 
     def __init__(self, lo, hi, g, levels, scale):
         order = np.argsort(lo)
         self.lo, self.hi, self.g, self.levels = lo[order], hi[order], g[order], levels[order]
+        self.coef = np.ascontiguousarray((self.g @ _CHEB.T).T)   # c_k of each panel, k-major
         self.scale = float(scale)   # S: the error scale of the column
 
     def __call__(self, kr):
+        """g(kr) = sum_k c_k T_k(t) on kr's panel, t in [-1, 1] (Clenshaw: b_k = c_k + 2 t b_{k+1}
+        - b_{k+2}, g = c_0 + t b_1 - b_2); one gather of N coefficients per k, no (N, 17)
+        temporaries (about 10x cheaper than the barycentric formula on the samples)."""
         i = np.clip(np.searchsorted(self.lo, kr, side="right") - 1, 0, self.lo.size - 1)
         lo, hi = self.lo[i], self.hi[i]
         t = (2.0 * kr - (lo + hi)) / (hi - lo)
-        d = t[:, None] - _T[None, :]
-        hit = d == 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            c = _W[None, :] / d
-            g = self.g[i]
-            val = np.einsum("pn,pn->p", c, g) / c.sum(axis=1)
-        rows = np.flatnonzero(hit.any(axis=1))
-        if rows.size:                      # a query on a node: its sample
-            val[rows] = g[rows, np.argmax(hit[rows], axis=1)]
-        return val
+        t2 = 2.0 * t
+        b1 = self.coef[_N - 1].take(i)
+        b2 = np.zeros_like(b1)
+        for k in range(_N - 2, 0, -1):
+            b1, b2 = self.coef[k].take(i) + t2 * b1 - b2, b1
+        return self.coef[0].take(i) + t * b1 - b2
 
 
 def _row_groups(om_b):
