@@ -8,7 +8,10 @@
   ``poro-model`` never leaves workers behind, and has the workers ignore SIGINT, so Ctrl-C
   reaches the parent alone and stops it at once;
 * on any exception in the parent or a worker (KeyboardInterrupt included) cancels what has not
-  started, terminates the workers and re-raises: nothing keeps running after the call.
+  started, terminates the workers and re-raises: nothing keeps running after the call;
+* gives each worker one BLAS thread (threadpoolctl): the workers already use every core, and
+  OpenBLAS's own threads on the quadratures' small matrix products only compete with them
+  (a line path at 116 m/s: 2.33 CPU-s with one thread, 3.97 CPU-s with two, the same wall time).
 """
 
 from __future__ import annotations
@@ -28,7 +31,15 @@ def default_workers(n_jobs: int) -> int:
     return max(1, min(os.cpu_count() or 1, n_jobs))
 
 
+#: the worker's BLAS thread limit (kept referenced for the worker's lifetime)
+_BLAS_LIMIT = None
+
+
 def _worker_init() -> None:
+    global _BLAS_LIMIT
+    from threadpoolctl import threadpool_limits
+
+    _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:

@@ -463,3 +463,17 @@ def test_a_killed_writers_part_folder_is_removed_by_the_next_write(tmp_path):
         for p in procs:
             if p.poll() is None:
                 p.kill()
+
+
+def _blas_threads(_):
+    from threadpoolctl import threadpool_info
+
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+
+def test_workers_use_one_blas_thread():
+    """Each pool worker runs its BLAS on one thread (the pool already fills the cores)."""
+    from poro_model.parallel import ordered, parallel_map
+
+    out = ordered(parallel_map(_blas_threads, [0, 1], workers=2), 2)
+    assert all(out) and all(n == 1 for threads in out for n in threads), out
