@@ -9,9 +9,11 @@
   reaches the parent alone and stops it at once;
 * on any exception in the parent or a worker (KeyboardInterrupt included) cancels what has not
   started, terminates the workers and re-raises: nothing keeps running after the call;
-* gives each worker one BLAS thread (threadpoolctl): the workers already use every core, and
-  OpenBLAS's own threads on the quadratures' small matrix products only compete with them
-  (a line path at 116 m/s: 2.33 CPU-s with one thread, 3.97 CPU-s with two, the same wall time).
+* runs every job on one BLAS thread (threadpoolctl; in this process only while a job runs):
+  the workers already use every core, and OpenBLAS's own threads on the quadratures' small
+  matrix products only compete with them (a line path at 116 m/s: 2.33 CPU-s with one
+  thread, 3.97 CPU-s with two, the same wall time; a damped table in this process: 1.7 s
+  with one, 2.0 s with two).
 """
 
 from __future__ import annotations
@@ -73,8 +75,12 @@ def parallel_map(func: Callable[[Any], Any], jobs: Sequence[Any], workers: int |
     jobs = list(jobs)
     workers = default_workers(len(jobs)) if workers is None else int(workers)
     if workers <= 1 or len(jobs) <= 1:
+        from threadpoolctl import threadpool_limits
+
         for i, job in enumerate(jobs):
-            yield i, func(job)
+            with threadpool_limits(limits=1, user_api="blas"):
+                r = func(job)
+            yield i, r
         return
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,

@@ -477,3 +477,13 @@ def test_workers_use_one_blas_thread():
 
     out = ordered(parallel_map(_blas_threads, [0, 1], workers=2), 2)
     assert all(out) and all(n == 1 for threads in out for n in threads), out
+
+
+def test_jobs_in_this_process_use_one_blas_thread():
+    """workers=1 runs the jobs here, each on one BLAS thread; the caller's setting returns after."""
+    from poro_model.parallel import parallel_map
+
+    before = _blas_threads(None)
+    (_, inside), = list(parallel_map(_blas_threads, [0], workers=1))
+    assert inside and all(n == 1 for n in inside), inside
+    assert _blas_threads(None) == before
