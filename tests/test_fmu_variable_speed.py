@@ -6,6 +6,7 @@ checkers."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import subprocess
@@ -358,6 +359,39 @@ def test_cli_build_variable_speed_fmu(cli, small_table_path, tmp_path):
 def _default_case():
     from poro_model.fmu.build import DEFAULT_CASE
     return DEFAULT_CASE
+
+
+def test_too_large_variable_speed_build_refused_before_the_table(monkeypatch, tmp_path):
+    """A variable-speed build whose Green's function would exceed the working-memory cap
+    (60 s of memory at 1 ms) is refused with the sizes named before the table is computed: the
+    check runs on the table's plan (its axes, known without the solver)."""
+    from poro_model.fmu.build import build_case_fmu
+
+    def no_table(cls, *args, **kwargs):
+        raise AssertionError("the table was computed before the size check")
+
+    monkeypatch.setattr(ReceptanceTable, "compute", classmethod(no_table))
+    with pytest.raises(ValueError, match="MiB of working memory.*frequency period"):
+        build_case_fmu(_default_case(), tmp_path / "x.fmu", speed_range=(0.0, 60.0), memory=60.0,
+                       log=lambda *a: None)
+    assert not (tmp_path / "x.fmu").exists()
+
+
+def test_plan_gives_the_tables_axes_and_greens_grid(soft_table):
+    """The plan (before computing) has the computed table's axes, rigidity and so the same
+    Green's function grid; on a flexible ground the period is at least MIN_PERIOD."""
+    from poro_model.fmu.kernel_file import variable_speed_grid
+    from poro_model.receptance.greens import MIN_PERIOD
+
+    plan = ReceptanceTable.plan(Ground((), Rigid()), Track(**SOFT), soft_table.envelope)
+    assert np.array_equal(plan.kx, soft_table.kx) and np.array_equal(plan.omega, soft_table.omega)
+    assert plan.rigid_ground and soft_table.rigid_ground
+    args = (RANGE, DT, WHEELS, [], 0.3)
+    assert variable_speed_grid(plan, *args) == variable_speed_grid(soft_table, *args)
+    assert variable_speed_grid(plan, *args).period_factor == 2.0      # rigid ground: 2x the memory
+    flexible = dataclasses.replace(plan, rigid_ground=False)
+    g = variable_speed_grid(flexible, *args)
+    assert g.period_factor * g.n_mem * g.dt == pytest.approx(MIN_PERIOD)
 
 
 # --------------------------------------------------------------------------- a flexible (Biot) ground with soil

@@ -45,6 +45,7 @@ from .kernel_file import (
     load_kernels,
     make_kernels,
     make_variable_speed_kernels,
+    variable_speed_grid,
     write_kernel_file,
 )
 from .variables import UNITS, fmu_variables
@@ -532,8 +533,11 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
             env["max_spacing"] = max(env.get("max_spacing", 0.0), float(np.ptp(wheels_a)) or 1.0)
             env["max_speed"] = max(env.get("max_speed", 0.0), float(speed))
             offs = sorted(set(float(abs(y)) for y in obs[:, 1]))
-            t = ReceptanceTable.compute(case.ground, case.track,
-                                        Envelope(env["band_hz"], env["max_speed"], env["max_spacing"], offs),
+            envelope_ = Envelope(env["band_hz"], env["max_speed"], env["max_spacing"], offs)
+            if speed_range is not None:   # the Green's function's size, before the table's minutes
+                variable_speed_grid(ReceptanceTable.plan(case.ground, case.track, envelope_), speed_range,
+                                    dt, wheels, obs, memory)
+            t = ReceptanceTable.compute(case.ground, case.track, envelope_,
                                         workers=workers, case_text=Path(case_path).read_text(),
                                         progress=progress)
             log(f"table: {t.kx.size} x {t.omega.size} nodes in {t.meta['seconds']:.1f} s")

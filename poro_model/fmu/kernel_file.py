@@ -22,6 +22,7 @@ import os
 import numpy as np
 
 from ..receptance import ReceptanceTable, observer_kernels, zoh_kernels
+from ..receptance.greens import MIN_PERIOD as _GREENS_MIN_PERIOD
 from .runtime.kernels import (
     _HEADER,
     _VS_HEADER,
@@ -55,8 +56,9 @@ VS_DEFAULT_TOLERANCE = 1e-6
 #: 1e-6 the default case's rail changed by 3.4e-6 of its maximum (2 wheels, 0.3 s memory), at 1e-7
 #: by 9e-8 (float32 alone: 2e-8; tests/test_fmu_variable_speed.py); the native step skips them
 ORDER_TOLERANCE = 1e-7
-#: [s] shortest frequency period of a variable-speed build's track rows (make_variable_speed_kernels)
-MIN_PERIOD = 10.0
+#: [s] shortest frequency period of a build's track rows on a flexible ground (its one home:
+#: poro_model.receptance.greens.MIN_PERIOD)
+MIN_PERIOD = _GREENS_MIN_PERIOD
 
 
 def _layout(table, speed, dt, wheels, observers, memory):
@@ -263,6 +265,22 @@ def check_speed_range(speed_range) -> tuple[float, float]:
     return lo, hi
 
 
+def variable_speed_grid(table, speed_range, dt: float, wheels, observers, memory: float, order: int = 2,
+                        period_factor: float | None = None):
+    """The Green's function grid of a variable-speed build of a table or of its plan
+    (:meth:`~poro_model.receptance.table.ReceptanceTable.plan`), its working memory checked
+    against the cap (ValueError naming the sizes): called before the table is computed, the
+    refusal costs nothing."""
+    from ..receptance.greens import check_greens_size, greens_grid
+
+    c_min, c_max = check_speed_range(speed_range)
+    wheels, d, obs, n_mem, _, _ = _layout(table, c_max, dt, wheels, observers, memory)
+    grid = greens_grid(table, dt, n_mem * dt, (c_min, c_max), max(float(np.max(np.abs(d))), 1e-3),
+                       order=order, period_factor=period_factor)
+    check_greens_size(table, grid, table.offsets.size if obs.shape[0] else 0)
+    return grid
+
+
 def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, wheels, observers,
                                 memory: float, order: int = 2, period_factor: float | None = None,
                                 progress=None) -> tuple[dict, dict]:
@@ -286,30 +304,22 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
         Terms - 1 of the series of the pulse's own motion in its speed (0..2).
     period_factor : float, optional
         The track rows' frequency period in units of the memory; default: 2x the memory, and
-        on a flexible ground (the ballast rows not zero: the soil's loss law, e.g. hysteretic,
-        may be non-causal) at least MIN_PERIOD = 10 s (the rows are computed again). The
-        precursor's slow 1/t tails alias over the period: on the default case (0.3 s memory,
-        25 m/s) the ballast differed from the converged fixed-speed kernels by 7 % at a 0.6 s
-        period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %, 0.2 %, 0.05 %).
+        on a flexible ground at least MIN_PERIOD = 10 s (the soil's loss law, e.g. hysteretic,
+        may be non-causal; see :data:`poro_model.receptance.greens.MIN_PERIOD`).
+
+    The working memory is checked before anything is computed (:func:`variable_speed_grid`).
     """
-    import dataclasses
     import time
 
-    from ..receptance.greens import greens_function, greens_grid
+    from ..receptance.greens import greens_function
     from ..receptance.moving import VariableSpeedTrack
 
     c_min, c_max = check_speed_range(speed_range)
     wheels, d, obs, n_mem, uniq, inv = _layout(table, c_max, dt, wheels, observers, memory)
     t0 = time.perf_counter()
     d_max = float(np.max(np.abs(d)))
-    grid = greens_grid(table, dt, n_mem * dt, (c_min, c_max), max(d_max, 1e-3), order=order)
-    if period_factor is not None:
-        grid = dataclasses.replace(grid, period_factor=float(period_factor))
+    grid = variable_speed_grid(table, (c_min, c_max), dt, wheels, obs, n_mem * dt, order, period_factor)
     G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
-    flexible = bool(np.any(G.ballast != 0.0))
-    if period_factor is None and flexible and grid.period_factor * n_mem * dt < MIN_PERIOD:
-        grid = dataclasses.replace(grid, period_factor=MIN_PERIOD / (n_mem * dt))
-        G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
     model = VariableSpeedTrack(G, wheels, [tuple(o) for o in obs], (c_min, c_max), table=table)
     h, P = grid.xi_step, grid.order + 1
     lags = np.arange(n_mem)

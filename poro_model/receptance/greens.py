@@ -86,15 +86,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..track import track_coefficients
-from .table import ReceptanceTable
+from .table import ReceptanceTable, TablePlan
 
-__all__ = ["GreensGrid", "GreensFunction", "greens_grid", "greens_sizes", "greens_function",
+__all__ = ["GreensGrid", "GreensFunction", "greens_grid", "greens_sizes", "check_greens_size", "greens_function",
            "pulse_moments", "rigid_rail_line", "interp_lag_rows"]
 
 TRACK_MARGIN = 2.0          # [m]
 DEFAULT_SOIL_XI = 60.0      # [m]
 #: cap of the working arrays of one computation [bytes]
 DEFAULT_MAX_BYTES = 3 * 2 ** 30
+#: the track rows' shortest frequency period [s] on a flexible ground: the soil's loss law
+#: (e.g. hysteretic) may be non-causal, and the precursor's slow 1/t tails alias over the
+#: period: on the default case (0.3 s memory, 25 m/s) the ballast differed from converged
+#: fixed-speed kernels by 7 % at a 0.6 s period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %,
+#: 0.2 %, 0.05 %)
+MIN_PERIOD = 10.0
 
 
 @dataclass(frozen=True)
@@ -135,10 +141,15 @@ class GreensGrid:
         return int(math.ceil(self.soil_xi_max / self.soil_xi_step)) + 1
 
 
-def greens_grid(table: ReceptanceTable, dt: float, memory: float, speed_range, spacing: float,
-                soil_xi: float = DEFAULT_SOIL_XI, order: int = 2) -> GreensGrid:
+def greens_grid(table: ReceptanceTable | TablePlan, dt: float, memory: float, speed_range, spacing: float,
+                soil_xi: float = DEFAULT_SOIL_XI, order: int = 2, period_factor: float | None = None
+                ) -> GreensGrid:
     """The grid rule of the module docstring for a step ``dt`` [s], ``memory`` [s], speeds
-    ``speed_range`` = (c_min, c_max) [m/s] and the largest wheel spacing ``spacing`` [m]."""
+    ``speed_range`` = (c_min, c_max) [m/s] and the largest wheel spacing ``spacing`` [m], of a
+    table or of its plan (:meth:`ReceptanceTable.plan`, before the table is computed).
+
+    ``period_factor``: the track rows' frequency period in units of the memory; default 2, and
+    on a flexible ground at least MIN_PERIOD [s]."""
     if table.track.rails != 1:
         raise ValueError("the variable-speed Green's function is of a single-rail table; "
                          "a two-rail table (rails = 2) is not supported by it yet")
@@ -154,8 +165,10 @@ def greens_grid(table: ReceptanceTable, dt: float, memory: float, speed_range, s
     h = min(0.35 * l0, math.pi / (4 * table.kx_max))
     xi_max = spacing + c_max * n_mem * dt + TRACK_MARGIN
     hs = math.pi / (4 * table.kx_max)
+    if period_factor is None:
+        period_factor = 2.0 if table.rigid_ground else max(2.0, MIN_PERIOD / (n_mem * dt))
     return GreensGrid(dt=float(dt), n_mem=n_mem, xi_max=xi_max, xi_step=h, soil_xi_max=float(soil_xi),
-                      soil_xi_step=hs, order=order)
+                      soil_xi_step=hs, order=order, period_factor=float(period_factor))
 
 
 # ----------------------------------------------------------------------------------------
@@ -218,7 +231,7 @@ def _k_plan(table, h_xi, xi_max):
     return n, 2 * math.pi / (n * h_xi)
 
 
-def greens_sizes(table: ReceptanceTable, grid: GreensGrid, n_soil: int) -> dict:
+def greens_sizes(table: ReceptanceTable | TablePlan, grid: GreensGrid, n_soil: int) -> dict:
     """Bytes of the result and of the largest working array of :func:`greens_function`."""
     P = grid.order + 1
     track_out = 2 * P * grid.n_mem * grid.n_xi * 8
@@ -231,6 +244,19 @@ def greens_sizes(table: ReceptanceTable, grid: GreensGrid, n_soil: int) -> dict:
     fft_chunk = 64 * n_fft * 16 * 2
     return {"track_bytes": track_out, "soil_bytes": soil_out, "result_bytes": track_out + soil_out,
             "work_bytes": max(work_t, work_s) + fft_chunk + track_out + soil_out}
+
+
+def check_greens_size(table: ReceptanceTable | TablePlan, grid: GreensGrid, n_soil: int,
+                      max_bytes: int = DEFAULT_MAX_BYTES) -> dict:
+    """:func:`greens_sizes`, or ValueError naming them when the working memory exceeds ``max_bytes``."""
+    sizes = greens_sizes(table, grid, n_soil)
+    if sizes["work_bytes"] > max_bytes:
+        raise ValueError(f"the Green's function needs ~{sizes['work_bytes'] / 2 ** 20:.0f} MiB of working "
+                         f"memory (result {sizes['result_bytes'] / 2 ** 20:.0f} MiB: n_mem = {grid.n_mem}, "
+                         f"n_xi = {grid.n_xi} track, {grid.soil_n_xi} soil, frequency period "
+                         f"{grid.period_factor * grid.n_mem * grid.dt:.3g} s), above the cap of "
+                         f"{max_bytes / 2 ** 20:.0f} MiB: shorten the memory or the speed range")
+    return sizes
 
 
 # ----------------------------------------------------------------------------------------
@@ -383,12 +409,7 @@ def greens_function(table: ReceptanceTable, grid: GreensGrid, *, soil: bool = Tr
     ``progress(label, done, total)`` is called after each frequency chunk. Raises ValueError
     when the estimated working memory exceeds ``max_bytes``."""
     n_soil = table.offsets.size if soil else 0
-    sizes = greens_sizes(table, grid, n_soil)
-    if sizes["work_bytes"] > max_bytes:
-        raise ValueError(f"the Green's function needs ~{sizes['work_bytes'] / 2 ** 20:.0f} MiB of working "
-                         f"memory (result {sizes['result_bytes'] / 2 ** 20:.0f} MiB: n_mem = {grid.n_mem}, "
-                         f"n_xi = {grid.n_xi} track, {grid.soil_n_xi} soil), above the cap of "
-                         f"{max_bytes / 2 ** 20:.0f} MiB: shorten the memory or the speed range")
+    sizes = check_greens_size(table, grid, n_soil, max_bytes)
     xi = grid.xi_step * np.arange(grid.n_xi)
     P = grid.order + 1
     info = {"sizes": sizes}

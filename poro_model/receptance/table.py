@@ -148,7 +148,7 @@ from ..ground.materials import BiotMedium, ElasticMedium
 from ..parallel import parallel_map
 from ..track import Track, track_response, two_rail_heave, two_rail_roll
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "ROLL_QUANTITIES", "TableFormatError",
+__all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "ROLL_QUANTITIES", "TableFormatError", "TablePlan",
            "Envelope", "ReceptanceTable", "table_grid", "track_quantities", "track_transfer"]
 
 
@@ -422,7 +422,64 @@ def _a6_chunk(args):
 # ----------------------------------------------------------------------------------------
 # the table
 # ----------------------------------------------------------------------------------------
-class ReceptanceTable:
+class _EnvelopeChecks:
+    """``check_envelope`` / ``offset_index`` of a table and of its plan (``envelope``, ``offsets``)."""
+
+    envelope: Envelope
+    offsets: np.ndarray
+
+    def check_envelope(self, *, speed: float | None = None, spacing: float | None = None,
+                       offsets=()) -> None:
+        """Raise ValueError naming what lies outside the envelope the table was computed for."""
+        env = self.envelope
+        if speed is not None and not (0 <= speed <= env.max_speed * (1 + 1e-9)):
+            raise ValueError(f"speed = {speed:g} m/s is outside the table's envelope "
+                             f"[0, {env.max_speed:g}] m/s")
+        if spacing is not None and spacing > env.max_spacing * (1 + 1e-9):
+            raise ValueError(f"wheel spacing {spacing:g} m exceeds the table's envelope "
+                             f"max_spacing = {env.max_spacing:g} m")
+        for y in offsets:
+            self.offset_index(y)
+
+    def offset_index(self, y: float) -> int:
+        """Index of the soil row at |y| [m]; ValueError if the table has no such offset."""
+        y = abs(float(y))
+        offs = self.offsets
+        if offs.size == 0 or np.min(np.abs(offs - y)) > 1e-9 * max(1.0, y):
+            raise ValueError(f"observer offset |y| = {y:g} m is not among the table's offsets "
+                             f"{offs.tolist()} (build the table with --offsets including it)")
+        return int(np.argmin(np.abs(offs - y)))
+
+
+@dataclass(frozen=True, eq=False)
+class TablePlan(_EnvelopeChecks):
+    """What a table will be, known before it is computed (:meth:`ReceptanceTable.plan`): the
+    ``track``, ``envelope``, axes ``kx`` [rad/m] and ``omega`` [rad/s] with their spacings
+    ``dk``, ``dw`` and whether the ground is rigid; so the sizes of what is built from the
+    table (e.g. a variable-speed Green's function) are checked before the table's minutes."""
+
+    track: Track
+    envelope: Envelope
+    kx: np.ndarray
+    omega: np.ndarray
+    dk: float
+    dw: float
+    rigid_ground: bool
+
+    @property
+    def offsets(self) -> np.ndarray:
+        return np.asarray(self.envelope.offsets, float)
+
+    @property
+    def kx_max(self) -> float:
+        return float(self.kx[-1])
+
+    @property
+    def omega_max(self) -> float:
+        return float(self.omega[-1])
+
+
+class ReceptanceTable(_EnvelopeChecks):
     """A receptance table: ``kx`` [rad/m] and ``omega`` [rad/s] axes, the rail, sleeper and
     ballast differences ``delta`` (dict of (n_kx, n_omega) arrays) [m/N], the ``soil`` rows
     (n_offsets, n_kx, n_omega) [m/N] at ``offsets`` [m], and ``meta`` (provenance, envelope,
@@ -489,6 +546,13 @@ class ReceptanceTable:
         return out
 
     # ---- computing -----------------------------------------------------------------------
+    @staticmethod
+    def plan(ground: Ground, track: Track, envelope: Envelope | None = None, dk=None, dw=None) -> TablePlan:
+        """The :class:`TablePlan` of the table :meth:`compute` makes with these arguments."""
+        env = envelope if envelope is not None else Envelope()
+        kx, om, (dk, dw) = table_grid(ground, track, env, dk, dw)
+        return TablePlan(track, env, kx, om, dk, dw, isinstance(ground.base, Rigid) and not ground.layers)
+
     @classmethod
     def compute(cls, ground: Ground, track: Track, envelope: Envelope | None = None, *,
                 dk=None, dw=None, tolerance: float = DEFAULT_TOLERANCE, workers: int | None = None,
@@ -513,14 +577,15 @@ class ReceptanceTable:
         env = envelope if envelope is not None else Envelope()
         check_losses(ground, env.band_hz, env.max_speed)  # a lossless ground: fail at once
         t0 = time.perf_counter()
-        kx, om, (dk, dw) = table_grid(ground, track, env, dk, dw)
+        plan = cls.plan(ground, track, env, dk, dw)
+        kx, om, dk, dw = plan.kx, plan.omega, plan.dk, plan.dw
         K, W = np.meshgrid(kx, om, indexing="ij")
         kf, wf = K.ravel(), W.ravel()
         offsets = env.offsets
         roll = track.rails == 2
         a6 = np.zeros(((1 + len(offsets)) * (2 if roll else 1), kf.size), complex)
         evals = 0
-        if not (isinstance(ground.base, Rigid) and not ground.layers):
+        if not plan.rigid_ground:
             n_chunks = max(1, min(4 * (workers or os.cpu_count() or 1), kf.size // 256, om.size))
             # whole Omega columns per chunk (one store column serves all kx of a column),
             # interleaved so that chunks have similar cost (high Omega costs more)
@@ -537,7 +602,7 @@ class ReceptanceTable:
         full = track_transfer(track, kf, wf, a6[0], a6[1 + n_off] if roll else 0.0)
         rigid = track_transfer(track, kf, wf, 0.0, 0.0)
         shape = K.shape
-        rigid_ground = isinstance(ground.base, Rigid) and not ground.layers
+        rigid_ground = plan.rigid_ground
         meta_store = {"store": bool(store), "rigid_ground": rigid_ground}
         delta = {q: (full[q] - rigid[q]).reshape(shape) for q in track_quantities(track)}
         rows = [(full["force"] * a6[1 + j]).reshape(shape) for j in range(n_off)]
@@ -635,29 +700,6 @@ class ReceptanceTable:
             return cls(meta, arrays["kx"], arrays["omega"], delta, arrays["soil"], arrays["offsets"], ground)
         except TableFormatError as exc:
             raise TableFormatError(f"{path}: {exc}") from None
-
-    # ---- envelope --------------------------------------------------------------------------
-    def check_envelope(self, *, speed: float | None = None, spacing: float | None = None,
-                       offsets=()) -> None:
-        """Raise ValueError naming what lies outside the envelope the table was computed for."""
-        env = self.envelope
-        if speed is not None and not (0 <= speed <= env.max_speed * (1 + 1e-9)):
-            raise ValueError(f"speed = {speed:g} m/s is outside the table's envelope "
-                             f"[0, {env.max_speed:g}] m/s")
-        if spacing is not None and spacing > env.max_spacing * (1 + 1e-9):
-            raise ValueError(f"wheel spacing {spacing:g} m exceeds the table's envelope "
-                             f"max_spacing = {env.max_spacing:g} m")
-        for y in offsets:
-            self.offset_index(y)
-
-    def offset_index(self, y: float) -> int:
-        """Index of the soil row at |y| [m]; ValueError if the table has no such offset."""
-        y = abs(float(y))
-        offs = self.offsets
-        if offs.size == 0 or np.min(np.abs(offs - y)) > 1e-9 * max(1.0, y):
-            raise ValueError(f"observer offset |y| = {y:g} m is not among the table's offsets "
-                             f"{offs.tolist()} (build the table with --offsets including it)")
-        return int(np.argmin(np.abs(offs - y)))
 
     # ---- the static singular part -----------------------------------------------------------
     @property
@@ -809,3 +851,8 @@ class ReceptanceTable:
     @property
     def omega_max(self) -> float:
         return float(self.omega[-1])
+
+    @property
+    def rigid_ground(self) -> bool:
+        """True for a track on a rigid ground (no ground line flexibility stored)."""
+        return not self.ground
