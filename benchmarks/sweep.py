@@ -15,11 +15,17 @@ Case: examples/cases/seed_4_1_K1e-9.toml (18 m Biot layer, K = 1e-9, on a stiff 
   from tolerance 1e-4 (the sweep) to 1e-5 at every reference speed (printed by this script)
   and by the Hankel value.
 
-The issue's target, a sweep <= 0.1x today's time within 0.5 % of the reference, needs a fast
-path (a G store in (kr, Omega) with the poles subtracted); it is not built, so this prints
-today's figures only (``"fast_path": null`` in the JSON line).
+* ``--baseline``: the same sweep, side by side in this run, on the engine as it was when the
+  issue was filed (b11870a, ``benchmarks/baseline.py``; a subprocess with the same workers),
+  and the ratios of time, CPU time and G evaluations. Its error against the reference is
+  printed too (that engine had no convergence check near nearly real poles).
 
-Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--make-reference]
+The issue's target, a sweep <= 0.1x that engine's time within 0.5 % of the reference, needs a
+fast path for the moving load (a G store in (kr, Omega) with the poles subtracted); it is not
+built (``"fast_path": null`` in the JSON line): the ratios measure what the shared engine
+changes (the store's cheaper lookups, one BLAS thread per worker, the check) did to a sweep.
+
+Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--baseline] [--make-reference]
 Ends with one JSON line.
 """
 
@@ -93,6 +99,31 @@ def make_reference(workers: int) -> None:
           f"(line path {data['u_max'][0]:.6e} m, {100 * (data['u_max'][0] / u0_hankel - 1):+.3f} %)")
 
 
+OLD = """
+import json, math, time
+from dataclasses import replace
+import numpy as np
+from poro_model.case import load_case
+from poro_model.response import sweep
+case = load_case({case!r})
+top = case.ground.layers[0].medium
+v_s = math.sqrt(top.mu / top.rho)
+load = replace(case.load, frequency={frequency!r})
+speeds = np.linspace(0.0, {top!r} * v_s, {n!r})
+t = time.perf_counter()
+res = sweep(case.ground, load, speeds, numerics={{"tolerance": {tol!r}}}, workers={workers!r})
+print(json.dumps({{"seconds": time.perf_counter() - t, "evaluations": int(res.evaluations),
+                  "u_max": [float(u) for u in res.u_max]}}))
+"""
+
+
+def run_old(n_speeds, tolerance, workers):
+    from baseline import run_baseline
+
+    return run_baseline(OLD.format(case=str(CASE), frequency=FREQUENCY, top=TOP_SPEED, n=n_speeds,
+                                   tol=tolerance, workers=workers))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speeds", type=int, default=41, help="speeds of the sweep (default 41; odd keeps "
@@ -101,6 +132,7 @@ def main():
     ap.add_argument("--tolerance", type=float, default=1e-4, help="the sweep's tolerance (default 1e-4, "
                                                                  "the package default)")
     ap.add_argument("--make-reference", action="store_true")
+    ap.add_argument("--baseline", action="store_true", help="run the b11870a engine's sweep side by side")
     args = ap.parse_args()
     if args.make_reference:
         make_reference(args.workers)
@@ -126,13 +158,27 @@ def main():
           f"{100 * (ru[0] / ref['u0_hankel'] - 1):+.4f} %")
     for c, u, e in zip(rs[on_grid], ru[on_grid], err):
         print(f"    c = {c:6.1f} m/s ({c / v_s:.3f} v_S): reference u_max {u:.6e} m, sweep {100 * e:.3f} % off")
-    print("  fast path (G store in (kr, Omega)): not built; no ratio to report")
+    old = None
+    if args.baseline:
+        from baseline import BASELINE
+
+        old = run_old(args.speeds, args.tolerance, args.workers)
+        u_old = np.array(old["u_max"])
+        err_old = np.abs(u_old[idx] / ru - 1.0)[on_grid]
+        print(f"  engine {BASELINE}: {old['seconds']:.1f} s wall, {old['cpu_seconds_process_tree']:.1f} CPU-s, "
+              f"{old['evaluations']:.3g} G evaluations, u_max max error {100 * err_old.max():.3f} %")
+        print(f"  ratios this/{BASELINE}: time {wall / old['seconds']:.3f}, CPU "
+              f"{cpu / old['cpu_seconds_process_tree']:.3f}, evaluations {res.evaluations / old['evaluations']:.3f} "
+              f"(goal <= 0.1)")
+        old.update(max_error=float(err_old.max()), u_max=None)
+    print("  fast path for the moving load (G store in (kr, Omega), poles subtracted): not built")
     print(f"  load average before/after: {load0[0]:.1f} / {os.getloadavg()[0]:.1f} (2 cores)")
     print(json.dumps({"speeds": int(speeds.size), "workers": args.workers, "tolerance": args.tolerance,
                       "seconds": wall, "cpu_seconds": cpu,
                       "evaluations": int(res.evaluations), "max_error": float(err.max()),
                       "max_error_normalized": float(err_norm.max()),
                       "reference_vs_hankel_c0": float(ru[0] / ref["u0_hankel"] - 1), "fast_path": None,
+                      "baseline": old,
                       "load_before": load0[0], "load_after": os.getloadavg()[0]}))
 
 
