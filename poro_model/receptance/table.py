@@ -422,11 +422,23 @@ def _a6_chunk(args):
 # ----------------------------------------------------------------------------------------
 # the table
 # ----------------------------------------------------------------------------------------
-class _EnvelopeChecks:
-    """``check_envelope`` / ``offset_index`` of a table and of its plan (``envelope``, ``offsets``)."""
+class _TableAxes:
+    """What a table and its plan share: the axes' ends ``kx_max``, ``omega_max`` and the
+    envelope checks ``check_envelope`` / ``offset_index`` (from ``kx``, ``omega``, ``envelope``,
+    ``offsets``)."""
 
+    kx: np.ndarray
+    omega: np.ndarray
     envelope: Envelope
     offsets: np.ndarray
+
+    @property
+    def kx_max(self) -> float:
+        return float(self.kx[-1])
+
+    @property
+    def omega_max(self) -> float:
+        return float(self.omega[-1])
 
     def check_envelope(self, *, speed: float | None = None, spacing: float | None = None,
                        offsets=()) -> None:
@@ -452,7 +464,7 @@ class _EnvelopeChecks:
 
 
 @dataclass(frozen=True, eq=False)
-class TablePlan(_EnvelopeChecks):
+class TablePlan(_TableAxes):
     """What a table will be, known before it is computed (:meth:`ReceptanceTable.plan`): the
     ``track``, ``envelope``, axes ``kx`` [rad/m] and ``omega`` [rad/s] with their spacings
     ``dk``, ``dw`` and whether the ground is rigid; so the sizes of what is built from the
@@ -470,16 +482,8 @@ class TablePlan(_EnvelopeChecks):
     def offsets(self) -> np.ndarray:
         return np.asarray(self.envelope.offsets, float)
 
-    @property
-    def kx_max(self) -> float:
-        return float(self.kx[-1])
 
-    @property
-    def omega_max(self) -> float:
-        return float(self.omega[-1])
-
-
-class ReceptanceTable(_EnvelopeChecks):
+class ReceptanceTable(_TableAxes):
     """A receptance table: ``kx`` [rad/m] and ``omega`` [rad/s] axes, the rail, sleeper and
     ballast differences ``delta`` (dict of (n_kx, n_omega) arrays) [m/N], the ``soil`` rows
     (n_offsets, n_kx, n_omega) [m/N] at ``offsets`` [m], and ``meta`` (provenance, envelope,
@@ -844,13 +848,6 @@ class ReceptanceTable(_EnvelopeChecks):
             return self.interp(q, kx, omega)
         return self.rigid(q, kx, omega) + self.interp(q, kx, omega)
 
-    @property
-    def kx_max(self) -> float:
-        return float(self.kx[-1])
-
-    @property
-    def omega_max(self) -> float:
-        return float(self.omega[-1])
 
     @property
     def rigid_ground(self) -> bool:
