@@ -11,6 +11,7 @@
  * A variable-speed FMU: FMU_HOST_SPEED=MIN:MAX in the environment; the speed input then follows
  * c(n) = MIN + (MAX - MIN) (1 - cos(0.004 n)) / 2 (set with the forces), the outputs add
  * train_position, and "checks" checks the speed's refusals instead of the fixed parameter's.
+ * FMU_HOST_PRELOAD=F: every wheel_preload_<i> is set to F [N] in initialization mode (run, bench).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -360,7 +361,14 @@ int main(int argc, char **argv)
     if (getenv("FMU_HOST_SPEED") && sscanf(getenv("FMU_HOST_SPEED"), "%lf:%lf", &c_lo, &c_hi) == 2) vs = 1;
     (void)dvr;
     if (strcmp(mode, "checks") == 0) return run_checks();
-    if (!instantiate() || init_begin() || init_end()) { fprintf(stderr, "initialization failed\n"); return 1; }
+    if (!instantiate() || init_begin()) { fprintf(stderr, "initialization failed\n"); return 1; }
+    if (getenv("FMU_HOST_PRELOAD")) {   /* wheel_preload_<i>: the value references after train_position */
+        double pre[16];
+        vr_t pvr[16];
+        for (int i = 0; i < nw; i++) { pvr[i] = vr_position() + 1 + (vr_t)i; pre[i] = atof(getenv("FMU_HOST_PRELOAD")); }
+        if (set(pvr, (size_t)nw, pre)) { fprintf(stderr, "setting wheel_preload failed\n"); return 1; }
+    }
+    if (init_end()) { fprintf(stderr, "initialization failed\n"); return 1; }
     if (strcmp(mode, "run") == 0 && argc >= 9) {
         long N = atol(argv[8]);
         for (long n = 0; n < N; n++) {

@@ -109,9 +109,13 @@ def test_variable_table_speed_input_and_train_position():
     assert fixed[0].causality == "parameter" and fixed[0].variability == "fixed"
     assert vs[0].name == "speed" and vs[0].causality == "input" and vs[0].variability == "continuous"
     assert vs[0].unit == "m/s"
-    assert vs[-1].name == "train_position" and vs[-1].causality == "output" and vs[-1].unit == "m"
-    # train_position is appended: every other variable keeps its value reference
-    assert [v.value_reference for v in vs[:-1]] == list(range(len(vs) - 1))
+    tp = next(v for v in vs if v.name == "train_position")
+    assert tp.causality == "output" and tp.unit == "m"
+    # train_position and then the wheel preloads are appended: the older variables keep their
+    # value references (train_position right after the compliances)
+    assert tp.value_reference == next(v.value_reference for v in vs if v.name == "rail_compliance_4_4") + 1
+    assert [v.group for v in vs[tp.value_reference + 1:]] == ["wheel_preload"] * 4
+    assert [v.value_reference for v in vs] == list(range(len(vs)))
 
 
 def test_model_description_declares_the_feedthrough(vs_fmus):
@@ -231,7 +235,8 @@ def test_speed_outside_the_range_is_refused_python(vs_fmus, capfd):
         assert "speed = nan" in err
         s.setReal([0], [120.0])
         s.doStep(DT, DT)
-        assert abs(s.getReal([len(md.modelVariables) - 1])[0] - (150.0 + 120.0) * DT) <= 1e-15
+        position = next(v.valueReference for v in md.modelVariables if v.name == "train_position")
+        assert abs(s.getReal([position])[0] - (150.0 + 120.0) * DT) <= 1e-15
     finally:
         s.terminate()
         s.freeInstance()

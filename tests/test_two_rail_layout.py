@@ -30,9 +30,11 @@ def test_variable_table_two_rail_layout():
     assert len(comp) == (2 * N) ** 2 and comp[-1] == "rail_compliance_right2_right2"
     # the single-rail table keeps its names
     one = [v.name for v in fmu_variables(2, 0)]
-    # speed, 5 per-wheel groups of 2, 4 compliances, train_position
-    assert "wheel_force_2" in one and "rail_compliance_1_2" in one and len(one) == 1 + 2 * 5 + 4 + 1
-    assert one[-1] == "train_position"
+    # speed, 5 per-wheel groups of 2, 4 compliances, train_position, 2 preloads
+    assert "wheel_force_2" in one and "rail_compliance_1_2" in one and len(one) == 1 + 2 * 5 + 4 + 1 + 2
+    assert one[-3:] == ["train_position", "wheel_preload_1", "wheel_preload_2"]
+    assert names[-4:] == ["wheel_preload_left_1", "wheel_preload_left_2", "wheel_preload_right_1",
+                          "wheel_preload_right_2"]
 
 
 def _arrays(**override):

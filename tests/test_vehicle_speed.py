@@ -80,7 +80,7 @@ def test_implicit_contact_holds_on_the_fmu_outputs_at_changing_speed(fmus):
     F0 = imp.static_loads.max()
     assert it.summary["max_contact_residual_N"] <= 1e-10 * F0
     np.testing.assert_allclose(it.forces, imp.forces, rtol=0, atol=1e-9 * F0)
-    assert np.abs(imp.forces - imp.static_loads).max() > 0.05 * F0
+    assert np.abs(imp.forces[imp.n_settle:] - imp.static_loads).max() > 0.05 * F0   # a real dynamic load
 
 
 def test_constant_speed_input_equals_the_fixed_speed_fmu(fmus):

@@ -100,8 +100,10 @@ def test_equal_profiles_give_equal_left_and_right(fmus):
     r = V.simulate(fmus["two"][0], roughness=V.RailProfiles.random(1, equal=True), duration=0.8,
                    settle=0.2, ramp=0.1)
     F = r.forces
-    dyn = np.abs(F - r.static_loads).max()
-    assert dyn > 0.05 * r.static_loads.max()        # a real dynamic load
+    # a real dynamic load after the settling (the FMU starts deflected under the static loads;
+    # seen 2.3 % of the static load), so that the equalities below are not trivial
+    dyn = np.abs(F[r.n_settle:] - r.static_loads).max()
+    assert dyn > 0.01 * r.static_loads.max()
     np.testing.assert_allclose(F[:, :4], F[:, 4:], rtol=0, atol=1e-12 * F.max())
     np.testing.assert_allclose(r.rail[:, :4], r.rail[:, 4:], rtol=0, atol=1e-12 * np.abs(r.rail).max())
     np.testing.assert_allclose(r.soil[:, 0], r.soil[:, 1], rtol=0, atol=1e-12 * np.abs(r.soil).max())

@@ -161,7 +161,8 @@ def _start_values(k) -> dict:
     """name -> start value of the variables that have one (parameters, outputs, inputs); the
     n-th variable of a group takes the n-th value (contacts in the file's order)."""
     values = {"speed": [k.speed], "wheel_position": k.wheel_position, "observer_x": k.observer_x,
-              "observer_y": k.observer_y, "rail_compliance": k.compliance.ravel()}
+              "observer_y": k.observer_y, "rail_compliance": k.compliance.ravel(),
+              "wheel_preload": np.zeros(k.nw)}
     out, seen = {}, {}
     for v in _variable_table(k):
         if v.group in values:

@@ -90,6 +90,7 @@ GROUPS = (
     ("rail_free_displacement", "output", "m"),
     ("rail_compliance", "output", "m/N"),
     ("train_position", "output", "m"),
+    ("wheel_preload", "parameter", "N"),
 )
 
 _DESCRIPTIONS = {
@@ -99,6 +100,9 @@ _DESCRIPTIONS = {
     "train_position": "distance travelled by the train since t = 0 at the end of the step [m] (the "
                       "integrated speed; the wheels are at wheel_position_<i> + train_position)",
     "wheel_position": "position of {side}wheel {i} along the track at t = 0 [m]",
+    "wheel_preload": "static force of {side}wheel {i} on the rail [N], downward positive, taken to have "
+                     "acted at the train's speed since long before the start: the track and the ground "
+                     "start deflected under it (default 0: an undeformed start)",
     "observer_x": "x of ground-surface observer {j} (fixed point) [m]",
     "observer_y": "y (distance across the track) of ground-surface observer {j} [m]",
     "wheel_force": "force of {side}wheel {i} on the rail [N], downward positive, held over the step",
@@ -134,8 +138,9 @@ def fmu_variables(nw: int, no: int, rails: int = 1, speed_input: bool = False) -
     """The variable table for ``nw`` >= 1 wheels (on each rail) and ``no`` >= 0 observers;
     ``rails`` = 2: the two-rail layout (module doc). ``speed_input``: ``speed`` is an input
     (causality input, variability continuous; a variable-speed FMU), else a fixed parameter.
-    ``train_position`` (the last variable, so that the others keep their value references) is
-    an output of every FMU (= speed x t at a fixed speed)."""
+    ``train_position`` (an output of every FMU, = speed x t at a fixed speed) and the
+    parameters ``wheel_preload_<i>`` come last, so that the older variables keep their value
+    references."""
     if int(nw) < 1 or int(no) < 0:
         raise ValueError(f"an FMU needs nw >= 1 wheels and no >= 0 observers, got {nw}, {no}")
     if rails not in (1, 2):

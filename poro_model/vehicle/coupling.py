@@ -97,8 +97,9 @@ def simulate(fmu, *, coupling="implicit", duration=2.0, roughness=None, contact=
         :class:`~.roughness.RailProfiles` (two rails); default smooth.
     params: vehicle parameters; vehicle: a vehicle model to use instead of the FMU's default
         (half vehicle on one rail, full vehicle on two); its contacts must match the FMU's.
-    settle: the first ``settle`` seconds the wheels press the rail with their static loads (rising
-        smoothly over the first half, then held; the vehicle itself rests, uncoupled); then the
+    settle: the first ``settle`` seconds the wheels press the rail with their static loads (held;
+        the FMU starts deflected under them, its ``wheel_preload``; an FMU built without it: the
+        loads rise smoothly over the first half; the vehicle itself rests, uncoupled); then the
         vehicle starts from its static equilibrium on the displaced rail and the coupling begins.
     ramp: the roughness is faded in (half cosine) over ``ramp`` seconds after the settling.
     diverge_factor: the run stops (summary "diverged") when a contact force exceeds this factor
@@ -164,12 +165,13 @@ def _simulate(track, coupling, duration, roughness, contact, params, settle, ram
 
     if track.variable_speed and n_steps:
         track.inputs[track.nc] = c[0]
-    track.initialize()
+    track.initialize(preload=F0)
     # ---- settling: static loads held, vehicle at rest on the rail
     t_wall0 = time.perf_counter()
-    # the loads rise smoothly (half cosine) over the first half of the phase: a sudden load
-    # would send a wave transient through the ground
-    n_rise = n_settle // 2
+    # an FMU with wheel_preload starts deflected under the static loads; without it the loads
+    # rise smoothly (half cosine) over the first half of the phase: a sudden load would send a
+    # wave transient through the ground
+    n_rise = 0 if track.has_preload else n_settle // 2
     for n in range(n_settle):
         Fn = F0 * (0.5 - 0.5 * math.cos(math.pi * (n + 1) / n_rise)) if n < n_rise else F0
         if track.variable_speed:

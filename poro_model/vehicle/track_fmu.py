@@ -47,6 +47,8 @@ class TrackFMU:
         table = fmu_variables(self.nw, self.no, self.rails, **kw)
         # (FMUs built before train_position existed lack it: their train_position reads NaN)
         self.has_train_position = any(v.group == "train_position" and v.name in self.vr for v in table)
+        # (and FMUs built before wheel_preload existed start undeformed: has_preload False)
+        self.has_preload = all(v.name in self.vr for v in table if v.group == "wheel_preload")
 
         def names(*groups):
             return [v.name for g in groups for v in table if v.group == g]
@@ -71,6 +73,7 @@ class TrackFMU:
             out_groups.append("train_position")
         vr_out = [self.vr[n] for n in names(*out_groups)]
         self._n_in = len(vr_in)
+        self._vr_pre = [self.vr[n] for n in names("wheel_preload")] if self.has_preload else []
         self._vr_in = (ctypes.c_uint * len(vr_in))(*vr_in)
         self._vr_out = (ctypes.c_uint * len(vr_out))(*vr_out)
         self._n_out = len(vr_out)
@@ -95,10 +98,16 @@ class TrackFMU:
         """The FMU's ``train_position`` [m] after the last step (NaN if the FMU has none)."""
         return float(self._tp[0]) if self._tp.size else float("nan")
 
-    def initialize(self) -> None:
+    def initialize(self, preload=None) -> None:
+        """Set up the experiment at t = 0 and initialize. ``preload`` (nc,) [N]: static contact
+        forces taken to have acted since long before t = 0 (the FMU's ``wheel_preload``): the
+        track and the ground start deflected under them; None or an FMU without them: an
+        undeformed start."""
         f = self.fmu
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
+        if preload is not None and self.has_preload:
+            f.setReal(self._vr_pre, [float(v) for v in np.broadcast_to(preload, (self.nc,))])
         if self.variable_speed:   # the start speed: free and compliance outputs refer to it
             self._set_inputs()
         f.exitInitializationMode()

@@ -51,7 +51,7 @@
 #define VS_HEADER_SIZE 104u
 #define MAX_FORCE 1e9 /* [N] largest |wheel force| accepted (a wheel load is ~1e5 N), as the Python runtime */
 #define STATE_MAGIC 0x504f524fu /* "PORO" */
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u
 #define M_PI_ 3.14159265358979323846
 
 static const double SPEED_RTOL = 1e-9;    /* speed vs the build value */
@@ -103,7 +103,8 @@ typedef struct {
     int32_t mode, params_ok, have_t0;
     int32_t p;     /* buffer row of the current step */
     int32_t b;     /* steps of the current block done */
-    int64_t n;     /* steps done */
+    int64_t n;     /* steps done (variable speed: including the preload's history) */
+    int64_t n_pre; /* of them, steps taken before the start (the preload's history) */
     double t0;     /* time of the first step */
     double time;   /* current time (FMI 3.0 'time') */
     double pos;    /* train position at the end of the last step [m] */
@@ -124,13 +125,15 @@ typedef struct {
     size_t state_bytes;
     unsigned char *state;
     Scalars *s;
-    double *values;   /* speed, wheel_position, observer_x, observer_y, forces, rail, ballast, soil, free */
+    double *values;   /* speed, wheel_position, observer_x, observer_y, forces, rail, ballast, soil, free,
+                         then the preloads */
     double *acc;      /* track accumulator [2W][2 nw] */
     double *blockF;   /* forces of the current block [B][nw] */
     double *fwork;    /* FFT scratch: [nw][L] force spectra, [L] one output (not state) */
     double *sacc;     /* soil accumulator [no][2W] */
     double *xi_base;  /* [j][i] = observer_x_j - wheel_position_i, set at initialization */
     int off_pos;      /* train_position */
+    int off_pre;      /* wheel_preload (value references; the values sit at values[off_comp + i]) */
     /* variable speed: pulse history (state) [n_mem] rows: forces [nw], mid-step position, speed */
     double *histF, *histX, *histc;
     /* the next step's prediction at speed pred_c after pred_n steps (not state; a cache) */
@@ -662,9 +665,10 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         c->off_free = 1 + 4 * nw + 3 * no;
         c->off_comp = 1 + 5 * nw + 3 * no;
         c->off_pos = c->off_comp + nw * nw;
-        c->n_vars = c->off_pos + 1;
+        c->off_pre = c->off_pos + 1;
+        c->n_vars = c->off_pre + nw;
         c->W = K->vs ? K->n_mem : K->n_mem + 1;
-        n_values = (size_t)c->off_comp;
+        n_values = (size_t)c->off_comp + nw;
         /* variable speed: the "track accumulator" holds the pulse history, (nw + 2) n_mem values */
         n_acc = K->vs ? (size_t)K->n_mem * (nw + 2) : (size_t)2 * c->W * 2 * nw;
         n_sacc = (size_t)no * 2 * c->W;
@@ -1106,9 +1110,10 @@ static int do_step(Instance *c, double t, double h)
         return ST_ERROR;
     }
     if (!isfinite(t)) { logf_(c, 1, "doStep refused: current communication point %g s is not finite", t); return ST_ERROR; }
-    if (s->have_t0 && fabs(t - (s->t0 + (double)s->n * K->dt)) > TIME_RTOL * K->dt) {
+    if (s->have_t0 && fabs(t - (s->t0 + (double)(s->n - s->n_pre) * K->dt)) > TIME_RTOL * K->dt) {
         logf_(c, 1, "doStep refused: current communication point %.17g s is not the end of the previous step "
-              "(%.17g s); to go back in time use the FMU state functions", t, s->t0 + (double)s->n * K->dt);
+              "(%.17g s); to go back in time use the FMU state functions", t,
+              s->t0 + (double)(s->n - s->n_pre) * K->dt);
         return ST_ERROR;
     }
     if (!s->have_t0) { s->t0 = t; s->have_t0 = 1; }
@@ -1124,6 +1129,34 @@ static int do_step(Instance *c, double t, double h)
     }
     s->time = t + h;
     return ST_OK;
+}
+
+/* The state as if the wheel_preload forces had acted over the whole memory before the start: the
+ * n_mem steps before it are taken with those forces (the wheels behind their positions at t = 0, at
+ * the build speed or the speed input's value); the train position starts from zero again, and the
+ * variable-speed pulse history keeps its ring count (the steps before the start in n_pre). Older
+ * pulses are beyond the kernels' memory, whose static residual holds their share of the track's
+ * deflection. Nothing happens when every preload is zero. */
+static void preloaded_history(Instance *c)
+{
+    const Kernels *K = &c->K;
+    Scalars *s = c->s;
+    double *F = c->values + c->off_force, *P = c->values + c->off_comp;
+    int any = 0;
+    for (int i = 0; i < K->nw; i++) any |= P[i] != 0.0;
+    if (!any) return;
+    for (int i = 0; i < K->nw; i++) { double f = F[i]; F[i] = P[i]; P[i] = f; }   /* forces <-> preloads */
+    if (K->vs) {
+        s->pos = -c->values[0] * (double)K->n_mem * K->dt;
+        for (int m = 0; m < K->n_mem; m++) vs_step(c);
+        s->n_pre = s->n;
+    } else {
+        for (int m = 0; m < K->n_mem; m++) kernel_step(c, s->time - (double)(K->n_mem - m) * K->dt);
+        s->n = 0;
+    }
+    for (int i = 0; i < K->nw; i++) { double f = F[i]; F[i] = P[i]; P[i] = f; }
+    s->pos = 0.0;
+    c->pred_valid = 0;
 }
 
 static int enter_init(Instance *c, double start)
@@ -1145,6 +1178,7 @@ static int exit_init(Instance *c)
     }
     c->s->params_ok = 1;
     setup_geometry(c);
+    preloaded_history(c);
     c->s->mode = MODE_STEP;
     return ST_OK;
 }
@@ -1181,6 +1215,7 @@ static int get_real(Instance *c, const uint32_t vr[], size_t nvr, double value[]
         else if (v < (uint32_t)c->off_comp) value[k] = c->values[v];
         else if (v < (uint32_t)c->off_pos) value[k] = c->K.compliance[v - c->off_comp];
         else if (v == (uint32_t)c->off_pos) value[k] = c->s->pos;
+        else if (v < (uint32_t)c->n_vars) value[k] = c->values[c->off_comp + (v - c->off_pre)];
         else if (c->fmi == 3 && v == (uint32_t)c->n_vars) value[k] = c->s->time;
         else { logf_(c, 1, "get refused: unknown value reference %u", v); return ST_ERROR; }
     }
@@ -1196,6 +1231,12 @@ static void var_name(Instance *c, uint32_t v, char *out, size_t n)
     const int half = c->K.nw / 2;
     if (v == 0) { snprintf(out, n, "speed"); return; }
     if (v == (uint32_t)c->off_pos) { snprintf(out, n, "train_position"); return; }
+    if (v >= (uint32_t)c->off_pre) {
+        int i = (int)v - c->off_pre;
+        if (c->K.rails == 2) snprintf(out, n, "wheel_preload_%s_%d", i < half ? "left" : "right", i % half + 1);
+        else snprintf(out, n, "wheel_preload_%d", i + 1);
+        return;
+    }
     if (v >= (uint32_t)c->off_comp) {
         int r = (int)v - c->off_comp, i = r / c->K.nw, k = r % c->K.nw;
         if (c->K.rails == 2)   /* rail_compliance_<side><i>_<side><k> */
@@ -1227,8 +1268,9 @@ static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double v
             logf_(c, 1, "set refused: unknown value reference %u (got %g)", v, value[k]);
             return ST_ERROR;
         }
+        const int pre = v >= (uint32_t)c->off_pre;
         var_name(c, v, name, sizeof name);
-        if (v >= (uint32_t)c->off_rail) {
+        if (!pre && v >= (uint32_t)c->off_rail) {
             logf_(c, 1, "set refused: %s is an output: it cannot be set (got %.17g)", name, value[k]);
             return ST_ERROR;
         }
@@ -1246,7 +1288,7 @@ static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double v
                   MAX_FORCE);
             return ST_ERROR;
         }
-        if (v < (uint32_t)c->off_force && !(v == 0 && c->K.vs)) {
+        if ((v < (uint32_t)c->off_force && !(v == 0 && c->K.vs)) || pre) {
             if (!require_mode(c, "setting a parameter", M(MODE_INSTANTIATED) | M(MODE_INIT))) {
                 logf_(c, 1, "set refused: parameter %s has variability 'fixed': it cannot be changed after "
                       "initialization (got %.17g)", name, value[k]);
@@ -1257,7 +1299,8 @@ static int set_real(Instance *c, const uint32_t vr[], size_t nvr, const double v
             return ST_ERROR;
         }
     }
-    for (size_t k = 0; k < nvr; k++) c->values[vr[k]] = value[k];
+    for (size_t k = 0; k < nvr; k++)
+        c->values[vr[k] >= (uint32_t)c->off_pre ? c->off_comp + (vr[k] - c->off_pre) : vr[k]] = value[k];
     return ST_OK;
 }
 

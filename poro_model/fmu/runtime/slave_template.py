@@ -139,6 +139,7 @@ class PoroTrackSlave(Fmi2Slave):
         self._observer_x = K.observer_x.tolist()
         self._observer_y = K.observer_y.tolist()
         self._forces = [0.0] * nw
+        self._preload = [0.0] * nw  # wheel_preload parameters: static forces acting before the start
         self._position = [0.0]  # train_position output
         if self._vs:
             W = n_mem
@@ -156,7 +157,8 @@ class PoroTrackSlave(Fmi2Slave):
         self._W = W
         self._soil = np.zeros((no, 2 * W))        # row = observer, column = future step
         self._p = 0            # buffer row of the current step
-        self._n = 0            # steps done
+        self._n = 0            # steps done (variable speed: including the preload's history)
+        self._n_pre = 0        # of them, steps taken before the start (the preload's history)
         self._t0 = None        # time of the first step
         self._start = 0.0      # start time of the experiment (setupExperiment)
         self._phase = "instantiated"   # -> "initialization" -> "stepping" -> "terminated"
@@ -180,7 +182,7 @@ class PoroTrackSlave(Fmi2Slave):
         storage = {"speed": self._speed, "wheel_position": self._wheel_position,
                    "observer_x": self._observer_x, "observer_y": self._observer_y,
                    "wheel_force": self._forces, "rail_compliance": self._compliance,
-                   "train_position": self._position}
+                   "train_position": self._position, "wheel_preload": self._preload}
         y_offset = {"rail_displacement": 0, "ballast_displacement": nw, "soil_displacement": 2 * nw,
                     "rail_free_displacement": 2 * nw + no}
         counters = {}
@@ -343,6 +345,10 @@ class PoroTrackSlave(Fmi2Slave):
                         f"{name}_{i + 1} = {v!r} m differs from the build value {b!r} m; this "
                         "FMU's responses were computed for the build geometry only (rebuild the FMU "
                         "for another one)")
+        for i, v in enumerate(self._preload):
+            if not -MAX_FORCE <= v <= MAX_FORCE:    # False for NaN
+                problems.append(f"wheel_preload_{i + 1} = {v!r} N is not a finite force of at most "
+                                f"{MAX_FORCE:g} N in magnitude")
         return problems
 
     # ------------------------------------------------------------------ FMI entry points
@@ -380,6 +386,33 @@ class PoroTrackSlave(Fmi2Slave):
         if problems:
             self._fail("invalid parameter(s): " + "; ".join(problems))
         self._setup_geometry()
+        if any(self._preload):
+            self._preloaded_history()
+
+    def _preloaded_history(self):
+        """The state as if the wheel_preload forces had acted over the whole memory before the
+        start: the n_mem steps before it are taken with those forces (the wheels then behind
+        their positions at t = 0, at the build speed or the speed input's value), and the train
+        position starts from zero again (the variable-speed pulse history keeps its ring count,
+        the steps before the start are counted in _n_pre). Older pulses are beyond the
+        kernels' memory, whose static residual already holds their share of the track's
+        deflection."""
+        K = self._K
+        n_mem, dt = K.n_mem, K.dt
+        forces = list(self._forces)
+        self._forces[:] = self._preload
+        if self._vs:
+            self._position[0] = -self._speed[0] * n_mem * dt
+            for _ in range(n_mem):
+                self._vs_advance(0.0)
+            self._n_pre = self._n
+        else:
+            for m in range(n_mem):
+                self._advance(self._start - (n_mem - m) * dt)
+            self._n = 0
+        self._forces[:] = forces
+        self._position[0] = 0.0
+        self._pred = None
 
     @_guarded
     def terminate(self):
@@ -411,7 +444,7 @@ class PoroTrackSlave(Fmi2Slave):
                     f"{MAX_SUBSTEPS}) of the FMU's fixed step {dt!r} s (the responses were computed "
                     "for that step; canHandleVariableCommunicationStepSize is false)"), 0
         t0 = self._start if self._t0 is None else self._t0
-        expected = t0 + self._n * dt
+        expected = t0 + (self._n - self._n_pre) * dt
         if abs(current_time - expected) > _TIME_RTOL * dt:
             return (f"current communication point {current_time!r} s is not the end of the previous "
                     f"step ({expected!r} s); to go back in time use fmi2SetFMUstate"), 0
@@ -599,6 +632,8 @@ class PoroTrackSlave(Fmi2Slave):
             "position": list(self._position),
             "p": self._p,
             "n": self._n,
+            "n_pre": self._n_pre,
+            "preload": list(self._preload),
             "t0": np.nan if self._t0 is None else self._t0,
             "initialized": self._initialized,
             "phase": self._phase,
@@ -631,6 +666,8 @@ class PoroTrackSlave(Fmi2Slave):
             np.copyto(mine, theirs)
         self._p = int(state["p"])
         self._n = int(state["n"])
+        self._n_pre = int(state.get("n_pre", 0))
+        self._preload[:] = [float(v) for v in state.get("preload", [0.0] * len(self._preload))]
         t0 = float(state["t0"])
         self._t0 = None if np.isnan(t0) else t0
         self._initialized = bool(state["initialized"])
