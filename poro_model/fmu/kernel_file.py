@@ -22,6 +22,7 @@ import os
 import numpy as np
 
 from ..receptance import ReceptanceTable, observer_kernels, zoh_kernels
+from ..receptance.kernels import MIN_PERIOD
 from .runtime.kernels import (
     _HEADER,
     _VS_HEADER,
@@ -55,8 +56,6 @@ VS_DEFAULT_TOLERANCE = 1e-6
 #: 1e-6 the default case's rail changed by 3.4e-6 of its maximum (2 wheels, 0.3 s memory), at 1e-7
 #: by 9e-8 (float32 alone: 2e-8; tests/test_fmu_variable_speed.py); the native step skips them
 ORDER_TOLERANCE = 1e-7
-#: [s] shortest frequency period of a variable-speed build's track rows (make_variable_speed_kernels)
-MIN_PERIOD = 10.0
 
 
 def _layout(table, speed, dt, wheels, observers, memory):
@@ -287,7 +286,8 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     period_factor : float, optional
         The track rows' frequency period in units of the memory; default: 2x the memory, and
         on a flexible ground (the ballast rows not zero: the soil's loss law, e.g. hysteretic,
-        may be non-causal) at least MIN_PERIOD = 10 s (the rows are computed again). The
+        may be non-causal) at least MIN_PERIOD = 10 s (the rows are computed again; the same
+        floor as the fixed-speed kernels', receptance.kernels.zoh_kernels). The
         precursor's slow 1/t tails alias over the period: on the default case (0.3 s memory,
         25 m/s) the ballast differed from the converged fixed-speed kernels by 7 % at a 0.6 s
         period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %, 0.2 %, 0.05 %).

@@ -19,7 +19,18 @@ import numpy as np
 
 from .table import TRACK_QUANTITIES, ReceptanceTable
 
-__all__ = ["moving_receptance", "zoh_kernels", "observer_kernels"]
+__all__ = ["moving_receptance", "zoh_kernels", "observer_kernels", "flexible_ground", "MIN_PERIOD"]
+
+#: [s] shortest frequency-grid period of the ground's part of the kernels on a flexible ground
+#: (zoh_kernels, observer_kernels, and the variable-speed Green's function's track rows): the
+#: precursor of a hysteretic (sgn Omega) ground loss has slow 1/t tails that alias over it
+MIN_PERIOD = 10.0
+
+
+def flexible_ground(table: ReceptanceTable) -> bool:
+    """Whether the table's ground is flexible: T - T_rigid not identically zero."""
+    return bool(table.ground) or table.static_singular != 0.0 or \
+        any(bool(np.any(a != 0)) for a in table.delta.values())
 
 
 # ----------------------------------------------------------------------------------------
@@ -93,10 +104,13 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
     Ed = np.exp(1j * np.outer(kd, d)) * wd[:, None]
     Er = np.exp(1j * np.outer(kr, d)) * wr[:, None]
     soil = isinstance(q, (int, np.integer))
+    # above w_table every node's |Omega| = |w - kx c| exceeds the table's band (the shifted nodes
+    # stay within |kx| <= max|kd| + h), where the interpolated part is zero: only S is left
+    w_table = table.omega_max + (float(np.max(np.abs(kd))) + wd[0]) * abs(speed)
     for s in range(0, omegas.size, chunk):
         w = omegas[s:s + chunk]
         acc = 0
-        if "delta" in parts:
+        if "delta" in parts and w.min() <= w_table:
             k, sh, idx = _crossing_rule(kd, wd[0], w, speed)
             Om = w[:, None] - k * speed
             vals = table.interp_regular(q, k, Om)
@@ -104,8 +118,8 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
                 kc = k[np.arange(w.size), np.maximum(idx, 0)]
                 vals = _at_crossing(vals, idx, table.interp_regular(q, kc, np.zeros(w.size)).real)
             acc = acc + (vals @ Ed) * np.exp(1j * sh[:, None] * d[None, :])
-            if not soil and q in TRACK_QUANTITIES:   # the heave quantities carry S
-                acc = acc + 2 * math.pi * table.singular_transfer(speed, w, d)
+        if "delta" in parts and not soil and q in TRACK_QUANTITIES:   # the heave quantities carry S
+            acc = acc + 2 * math.pi * table.singular_transfer(speed, w, d)
         if "rigid" in parts and not soil:
             k, sh, idx = _crossing_rule(kr, wr[0], w, speed)
             Om = w[:, None] - k * speed
@@ -158,15 +172,34 @@ def _series(H_pos, omegas, dt, dw, n_fold):
     return r.real
 
 
+def _on_period(r, n_fold):
+    """The rows of a folded series r (period r.shape[0] steps; row m is t = m dt, the upper
+    half negative t) on a longer period of n_fold steps: zeros at the times it does not hold."""
+    n = r.shape[0]
+    out = np.zeros((n_fold,) + r.shape[1:])
+    out[:n // 2 + 1] = r[:n // 2 + 1]
+    out[n_fold - (n - n // 2 - 1):] = r[n // 2 + 1:]
+    return out
+
+
 def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_mem: int,
                 quantity="rail", oversample: int = 8, period_factor: float = 2.0,
-                keep_static: bool = True) -> tuple[np.ndarray, dict]:
+                keep_static: bool = True, min_period: float = MIN_PERIOD) -> tuple[np.ndarray, dict]:
     """Zero-order-hold responses r[l, d] for l = 0..n_mem-1 (see the module docstring).
 
-    Two frequency grids: a long one (period period_factor * n_mem * dt) for |w| up to
-    W_lo = min(oversample pi/dt, 2 pi 800 Hz) with the full T, and, above W_lo/2, a short one
-    (0.25 s) for T_rigid only, joined by a raised-cosine crossover; so steps down to 1e-4 s
-    see the rail on its pads at high frequency.
+    Frequency grids: a long one (period P = period_factor * n_mem * dt) for |w| up to
+    W_lo = min(oversample pi/dt, 2 pi 800 Hz) with T_rigid, the same band with the ground's
+    part dT = T - T_rigid on a grid of period max(P, ``min_period``) [s] (see below; a rigid
+    ground has dT = 0 and no such grid), and, above W_lo/2, a short one (0.25 s) for T_rigid
+    only, joined by a raised-cosine crossover; so steps down to 1e-4 s see the rail on its
+    pads at high frequency.
+
+    The period of dT: a hysteretic ground loss (sgn Omega) gives dT a precursor with slow 1/t
+    tails, which alias over the period P (the response at t and t + P are summed): on the
+    default case (Biot layer, loss 0.03, 25 m/s, 4 wheels) the ballast kernel at P = 0.6 s
+    differs by 7 % of its largest value from the one at P = 40 s, at 4 s by 1 %. The floor
+    MIN_PERIOD = 10 s puts it below 0.3 %. T_rigid (the closed form with the track's own loss
+    law) keeps the period P: its kx rule is the costly one, and dT is only the table's kx range.
 
     Causality: hysteretic (sgn Omega) losses make the response start before the force. Its
     energy share is small, but its integral is not (about 20 % of the static deflection for
@@ -195,9 +228,18 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
         x = np.clip((w - 0.5 * w_lo) / (0.5 * w_lo), 0, 1)
         return 0.5 * (1 + np.cos(np.pi * x))
 
-    H_lo = _transfer_matrix(table, quantity, speed, om, d, window=win_lo)
-    r_full = _series(H_lo, om, dt, dw, n_fold)
-    info = {"dt": dt, "n_mem": n_mem, "w_lo": w_lo, "w_nyquist_internal": w_nyq}
+    T_g = max(T_lo, float(min_period))
+    if not flexible_ground(table) or round(T_g / dt) <= n_fold:
+        r_full = _series(_transfer_matrix(table, quantity, speed, om, d, window=win_lo), om, dt, dw, n_fold)
+    else:                    # T_rigid on the period T_lo, dT on T_g (see above): one time axis
+        r_full = _on_period(_series(_transfer_matrix(table, quantity, speed, om, d, parts=("rigid",),
+                                                     window=win_lo), om, dt, dw, n_fold), int(round(T_g / dt)))
+        n_fold = int(round(T_g / dt))
+        dw = 2 * math.pi / (n_fold * dt)
+        om = np.arange(0, w_lo + dw / 2, dw)
+        r_full += _series(_transfer_matrix(table, quantity, speed, om, d, parts=("delta",), window=win_lo),
+                          om, dt, dw, n_fold)
+    info = {"dt": dt, "n_mem": n_mem, "w_lo": w_lo, "w_nyquist_internal": w_nyq, "period": n_fold * dt}
     if hf and not isinstance(quantity, (int, np.integer)):
         n_hf = int(round(0.25 / dt))
         dwh = 2 * math.pi / (n_hf * dt)
