@@ -401,19 +401,13 @@ def test_soil_scatter_runtimes_and_reference(biot_fmus):
 def test_constant_speed_equals_fixed_speed_fmu_biot_ground(biot_fmus, tmp_path):
     """Default case (hysteretic soil loss 0.03) at a constant 25 m/s: rail, ballast and soil of
     the variable-speed FMU equal the fixed-speed FMU within 0.5 % of the largest response (the
-    issue's bound; measured 0.05 %, 0.28 %, 0.21 %). The fixed-speed rail/ballast kernels with
-    the frequency period 32x the memory, as the variable-speed rows' >= 10 s (the precursor's
-    aliasing; with make_kernels' 2x they differ by 1 % in the ballast)."""
-    from poro_model.receptance import zoh_kernels
-
+    issue's bound; measured 0.017 %, 0.049 %, 0.21 %). Both put the ground's part on a frequency
+    period of at least MIN_PERIOD = 10 s (the hysteretic precursor's aliasing): rail and ballast
+    are held to 0.1 %, which the fixed-speed kernels' former period of 2x the memory (0.6 s)
+    missed (0.070 %, 0.41 %)."""
     table, _, fmus = biot_fmus
     c, dt = 25.0, BIOT["dt"]
     arrays, _ = make_kernels(table, c, dt, BIOT["wheels"], BIOT["observers"], BIOT["memory"])
-    d = np.asarray(BIOT["wheels"])[:, None] - np.asarray(BIOT["wheels"])[None, :]
-    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
-    for q in ("rail", "ballast"):
-        r, _ = zoh_kernels(table, c, dt, uniq, arrays["rail"].shape[0], quantity=q, period_factor=32.0)
-        arrays[q] = r[:, inv.reshape(d.shape)]
     write_kernel_file(tmp_path / "f.bin", arrays)
     n = 200
     F = 1e5 * (1 + 0.3 * np.random.default_rng(2).standard_normal((n, 2)))
@@ -421,4 +415,4 @@ def test_constant_speed_equals_fixed_speed_fmu_biot_ground(biot_fmus, tmp_path):
     got = run_fmu(fmus["native"], F, np.full(n, c), dt=dt)
     for key in ("rail", "ballast", "soil"):
         err = np.max(np.abs(got[key] - fixed[key])) / np.max(np.abs(fixed[key]))
-        assert err < 5e-3, (key, err)
+        assert err < (1e-3 if key != "soil" else 5e-3), (key, err)

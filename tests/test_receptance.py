@@ -15,7 +15,7 @@ import pytest
 from poro_model.case import load_case
 from poro_model.fmu.build import DEFAULT_CASE
 from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance, zoh_kernels
-from poro_model.receptance.kernels import _Z
+from poro_model.receptance.kernels import _Z, MIN_PERIOD, flexible_ground
 from poro_model.response import moving_load_response
 
 CASE = load_case(DEFAULT_CASE)
@@ -132,6 +132,40 @@ def test_precursor_is_measured_and_causal_law_removes_it(table):
     _, info_h = zoh_kernels(th, 20.0, 1e-3, [0.0], 2000, "rail")
     assert abs(info_h["precursor_static_share"][0]) > 0.1
     assert abs(info_v["precursor_static_share"][0]) < 0.02
+
+
+def test_fixed_speed_ballast_kernel_converged_in_the_frequency_period(table):
+    # The soil's hysteretic loss (0.03) gives dT a precursor with slow 1/t tails that alias over
+    # the frequency grid's period. The ground part's period floor MIN_PERIOD = 10 s (instead of
+    # 2x the memory, 0.6 s here) brings the ballast kernel (d = 0, +-2.5 m; 0.3 s memory, 2 ms,
+    # 25 m/s) to within 1e-3 of its largest value of the 40 s-period one: measured 3.9e-4 at
+    # 10 s (the aliasing left, ~1/period), 2.7e-3 at the old 0.6 s. The reference puts only dT on
+    # 40 s (min_period): the ballast's T_rigid is zero, so it equals the full 40 s computation
+    # (checked: identical). The rail's aliasing is 7x smaller (2.3e-5 at 10 s, 1.5e-4 at 0.6 s).
+    dt, c, n, d = 2e-3, 25.0, 150, [-2.5, 0.0, 2.5]
+    assert flexible_ground(table) and MIN_PERIOD == 10.0
+    r, info = zoh_kernels(table, c, dt, d, n, "ballast")
+    assert info["period"] == pytest.approx(MIN_PERIOD)
+    ref, info_ref = zoh_kernels(table, c, dt, d, n, "ballast", min_period=40.0)
+    assert info_ref["period"] == pytest.approx(40.0)
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(r - ref)) < 1e-3 * scale
+    old, _ = zoh_kernels(table, c, dt, d, n, "ballast", min_period=0.0)     # 2x the memory
+    assert np.max(np.abs(old - ref)) > 2e-3 * scale     # the test can tell the two apart
+
+
+def test_rigid_ground_kernels_keep_their_period():
+    # On a rigid ground dT = 0: no ground part and no period floor, the kernels are those of
+    # the period 2x the memory (here with the hysteretic track law, whose precursor would show
+    # any change of period), bit for bit.
+    from poro_model.ground.layers import Ground, Rigid
+
+    track = replace(CASE.track, damping="hysteretic")
+    rigid = ReceptanceTable.compute(Ground((), Rigid()), track, Envelope(60.0, 20.0, 1.0, ()), workers=1)
+    assert not flexible_ground(rigid)
+    r, info = zoh_kernels(rigid, 20.0, 2e-3, [0.0], 150, "rail")
+    r0, _ = zoh_kernels(rigid, 20.0, 2e-3, [0.0], 150, "rail", min_period=0.0)
+    assert info["period"] == pytest.approx(0.6) and np.array_equal(r, r0)
 
 
 @pytest.mark.slow

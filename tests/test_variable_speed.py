@@ -170,29 +170,25 @@ def test_speed_outside_range_refused(soft):
 @pytest.mark.slow
 def test_constant_speed_equals_fixed_speed_kernels_biot_ground(small_table_path):
     """Default case (Biot layer, hysteretic soil loss 0.03): rail, ballast and soil of the
-    variable-speed convolution at a constant 25 m/s equal the fixed-speed kernels within 0.5 %
-    of the largest response. Soil: make_kernels' observer kernels. Rail and ballast:
-    zoh_kernels with the frequency period 32x the memory on both sides. The soil's hysteretic
-    loss gives a precursor with slow 1/t tails, folded into the first tap; the fixed-frame and
-    the moving-frame computations alias it differently over a finite period, and with
-    make_kernels' period of 2x the memory they differ by 0.9 % (rail) and 7 % (ballast) of the
-    largest response at this short 0.3 s memory; the difference shrinks as the period grows
-    (first ballast tap: 2.4 % apart at 8x, 0.2 % at 32x; the taps >= 1 agree to 1e-4)."""
+    variable-speed convolution at a constant 25 m/s equal make_kernels' fixed-speed kernels
+    within 0.5 % of the largest response. The soil's hysteretic loss gives a precursor with slow
+    1/t tails, folded into the first tap; the fixed-frame and the moving-frame computations
+    alias it differently over a finite period: with a period of 2x the memory they differ by
+    0.070 % (rail) and 0.41 % (ballast) of the largest response at this short 0.3 s memory.
+    Both sides put the ground's part on a period of at least MIN_PERIOD = 10 s (the Green's
+    function's track rows here as make_variable_speed_kernels does; zoh_kernels by default):
+    measured 0.017 %, 0.049 %, soil 0.21 %; rail and ballast are held to 0.1 %."""
     import dataclasses
 
-    from poro_model.receptance import zoh_kernels
+    from poro_model.receptance.kernels import MIN_PERIOD
 
     table = ReceptanceTable.load(small_table_path)
     dt, c = 2e-3, 25.0
     wheels, observers = [2.5, 0.0], [(8.0, 5.0)]
-    grid = dataclasses.replace(greens_grid(table, dt, 0.3, (0.0, 30.0), 2.5), period_factor=32.0)
+    grid = greens_grid(table, dt, 0.3, (0.0, 30.0), 2.5)
+    grid = dataclasses.replace(grid, period_factor=MIN_PERIOD / (grid.n_mem * dt))
     greens = greens_function(table, grid)
     arrays, _ = make_kernels(table, c, dt, wheels, observers, grid.n_mem * dt)
-    d = np.asarray(wheels)[:, None] - np.asarray(wheels)[None, :]
-    uniq, inv = np.unique(np.round(d, 9), return_inverse=True)
-    for q in ("rail", "ballast"):
-        r, _ = zoh_kernels(table, c, dt, uniq, grid.n_mem, quantity=q, period_factor=32.0)
-        arrays[q] = r[:, inv.reshape(d.shape)]
     rng = np.random.default_rng(2)
     n = 200
     forces = 1e5 * (1 + 0.3 * rng.standard_normal((n, 2)))
@@ -201,4 +197,4 @@ def test_constant_speed_equals_fixed_speed_kernels_biot_ground(small_table_path)
     got = simulate(model, np.full(n, c), forces)
     for q in ("rail", "ballast", "soil"):
         err = np.max(np.abs(got[q] - ref[q])) / np.max(np.abs(ref[q]))
-        assert err < 5e-3, (q, err)
+        assert err < (1e-3 if q != "soil" else 5e-3), (q, err)
