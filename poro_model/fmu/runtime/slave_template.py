@@ -43,6 +43,13 @@ fmi2FreeInstance/fmi2Reset). There is no way to return fmi2Error. The mapping us
 
 A communication step of m whole kernel steps (m = 1 .. MAX_SUBSTEPS) is done as m steps with
 the wheel forces held.
+
+GUID / instantiation token: not checked here, because pythonfmu (0.7.0) never hands it to the
+slave. Its fmi2Instantiate receives fmuGUID but calls the slave class with the keyword arguments
+instance_name, resources, logger and visible only (its C++ wrapper, fmi2.cpp and
+PySlaveInstance.cpp); nothing on the Python side sees the host's GUID. (An exception raised in
+__init__ would make that fmi2Instantiate log it at fmi2Fatal and return NULL, so a check is one
+line once pythonfmu passes the GUID.) The native runtime checks it against resources/token.txt.
 """
 
 import io
