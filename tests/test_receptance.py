@@ -15,7 +15,8 @@ import pytest
 from poro_model.case import load_case
 from poro_model.fmu.build import DEFAULT_CASE
 from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance, zoh_kernels
-from poro_model.receptance.kernels import _Z, MIN_PERIOD, flexible_ground
+from poro_model.receptance.greens import MIN_PERIOD
+from poro_model.receptance.kernels import _Z
 from poro_model.response import moving_load_response
 
 CASE = load_case(DEFAULT_CASE)
@@ -143,7 +144,7 @@ def test_fixed_speed_ballast_kernel_converged_in_the_frequency_period(table):
     # 40 s (min_period): the ballast's T_rigid is zero, so it equals the full 40 s computation
     # (checked: identical). The rail's aliasing is 7x smaller (2.3e-5 at 10 s, 1.5e-4 at 0.6 s).
     dt, c, n, d = 2e-3, 25.0, 150, [-2.5, 0.0, 2.5]
-    assert flexible_ground(table) and MIN_PERIOD == 10.0
+    assert not table.rigid_ground and MIN_PERIOD == 10.0
     r, info = zoh_kernels(table, c, dt, d, n, "ballast")
     assert info["period"] == pytest.approx(MIN_PERIOD)
     ref, info_ref = zoh_kernels(table, c, dt, d, n, "ballast", min_period=40.0)
@@ -162,7 +163,7 @@ def test_rigid_ground_kernels_keep_their_period():
 
     track = replace(CASE.track, damping="hysteretic")
     rigid = ReceptanceTable.compute(Ground((), Rigid()), track, Envelope(60.0, 20.0, 1.0, ()), workers=1)
-    assert not flexible_ground(rigid)
+    assert rigid.rigid_ground
     r, info = zoh_kernels(rigid, 20.0, 2e-3, [0.0], 150, "rail")
     r0, _ = zoh_kernels(rigid, 20.0, 2e-3, [0.0], 150, "rail", min_period=0.0)
     assert info["period"] == pytest.approx(0.6) and np.array_equal(r, r0)

@@ -175,18 +175,13 @@ def test_constant_speed_equals_fixed_speed_kernels_biot_ground(small_table_path)
     1/t tails, folded into the first tap; the fixed-frame and the moving-frame computations
     alias it differently over a finite period: with a period of 2x the memory they differ by
     0.070 % (rail) and 0.41 % (ballast) of the largest response at this short 0.3 s memory.
-    Both sides put the ground's part on a period of at least MIN_PERIOD = 10 s (the Green's
-    function's track rows here as make_variable_speed_kernels does; zoh_kernels by default):
+    Both sides put the ground's part on a period of at least MIN_PERIOD = 10 s (greens_grid's and
+    zoh_kernels' default):
     measured 0.017 %, 0.049 %, soil 0.21 %; rail and ballast are held to 0.1 %."""
-    import dataclasses
-
-    from poro_model.receptance.kernels import MIN_PERIOD
-
     table = ReceptanceTable.load(small_table_path)
     dt, c = 2e-3, 25.0
     wheels, observers = [2.5, 0.0], [(8.0, 5.0)]
     grid = greens_grid(table, dt, 0.3, (0.0, 30.0), 2.5)
-    grid = dataclasses.replace(grid, period_factor=MIN_PERIOD / (grid.n_mem * dt))
     greens = greens_function(table, grid)
     arrays, _ = make_kernels(table, c, dt, wheels, observers, grid.n_mem * dt)
     rng = np.random.default_rng(2)

@@ -17,20 +17,10 @@ import math
 
 import numpy as np
 
+from .greens import MIN_PERIOD
 from .table import TRACK_QUANTITIES, ReceptanceTable
 
-__all__ = ["moving_receptance", "zoh_kernels", "observer_kernels", "flexible_ground", "MIN_PERIOD"]
-
-#: [s] shortest frequency-grid period of the ground's part of the kernels on a flexible ground
-#: (zoh_kernels, observer_kernels, and the variable-speed Green's function's track rows): the
-#: precursor of a hysteretic (sgn Omega) ground loss has slow 1/t tails that alias over it
-MIN_PERIOD = 10.0
-
-
-def flexible_ground(table: ReceptanceTable) -> bool:
-    """Whether the table's ground is flexible: T - T_rigid not identically zero."""
-    return bool(table.ground) or table.static_singular != 0.0 or \
-        any(bool(np.any(a != 0)) for a in table.delta.values())
+__all__ = ["moving_receptance", "zoh_kernels", "observer_kernels"]
 
 
 # ----------------------------------------------------------------------------------------
@@ -196,10 +186,13 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
 
     The period of dT: a hysteretic ground loss (sgn Omega) gives dT a precursor with slow 1/t
     tails, which alias over the period P (the response at t and t + P are summed): on the
-    default case (Biot layer, loss 0.03, 25 m/s, 4 wheels) the ballast kernel at P = 0.6 s
-    differs by 7 % of its largest value from the one at P = 40 s, at 4 s by 1 %. The floor
-    MIN_PERIOD = 10 s puts it below 0.3 %. T_rigid (the closed form with the track's own loss
-    law) keeps the period P: its kx rule is the costly one, and dT is only the table's kx range.
+    default case (Biot layer, loss 0.03, 25 m/s, 4 wheels, 1 ms) the ballast kernel at P = 0.6 s
+    differs by 2.7 % of its largest value from the one at P = 40 s, at 4 s by 0.10 %, at the
+    floor MIN_PERIOD = 10 s by 0.058 % (rail 0.21 %, 0.008 %, 0.004 %). T_rigid (the closed form
+    with the track's own loss law) keeps the period P: its kx rule is the costly one. dT is
+    evaluated only where the path w - kx c meets the table's band (elsewhere it is the closed-
+    form S alone), so the longer grid costs little (make_kernels of that case: 2 s memory
+    17 s as before, 0.3 s memory 6.9 s against 5.2 s).
 
     Causality: hysteretic (sgn Omega) losses make the response start before the force. Its
     energy share is small, but its integral is not (about 20 % of the static deflection for
@@ -229,7 +222,7 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
         return 0.5 * (1 + np.cos(np.pi * x))
 
     T_g = max(T_lo, float(min_period))
-    if not flexible_ground(table) or round(T_g / dt) <= n_fold:
+    if table.rigid_ground or round(T_g / dt) <= n_fold:
         r_full = _series(_transfer_matrix(table, quantity, speed, om, d, window=win_lo), om, dt, dw, n_fold)
     else:                    # T_rigid on the period T_lo, dT on T_g (see above): one time axis
         r_full = _on_period(_series(_transfer_matrix(table, quantity, speed, om, d, parts=("rigid",),
