@@ -191,8 +191,8 @@ def zoh_kernels(table: ReceptanceTable, speed: float, dt: float, distances, n_me
     floor MIN_PERIOD = 10 s by 0.058 % (rail 0.21 %, 0.008 %, 0.004 %). T_rigid (the closed form
     with the track's own loss law) keeps the period P: its kx rule is the costly one. dT is
     evaluated only where the path w - kx c meets the table's band (elsewhere it is the closed-
-    form S alone), so the longer grid costs little (make_kernels of that case: 2 s memory
-    17 s as before, 0.3 s memory 6.9 s against 5.2 s).
+    form S alone), so the longer grid costs little (make_kernels of that case, one process:
+    2 s memory 17.4 s against 17.6 s with dT on 2x the memory, 0.3 s memory 6.9 s against 5.2 s).
 
     Causality: hysteretic (sgn Omega) losses make the response start before the force. Its
     energy share is small, but its integral is not (about 20 % of the static deflection for
