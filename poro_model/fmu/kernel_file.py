@@ -305,7 +305,8 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     period_factor : float, optional
         The track rows' frequency period in units of the memory; default: 2x the memory, and
         on a flexible ground at least MIN_PERIOD = 10 s (the soil's loss law, e.g. hysteretic,
-        may be non-causal; see :data:`poro_model.receptance.greens.MIN_PERIOD`).
+        may be non-causal; see :data:`poro_model.receptance.greens.MIN_PERIOD`, the
+        same floor as the fixed-speed kernels' ground part in :func:`zoh_kernels`).
 
     The working memory is checked before anything is computed (:func:`variable_speed_grid`).
     """

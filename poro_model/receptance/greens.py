@@ -95,11 +95,11 @@ TRACK_MARGIN = 2.0          # [m]
 DEFAULT_SOIL_XI = 60.0      # [m]
 #: cap of the working arrays of one computation [bytes]
 DEFAULT_MAX_BYTES = 3 * 2 ** 30
-#: the track rows' shortest frequency period [s] on a flexible ground: the soil's loss law
-#: (e.g. hysteretic) may be non-causal, and the precursor's slow 1/t tails alias over the
-#: period: on the default case (0.3 s memory, 25 m/s) the ballast differed from converged
-#: fixed-speed kernels by 7 % at a 0.6 s period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %,
-#: 0.2 %, 0.05 %)
+#: the track rows' shortest frequency period [s] on a flexible ground, here and in the fixed-speed
+#: kernels' ground part (kernels.zoh_kernels): the soil's loss law (e.g. hysteretic) may be
+#: non-causal, and the precursor's slow 1/t tails alias over the period: on the default case
+#: (0.3 s memory, 25 m/s) the ballast differed from converged fixed-speed kernels by 7 % at a
+#: 0.6 s period, 1.5 % at 2.4 s, 0.28 % at 9.6 s (rail 0.9 %, 0.2 %, 0.05 %)
 MIN_PERIOD = 10.0
 
 
