@@ -292,7 +292,10 @@ def test_workers_die_with_a_killed_parent(tmp_path):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups, /proc")
 def test_ctrl_c_stops_within_a_second_with_one_line_and_130(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen([sys.executable, "-m", "poro_model", "sweep", str(SEED), "--speeds", "0:100:8",
+    # 40 speeds (~30 s on 2 idle cores), so that the interrupt comes while the sweep runs. With
+    # 8 speeds one CI run (a loaded machine) saw exit 0 and no message; not reproduced in 10
+    # runs since, idle or loaded; the assertion now shows what the command printed
+    proc = subprocess.Popen([sys.executable, "-m", "poro_model", "sweep", str(SEED), "--speeds", "0:100:40",
                              "--workers", "2", "--json"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
@@ -310,7 +313,7 @@ def test_ctrl_c_stops_within_a_second_with_one_line_and_130(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, (proc.returncode, out[-300:], err)
     assert out == ""
     assert err.splitlines() == ["poro-model: interrupted (nothing was written)"], err
     assert elapsed < 1.5, elapsed      # 1 s, plus the interpreter's exit on a loaded machine
