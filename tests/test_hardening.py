@@ -292,12 +292,13 @@ def test_workers_die_with_a_killed_parent(tmp_path):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process groups, /proc")
 def test_ctrl_c_stops_within_a_second_with_one_line_and_130(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    # 40 speeds (~30 s on 2 idle cores), so that the interrupt comes while the sweep runs. With
-    # 8 speeds one CI run (a loaded machine) saw exit 0 and no message; not reproduced in 10
-    # runs since, idle or loaded; the assertion now shows what the command printed
-    proc = subprocess.Popen([sys.executable, "-m", "poro_model", "sweep", str(SEED), "--speeds", "0:100:40",
+    # the command starts with SIGINT's default action, as a foreground program in a terminal: a
+    # test run started as a background job of a non-interactive shell inherits SIGINT ignored
+    # (POSIX), and a Python started so keeps ignoring it (the sweep then ran to its end, exit 0)
+    proc = subprocess.Popen([sys.executable, "-m", "poro_model", "sweep", str(SEED), "--speeds", "0:100:8",
                              "--workers", "2", "--json"], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         for _ in range(200):
             if len(_children(proc.pid)) >= 2:
