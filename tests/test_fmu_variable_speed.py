@@ -18,14 +18,13 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from test_fmu_native import TOOLS, _require_tool
-from test_variable_speed import DT, FORCE, SOFT, T_HOLD, T_RAMP, _history, _td_params
-from timedomain_track import moving_force_response
+from test_variable_speed import DT, FORCE, SOFT, T_HOLD, T_RAMP, _history, assert_time_domain
 
 from poro_model.fmu.build import build_fmu
 from poro_model.fmu.kernel_file import load_kernels, make_kernels, make_variable_speed_kernels, write_kernel_file
 from poro_model.fmu.variables import fmu_variables
 from poro_model.ground.layers import Ground, Rigid
-from poro_model.receptance import Envelope, ReceptanceTable, moving_receptance
+from poro_model.receptance import Envelope, ReceptanceTable
 from poro_model.receptance.greens import greens_function, greens_grid
 from poro_model.receptance.moving import VariableSpeedTrack, simulate
 from poro_model.track import Track
@@ -175,18 +174,8 @@ def test_against_time_domain(soft_table, vs_fmus, c0, c1):
     static deflection of the independent FD/Newmark solution; the frozen-speed steady response
     is worse by > 5 % of static and > 10x the FMU's error (after the start-up transient)."""
     c = _history(c0, c1)
-    static = moving_receptance(soft_table, 0.0, [0.0], 0.0)[0].real * FORCE
     got = run_fmu(vs_fmus["one_native"], np.full((c.size, 1), FORCE), c)
-    pos = np.concatenate([[0.0], np.cumsum(c * DT)])
-    assert np.max(np.abs(got["train_position"][:, 0] - pos[1:])) <= 1e-12 * pos[-1]
-    ref = moving_force_response(_td_params(), FORCE, pos + 50.0, DT, 0.0, 100.0 + pos[-1], 0.025, n_sub=4)
-    err = np.max(np.abs(got["rail"][:, 0] - ref)) / static
-    assert err < 0.01, err
-    t = (np.arange(c.size) + 1) * DT
-    late = t > 0.15
-    frozen = np.array([moving_receptance(soft_table, ci, [0.0], 0.0)[0].real for ci in c[late][::5]]) * FORCE
-    err_frozen = np.max(np.abs(frozen - ref[late][::5])) / static
-    assert err_frozen > 0.05 and err_frozen > 10 * err, (err_frozen, err)
+    assert_time_domain(soft_table, c, got["rail"][:, 0], got["train_position"][:, 0])
 
 
 def test_runtimes_equal_each_other_and_the_reference(soft_table, vs_fmus):

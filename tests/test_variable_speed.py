@@ -124,15 +124,22 @@ def test_against_time_domain(soft, c0, c1):
     load has decayed; measured: convolution 0.25 % / 0.28 %, frozen 18 % / 25 % of static)."""
     table, greens = soft
     c = _history(c0, c1)
-    static = moving_receptance(table, 0.0, [0.0], 0.0)[0].real * FORCE
     model = VariableSpeedTrack(greens, [0.0], speed_range=(100.0, 220.0))
     got = simulate(model, c, [[FORCE]])
+    assert_time_domain(table, c, got["rail"][:, 0], np.ravel(got["train_position"]))
+
+
+def assert_time_domain(table, c, rail, train_position):
+    """The checks of a run with the speed history c (one wheel, constant FORCE): train_position
+    is the integrated speed to round-off; the rail under the force within 1 % of the static
+    deflection of the independent FD/Newmark solution; the frozen-speed steady response worse
+    by > 5 % of static and > 10x the run's own error after 0.15 s (the start-up transient)."""
+    static = moving_receptance(table, 0.0, [0.0], 0.0)[0].real * FORCE
     pos = np.concatenate([[0.0], np.cumsum(c * DT)])
-    # train_position is the integrated speed, to round-off
-    assert np.max(np.abs(got["train_position"] - pos[1:])) <= 1e-12 * pos[-1]
+    assert np.max(np.abs(train_position - pos[1:])) <= 1e-12 * pos[-1]
     # time domain: dx = 2.5 cm, 4 sub-steps; halving both changes it by < 0.2 % of static (slow test)
     ref = moving_force_response(_td_params(), FORCE, pos + 50.0, DT, 0.0, 100.0 + pos[-1], 0.025, n_sub=4)
-    err = np.max(np.abs(got["rail"][:, 0] - ref)) / static
+    err = np.max(np.abs(rail - ref)) / static
     assert err < 0.01, err
     t = (np.arange(c.size) + 1) * DT
     late = t > 0.15
