@@ -22,7 +22,6 @@ import os
 import numpy as np
 
 from ..receptance import ReceptanceTable, observer_kernels, zoh_kernels
-from ..receptance.greens import MIN_PERIOD as _GREENS_MIN_PERIOD
 from .runtime.kernels import (
     _HEADER,
     _VS_HEADER,
@@ -56,9 +55,6 @@ VS_DEFAULT_TOLERANCE = 1e-6
 #: 1e-6 the default case's rail changed by 3.4e-6 of its maximum (2 wheels, 0.3 s memory), at 1e-7
 #: by 9e-8 (float32 alone: 2e-8; tests/test_fmu_variable_speed.py); the native step skips them
 ORDER_TOLERANCE = 1e-7
-#: [s] shortest frequency period of a build's track rows on a flexible ground (its one home:
-#: poro_model.receptance.greens.MIN_PERIOD)
-MIN_PERIOD = _GREENS_MIN_PERIOD
 
 
 def _layout(table, speed, dt, wheels, observers, memory):
@@ -271,14 +267,20 @@ def variable_speed_grid(table, speed_range, dt: float, wheels, observers, memory
     (:meth:`~poro_model.receptance.table.ReceptanceTable.plan`), its working memory checked
     against the cap (ValueError naming the sizes): called before the table is computed, the
     refusal costs nothing."""
+    return _variable_speed_plan(table, speed_range, dt, wheels, observers, memory, order, period_factor)[-1]
+
+
+def _variable_speed_plan(table, speed_range, dt, wheels, observers, memory, order, period_factor):
+    """(c_min, c_max, the checked layout of :func:`_layout`, the size-checked Green's grid)."""
     from ..receptance.greens import check_greens_size, greens_grid
 
     c_min, c_max = check_speed_range(speed_range)
-    wheels, d, obs, n_mem, _, _ = _layout(table, c_max, dt, wheels, observers, memory)
+    layout = _layout(table, c_max, dt, wheels, observers, memory)
+    _, d, obs, n_mem, _, _ = layout
     grid = greens_grid(table, dt, n_mem * dt, (c_min, c_max), max(float(np.max(np.abs(d))), 1e-3),
                        order=order, period_factor=period_factor)
     check_greens_size(table, grid, table.offsets.size if obs.shape[0] else 0)
-    return grid
+    return c_min, c_max, layout, grid
 
 
 def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, wheels, observers,
@@ -315,11 +317,11 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     from ..receptance.greens import greens_function
     from ..receptance.moving import VariableSpeedTrack
 
-    c_min, c_max = check_speed_range(speed_range)
-    wheels, d, obs, n_mem, uniq, inv = _layout(table, c_max, dt, wheels, observers, memory)
     t0 = time.perf_counter()
+    c_min, c_max, layout, grid = _variable_speed_plan(table, speed_range, dt, wheels, observers, memory, order,
+                                                      period_factor)
+    wheels, d, obs, n_mem, uniq, inv = layout
     d_max = float(np.max(np.abs(d)))
-    grid = variable_speed_grid(table, (c_min, c_max), dt, wheels, obs, n_mem * dt, order, period_factor)
     G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
     model = VariableSpeedTrack(G, wheels, [tuple(o) for o in obs], (c_min, c_max), table=table)
     h, P = grid.xi_step, grid.order + 1
