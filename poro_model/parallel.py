@@ -39,10 +39,10 @@ _BLAS_LIMIT = None
 
 def _worker_init() -> None:
     global _BLAS_LIMIT
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # first: a Ctrl-C is the parent's alone
     from threadpoolctl import threadpool_limits
 
     _BLAS_LIMIT = threadpool_limits(limits=1, user_api="blas")
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:
             import ctypes
