@@ -116,9 +116,6 @@ def cmd_build_fmu(args) -> str:
     if speed_range is not None:
         if args.speed is not None:
             raise UsageError("--speed and --speed-range exclude each other (a fixed-speed or a variable-speed FMU)")
-        if case.track.rails != 1:
-            raise UsageError("--speed-range: a variable-speed FMU of a two-rail track (rails = 2) is not "
-                             "supported yet; build a fixed-speed FMU (--speed) or use a single-rail case")
     speed = args.speed if args.speed is not None else (case.load.speed if case.load.speed > 0 else DEFAULT_SPEED)
     if speed_range is not None:
         speed = speed_range[1]

@@ -125,15 +125,14 @@ def render_slave_source(class_name: str) -> str:
 def _variable_table(kernels):
     """The variables of a kernel file's layout; two rails: its contacts must be the left wheels
     then the right wheels (the naming of poro_model.fmu.variables)."""
-    if getattr(kernels, "variable_speed", False):
-        return fmu_variables(kernels.nw, kernels.no, speed_input=True)
+    vs = getattr(kernels, "variable_speed", False)
     if kernels.rails == 1:
-        return fmu_variables(kernels.nw, kernels.no)
+        return fmu_variables(kernels.nw, kernels.no, speed_input=vs)
     n = kernels.nw // 2
     if kernels.nw % 2 or list(kernels.contact_side) != [0] * n + [1] * n:
         raise ValueError("a two-rail kernel file must list the left wheels' contacts then the "
                          "right wheels' (contact_side = 0 ... 0 1 ... 1, as many of each)")
-    return fmu_variables(n, kernels.no, rails=2)
+    return fmu_variables(n, kernels.no, rails=2, speed_input=vs)
 
 
 def _xml_attrs(attrs: dict) -> str:
@@ -509,7 +508,7 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
     tolerance : kernel file trimming tolerance (default ``kernel_file.DEFAULT_TOLERANCE``)
     progress : called as progress(done, total) while the table is computed
     speed_range : (MIN, MAX) [m/s]: a variable-speed FMU (``speed`` an input in the range;
-        kernel format v3); None: the fixed-speed FMU at ``speed``
+        kernel format v3, one or two rails); None: the fixed-speed FMU at ``speed``
     """
     from ..case import load_case
     from ..receptance import Envelope, ReceptanceTable
@@ -520,9 +519,6 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
         raise ValueError(f"case '{case_path}' has no [track]: the FMU is of a track on the ground")
     if speed_range is not None:
         speed_range = check_speed_range(speed_range)
-        if case.track.rails != 1:
-            raise ValueError("--speed-range: a variable-speed FMU of a two-rail track (rails = 2) is not "
-                             "supported yet; build a fixed-speed FMU (--speed) or use a single-rail case")
         speed = speed_range[1]
     if speed is None:
         speed = case.load.speed if case.load.speed > 0 else DEFAULT_SPEED

@@ -33,6 +33,7 @@ from .runtime.kernels import (
     KERNEL_MAGIC,
     VS_FORMAT_VERSION,
     VS_HEADER_SIZE,
+    VS_HEADER_SIZE_RAILS,
     KernelFileError,
     Kernels,
     VariableSpeedKernels,
@@ -324,7 +325,7 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     d_max = float(np.max(np.abs(d)))
     G = greens_function(table, grid, soil=obs.shape[0] > 0, progress=progress)
     model = VariableSpeedTrack(G, wheels, [tuple(o) for o in obs], (c_min, c_max), table=table)
-    h, P = grid.xi_step, grid.order + 1
+    h = grid.xi_step
     lags = np.arange(n_mem)
     slack = 1e-9 * max(1.0, c_max)
     k_lo = np.floor((-d_max + (c_min - slack) * (lags + 0.5) * dt) / h).astype(np.int64) - 2
@@ -332,28 +333,69 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
     width = int(np.max(k_hi - k_lo)) + 1
     k = k_lo[:, None] + np.arange(width)[None, :]                      # (n_mem, width) signed nodes
     inside = (np.abs(k) <= grid.n_xi - 1) & (k <= k_hi[:, None])
-    col = np.where(inside, np.abs(k), 0)
+    band = _BandRows(k, inside, np.where(inside, np.abs(k), 0), lags)
     arrays = {"format_version": np.array(VS_FORMAT_VERSION), "dt": np.array(float(dt)),
               "speed_min": np.array(c_min), "speed_max": np.array(c_max), "n_mem": np.array(n_mem),
               "wheel_position": wheels, "observer_x": obs[:, 0].copy(), "observer_y": obs[:, 1].copy(),
               "xi_step": np.array(h), "soil_xi_step": np.array(grid.soil_xi_step), "track_lo": k_lo,
               "residual_speed": model.residual_speed.copy(), "window": model.window.copy()}
-    for q in ("rail", "ballast"):
-        rows = getattr(G, q)                                            # (P, n_mem, n_xi)
-        out = np.zeros((P, n_mem, width))
-        for p in range(P):
-            sign = np.where(k < 0, float((-1) ** p), 1.0)
-            out[p] = np.where(inside, rows[p][lags[:, None], col] * sign, 0.0)
-        arrays[q] = out
-        arrays["residual_" + q] = model.residual[q].copy()
-        arrays["precursor_" + q] = model.precursor[q].copy()
-    soil = np.zeros((obs.shape[0], P, grid.soil_n_xi, n_mem))
-    for o, row in enumerate(model.observer_row):
-        soil[o] = np.swapaxes(G.soil[row], 1, 2)
-    arrays["soil"] = soil
+    if table.track.rails == 2:
+        _two_rail_variable_arrays(arrays, G, model, band, obs)
+    else:
+        for q in ("rail", "ballast"):
+            arrays[q] = band(getattr(G, q))
+            arrays["residual_" + q] = model.residual[q].copy()
+            arrays["precursor_" + q] = model.precursor[q].copy()
+        soil = np.zeros((obs.shape[0], grid.order + 1, grid.soil_n_xi, n_mem))
+        for o, row in enumerate(model.observer_row):
+            soil[o] = np.swapaxes(G.soil[row], 1, 2)
+        arrays["soil"] = soil
     info = {"grid": grid, "greens_info": G.info, "seconds": time.perf_counter() - t0,
             "precursor": [max(v) for v in G.info.get("precursor", {}).values()] or [0.0]}
     return arrays, info
+
+
+class _BandRows:
+    """The track rows (P, n_mem, n_xi) on xi >= 0 cut to each lag's band of signed nodes k
+    (n_mem, width): g_p(k h) = (-1)^p g_p(|k| h) for k < 0 (the parity), zero outside."""
+
+    def __init__(self, k, inside, col, lags):
+        self.k, self.inside, self.col, self.lags = k, inside, col, lags
+
+    def __call__(self, rows) -> np.ndarray:
+        out = np.zeros((rows.shape[0],) + self.k.shape)
+        for p in range(rows.shape[0]):
+            sign = np.where(self.k < 0, float((-1) ** p), 1.0)
+            out[p] = np.where(self.inside, rows[p][self.lags[:, None], self.col] * sign, 0.0)
+        return out
+
+
+def _two_rail_variable_arrays(arrays, G, model, band, obs):
+    """The two-rail entries of a variable-speed kernel file from the heave and roll Green's
+    functions, as the fixed-speed file's side blocks (:func:`_side_blocks`): contacts = the
+    left wheels then the right wheels; track rows ``rail``/``ballast`` between contacts on the
+    same rail, (heave + roll)/2, and ``rail_cross``/``ballast_cross`` across, (heave - roll)/2
+    (the runtime picks a pair's rows by its sides, no arithmetic); residual and precursor
+    tables (n_c, 2 nw, 2 nw) in blocks; soil (heave(|y|) +- sgn(y) roll(|y|))/2 of left
+    (``soil``) and right (``soil_right``) contacts."""
+    wheels = arrays["wheel_position"]
+    nw = wheels.size
+    arrays.update(wheel_position=np.concatenate([wheels, wheels]), rails=np.array(2),
+                  contact_side=np.repeat(np.array([0, 1]), nw))
+    for q in ("rail", "ballast"):
+        heave, roll = band(getattr(G, q)), band(getattr(G, q + "_roll"))
+        arrays[q], arrays[q + "_cross"] = 0.5 * (heave + roll), 0.5 * (heave - roll)
+        for kind in ("residual_", "precursor_"):
+            table = model.residual if kind == "residual_" else model.precursor
+            arrays[kind + q] = _side_blocks(table[q], table[q + "_roll"])
+    n_off = G.offsets.size
+    shape = (obs.shape[0], G.grid.order + 1, G.grid.soil_n_xi, G.grid.n_mem)
+    left, right = np.zeros(shape), np.zeros(shape)
+    for o, row in enumerate(model.observer_row):
+        heave, roll = np.swapaxes(G.soil[row], 1, 2), np.swapaxes(G.soil[row + n_off], 1, 2)
+        sgn = float(np.sign(obs[o, 1]))
+        left[o], right[o] = 0.5 * (heave + sgn * roll), 0.5 * (heave - sgn * roll)
+    arrays["soil"], arrays["soil_right"] = left, right
 
 
 def _lag_range(a, thresholds):
@@ -366,35 +408,39 @@ def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANC
     """The bytes of a format-v3 kernel file from validated in-memory ``arrays``: float32 rows,
     the series terms p >= 1 of a lag set to zero where c_max^p |g_p| < ORDER_TOLERANCE x max |g_0|,
     each track lag trimmed to the nodes above ``tolerance`` x the largest |value| of its term
-    (rail and ballast together), the lags after the last such one dropped, each soil row (o, p, k)
-    trimmed to its lags above tolerance x that observer's term's largest |value|."""
+    (all track rows together: rail and ballast, two rails also their cross-side rows), the lags
+    after the last such one dropped, each soil row (s, o, p, k) trimmed to its lags above
+    tolerance x that observer's (kernel set's) term's largest |value|. One rail: the 104-byte
+    header; two rails: the 112-byte header of the two-rail extension."""
     if not (np.isfinite(tolerance) and 0.0 <= tolerance < 1.0):
         raise ValueError(f"tolerance = {tolerance!r} must be in [0, 1)")
     K = VariableSpeedKernels(arrays)
-    nw, no, n_mem, P = K.nw, K.no, K.n_mem, K.n_order
-    f32 = {q: getattr(K, q).astype("<f4") for q in ("rail", "ballast", "soil")}
-    for q, a in f32.items():
+    nw, no, n_mem, P, S = K.nw, K.no, K.n_mem, K.n_order, K.rails
+    # track rows (rail sets, then ballast sets) and soil kernel sets in the file's order
+    f32 = [a.astype("<f4") for a in K.track_rows]                     # 2 S x (P, n, width)
+    soil32 = np.stack(K.soil_sets).astype("<f4")                      # (S, no, P, n_xs, n_mem)
+    for q, a in zip(("track rows", "soil"), (np.stack(f32), soil32)):
         if not np.all(np.isfinite(a)):
-            raise KernelFileError(f"'{q}' has values beyond the float32 range")
+            raise KernelFileError(f"'{q}' have values beyond the float32 range")
     # the series terms p >= 1 of a lag whose largest c_max^p |g_p| is below ORDER_TOLERANCE x the
-    # largest |g_0| (rail and ballast each) are set to zero: the C runtime skips them (lower order)
-    for q in ("rail", "ballast"):
-        top = float(np.abs(f32[q][0]).max())
+    # largest |g_0| (each track row) are set to zero: the C runtime skips them (lower order)
+    for rows in f32:
+        top = float(np.abs(rows[0]).max())
         for p in range(1, P):
-            small = K.speed_max ** p * np.abs(f32[q][p]).max(axis=1) < ORDER_TOLERANCE * top
-            f32[q][p][small] = 0.0
-    both = np.concatenate([f32["rail"], f32["ballast"]])               # (2P, n, width)
-    thr = tolerance * np.abs(both).reshape(2 * P, -1).max(axis=1)
+            small = K.speed_max ** p * np.abs(rows[p]).max(axis=1) < ORDER_TOLERANCE * top
+            rows[p][small] = 0.0
+    both = np.concatenate(f32)                                         # (2 S P, n, width)
+    thr = tolerance * np.abs(both).reshape(2 * S * P, -1).max(axis=1)
     ranges = np.array([_lag_range(both[:, l, :], thr) for l in range(K.n_track)], np.int64).reshape(-1, 2)
     kept = np.flatnonzero(ranges[:, 1] > 0)
     n_track = int(kept[-1]) + 1 if kept.size else 1
     ranges = ranges[:n_track]
     lo = K.track_lo[:n_track] + ranges[:, 0]
-    track_vals = [np.concatenate([f32[q][p, l, r0:r0 + c] for l, (r0, c) in enumerate(ranges)])
-                  for q in ("rail", "ballast") for p in range(P)]
-    soil = f32["soil"].reshape(no * P * K.n_xs, n_mem)
+    track_vals = [np.concatenate([rows[p, l, r0:r0 + c] for l, (r0, c) in enumerate(ranges)])
+                  for rows in f32 for p in range(P)]
+    soil = soil32.reshape(S * no * P * K.n_xs, n_mem)
     sranges = np.zeros((soil.shape[0], 2), np.int64)
-    top = np.abs(f32["soil"]).reshape(no * P, -1).max(axis=1) if no else np.zeros(0)
+    top = np.abs(soil32).reshape(S * no * P, -1).max(axis=1) if no else np.zeros(0)
     for r in range(soil.shape[0]):
         sranges[r] = _row_range(soil[r], tolerance * float(top[r // K.n_xs]))
     rows = [soil[r, s0:s0 + c] for r, (s0, c) in enumerate(sranges)]
@@ -402,7 +448,8 @@ def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANC
     header = np.zeros((), _VS_HEADER)
     header["magic"] = KERNEL_MAGIC
     n_band = int(ranges[:, 1].sum())
-    for key, value in (("format_version", VS_FORMAT_VERSION), ("header_size", VS_HEADER_SIZE), ("nw", nw),
+    for key, value in (("format_version", VS_FORMAT_VERSION), ("header_size", VS_HEADER_SIZE if S == 1 else
+                                                                VS_HEADER_SIZE_RAILS), ("nw", nw),
                        ("no", no), ("n_mem", n_mem), ("n_track", n_track), ("n_order", P),
                        ("n_c", K.residual_speed.size), ("n_xs", K.n_xs), ("n_band", n_band),
                        ("n_soil", int(sranges[:, 1].sum())), ("dt", K.dt), ("speed_min", K.speed_min),
@@ -413,5 +460,7 @@ def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANC
     f8 = [np.asarray(a, "<f8").tobytes() for a in (K.wheel_position, K.observer_x, K.observer_y,
                                                    K.residual_speed, K.window,
                                                    *(getattr(K, k) for k in _VS_RESIDUALS))]
+    rails = [] if S == 1 else [np.array([S, 0], "<u4").tobytes()]
+    side = [] if S == 1 else [K.contact_side.astype("<i4").tobytes()]
     i4 = [a.astype("<i4").tobytes() for a in (lo, ranges[:, 1], sranges[:, 0], sranges[:, 1])]
-    return b"".join([header.tobytes(), *f8, *i4, np.ascontiguousarray(planes).tobytes()])
+    return b"".join([header.tobytes(), *rails, *f8, *side, *i4, np.ascontiguousarray(planes).tobytes()])

@@ -85,7 +85,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..track import track_coefficients
+from ..track import track_coefficients, track_springs
 from .table import ReceptanceTable, TablePlan
 
 __all__ = ["GreensGrid", "GreensFunction", "greens_grid", "greens_sizes", "check_greens_size", "greens_function",
@@ -149,10 +149,8 @@ def greens_grid(table: ReceptanceTable | TablePlan, dt: float, memory: float, sp
     table or of its plan (:meth:`ReceptanceTable.plan`, before the table is computed).
 
     ``period_factor``: the track rows' frequency period in units of the memory; default 2, and
-    on a flexible ground at least MIN_PERIOD [s]."""
-    if table.track.rails != 1:
-        raise ValueError("the variable-speed Green's function is of a single-rail table; "
-                         "a two-rail table (rails = 2) is not supported by it yet")
+    on a flexible ground at least MIN_PERIOD [s]. A two-rail table's heave and roll rows share
+    the grid (the roll's rail has the heave's bending length)."""
     c_min, c_max = (float(v) for v in speed_range)
     if not (0 <= c_min <= c_max):
         raise ValueError(f"speed range {c_min:g}:{c_max:g} m/s must satisfy 0 <= MIN <= MAX")
@@ -186,26 +184,40 @@ def pulse_moments(omega, dt: float, order: int) -> np.ndarray:
     return np.stack([E @ (u ** p) / math.factorial(p) for p in range(order + 1)])
 
 
-def _support_stiffness(track, omega):
-    """s(W) = k_P - m_R W^2 + k_P^2 / A3 [N/m2]: T_rigid(rail) = 1 / (EI k^4 + s)."""
-    A1, A3, _, _, kp = track_coefficients(track, 0.0, omega)
-    return A1 + kp ** 2 / A3
+def _support_stiffness(track, omega, quantity: str = "rail"):
+    """s(W) [N/m2] of T_rigid = 1 / (EI k^4 + s) of ``quantity`` (rail, or two rails rail /
+    rail_roll): one rail s = k_P - m_R W^2 + k_P^2 / A3; two rails (poro_model.track, a6 = 0 and
+    a_roll = 0) heave s_h = k_P - m_R W^2 + 2 k_P^2 / (A3 - k_P) (two pads on the sleeper), roll
+    s_a = k_P - m_R W^2 + 2 (k_P d)^2 / B3, d half the rail spacing, B3 the sleeper's and the
+    ballast's roll dynamic stiffness (two_rail_roll)."""
+    A1, A3, A4, _, kp = track_coefficients(track, 0.0, omega)
+    if track.rails == 1:
+        return A1 + kp ** 2 / A3
+    if quantity == "rail":
+        return A1 + 2.0 * kp ** 2 / (A3 - kp)
+    _, kb = track_springs(track, omega)
+    w2 = np.asarray(omega, float) ** 2
+    d = 0.5 * track.rail_spacing
+    B3 = (track.roll_inertia * w2 + track.ballast_half_width ** 2 / 3.0 * (track.ballast_mass * w2 / 3.0 - kb)
+          - 2.0 * kp * d ** 2)
+    return A1 + 2.0 * (kp * d) ** 2 / B3
 
 
-def rigid_rail_line(track, xi, omega, p: int = 0) -> np.ndarray:
+def rigid_rail_line(track, xi, omega, p: int = 0, quantity: str = "rail") -> np.ndarray:
     """(1/2 pi) int (-i k)^p e^{i k xi} T_rigid(k, W) dk for xi >= 0: (n_omega, n_xi) complex.
 
-    T_rigid = 1 / (EI k^4 + s(W)); residues at the two roots of k^4 = -s/EI in Im k > 0."""
-    k, E = _rigid_roots_exp(track, xi, omega)
+    T_rigid = 1 / (EI k^4 + s(W)) of ``quantity`` ('rail'; two rails also 'rail_roll');
+    residues at the two roots of k^4 = -s/EI in Im k > 0."""
+    k, E = _rigid_roots_exp(track, xi, omega, quantity)
     coef = 1j * (-1j * k) ** p / (4 * track.EI * k ** 3)    # (n, 2)
     return np.einsum("nm,nmx->nx", coef, E)
 
 
-def _rigid_roots_exp(track, xi, omega):
+def _rigid_roots_exp(track, xi, omega, quantity: str = "rail"):
     """The two roots k_m (Im k_m > 0) of EI k^4 + s(W) = 0, (n, 2), and exp(i k_m xi), (n, 2, n_xi)."""
     om = np.atleast_1d(np.asarray(omega, float))
     xi = np.atleast_1d(np.asarray(xi, float))
-    s = _support_stiffness(track, om).astype(complex)
+    s = _support_stiffness(track, om, quantity).astype(complex)
     base = (-s / track.EI) ** 0.25                    # principal root
     roots = base[:, None] * np.array([1, 1j, -1, -1j])[None, :]
     # exactly two roots lie in the upper half plane when Im s != 0 or s > 0
@@ -232,10 +244,13 @@ def _k_plan(table, h_xi, xi_max):
 
 
 def greens_sizes(table: ReceptanceTable | TablePlan, grid: GreensGrid, n_soil: int) -> dict:
-    """Bytes of the result and of the largest working array of :func:`greens_function`."""
+    """Bytes of the result and of the largest working array of :func:`greens_function` for
+    ``n_soil`` soil offsets; a two-rail table counts its roll functions too (rail_roll,
+    ballast_roll and a roll row per offset: twice the rows)."""
     P = grid.order + 1
-    track_out = 2 * P * grid.n_mem * grid.n_xi * 8
-    soil_out = n_soil * P * grid.n_mem * grid.soil_n_xi * 8
+    modes = table.track.rails                       # heave (and roll) of rail and ballast
+    track_out = 2 * modes * P * grid.n_mem * grid.n_xi * 8
+    soil_out = modes * n_soil * P * grid.n_mem * grid.soil_n_xi * 8
     n_fold_t = int(round(grid.period_factor * grid.n_mem))
     n_fold_s = int(round(grid.soil_period_factor * grid.n_mem))
     work_t = P * n_fold_t * grid.n_xi * 16
@@ -265,11 +280,17 @@ def check_greens_size(table: ReceptanceTable | TablePlan, grid: GreensGrid, n_so
 @dataclass
 class GreensFunction:
     """g_p(xi, l) on the grid: ``rail``, ``ballast`` (order+1, n_mem, n_xi) at xi = k xi_step,
-    ``soil`` (n_offsets, order+1, n_mem, soil_n_xi) at xi = k soil_xi_step, for the table's
+    ``soil`` (n_rows, order+1, n_mem, soil_n_xi) at xi = k soil_xi_step, for the table's
     ``offsets`` [m]; [m/N]. ``rail_pre``, ``ballast_pre`` (order+1, n_pre, n_xi): the track
     rows at t = 0, -dt, -2 dt, ... (the precursor; the moving convolution folds it into the
     current step along the path at the current speed, as the fixed-speed kernels do).
-    ``info`` holds the precursor's energy share and the sizes."""
+    ``info`` holds the precursor's energy share and the sizes.
+
+    Two rails (the table's ``track.rails`` = 2): ``rail``, ``ballast`` are the heave (per unit
+    load on each rail), ``rail_roll``, ``ballast_roll`` (and their ``_pre``) the roll (per unit
+    antisymmetric load, at the left rail; ballast_roll = psi d, the ballast base under it), and
+    ``soil`` holds the heave rows of the offsets then their roll rows (y = +offset), n_rows =
+    2 n_offsets, as the table's soil rows (table.soil_row)."""
 
     grid: GreensGrid
     rail: np.ndarray
@@ -280,6 +301,21 @@ class GreensFunction:
     rail_pre: np.ndarray | None = None
     ballast_pre: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    rail_roll: np.ndarray | None = None
+    ballast_roll: np.ndarray | None = None
+    rail_roll_pre: np.ndarray | None = None
+    ballast_roll_pre: np.ndarray | None = None
+
+    @property
+    def quantities(self) -> tuple:
+        """The track quantities held: rail, ballast (and two rails: rail_roll, ballast_roll)."""
+        return ("rail", "ballast") + (() if self.rail_roll is None else ("rail_roll", "ballast_roll"))
+
+    def soil_row(self, j: int, roll: bool = False) -> int:
+        """Row of ``soil`` of offset index j: its heave row, or (two rails, ``roll``) its roll row."""
+        if roll and self.rail_roll is None:
+            raise ValueError("a single-rail Green's function has no roll rows")
+        return int(j) + (self.offsets.size if roll else 0)
 
     def rows(self, q) -> tuple:
         """(order+1, n_mem, n_xi) rows of 'rail', 'ballast' or a soil offset index, and their step."""
@@ -355,8 +391,8 @@ def _chunk_rows(n_cols, target=2 ** 25):
     return max(8, min(4096, target // max(16 * n_cols, 1)))
 
 
-def _rail_rigid(track, grid, xi, progress=None):
-    """Rigid-track part of the rail rows, (order+1, n_mem, n_xi)."""
+def _rail_rigid(track, grid, xi, progress=None, quantity="rail"):
+    """Rigid-track part of the rail rows of ``quantity`` (rail, rail_roll), (order+1, n_mem, n_xi)."""
     dt, P = grid.dt, grid.order + 1
     n_fold, dw, n_w = _freq_plan(dt, grid.n_mem, grid.period_factor, grid.oversample * math.pi / dt)
     acc = np.zeros((P, n_fold, xi.size), complex)
@@ -365,13 +401,13 @@ def _rail_rigid(track, grid, xi, progress=None):
         n_idx = np.arange(s, min(s + ch, n_w))
         om = n_idx * dw
         M = pulse_moments(om, dt, grid.order)
-        k, E = _rigid_roots_exp(track, xi, om)
+        k, E = _rigid_roots_exp(track, xi, om, quantity)
         for p in range(P):
             coef = 1j * (-1j * k) ** p / (4 * track.EI * k ** 3)
             A = np.einsum("nm,nmx->nx", coef, E)
             _fold_add(acc[p], n_idx, A * M[p][:, None])
         if progress:
-            progress("rail (rigid track)", min(s + ch, n_w), n_w)
+            progress(f"{quantity} (rigid track)", min(s + ch, n_w), n_w)
     return acc, dw
 
 
@@ -404,36 +440,43 @@ def _tabulated(table, q, grid, xi_step, n_xi, period_factor, progress=None, labe
 
 def greens_function(table: ReceptanceTable, grid: GreensGrid, *, soil: bool = True,
                     max_bytes: int = DEFAULT_MAX_BYTES, progress=None) -> GreensFunction:
-    """g_p(xi, l) of rail, ballast and (with ``soil``) every soil row of the table on ``grid``.
+    """g_p(xi, l) of rail, ballast and (with ``soil``) every soil row of the table on ``grid``;
+    a two-rail table: heave and roll of each (:class:`GreensFunction`).
 
     ``progress(label, done, total)`` is called after each frequency chunk. Raises ValueError
     when the estimated working memory exceeds ``max_bytes``."""
-    n_soil = table.offsets.size if soil else 0
-    sizes = check_greens_size(table, grid, n_soil, max_bytes)
+    n_off = table.offsets.size if soil else 0
+    sizes = check_greens_size(table, grid, n_off, max_bytes)
     xi = grid.xi_step * np.arange(grid.n_xi)
     P = grid.order + 1
     info = {"sizes": sizes}
-    acc_r, dw = _rail_rigid(table.track, grid, xi, progress)
-    acc_t, dw_t = _tabulated(table, "rail", grid, grid.xi_step, grid.n_xi, grid.period_factor, progress,
-                             "rail (table)")
-    assert abs(dw - dw_t) < 1e-12 * dw
+    two = table.track.rails == 2
     rows, pres, info["precursor"] = {}, {}, {}
-    for q in ("rail", "ballast"):
-        if q == "ballast":
-            acc_t, _ = _tabulated(table, q, grid, grid.xi_step, grid.n_xi, grid.period_factor, progress, q)
-        taps = [_taps(_to_time(acc_t[p] + (acc_r[p] if q == "rail" else 0), dw), grid.n_mem) for p in range(P)]
+    for q in ("rail", "ballast") + (("rail_roll", "ballast_roll") if two else ()):
+        # the rail's T = T_rigid (closed form, residues) + dT (tabulated); the ballast's T_rigid = 0
+        acc_t, dw = _tabulated(table, q, grid, grid.xi_step, grid.n_xi, grid.period_factor, progress,
+                               f"{q} (table)")
+        if q.startswith("rail"):
+            acc_r, dw_r = _rail_rigid(table.track, grid, xi, progress, q)
+            assert abs(dw - dw_r) < 1e-12 * dw
+            acc_t += acc_r
+            del acc_r
+        taps = [_taps(_to_time(acc_t[p], dw), grid.n_mem) for p in range(P)]
         rows[q] = np.stack([t[0] for t in taps])
         pres[q] = np.stack([t[1] for t in taps])
         info["precursor"][q] = [t[2] for t in taps]
         del acc_t
-    del acc_r
-    soil_rows = np.zeros((n_soil, P, grid.n_mem, grid.soil_n_xi))
-    for j in range(n_soil):
+    n_rows = n_off * table.track.rails                   # two rails: heave rows, then roll rows
+    soil_rows = np.zeros((n_rows, P, grid.n_mem, grid.soil_n_xi))
+    for j in range(n_rows):
+        label = f"soil y = {table.offsets[j % max(n_off, 1)]:g} m" + (" (roll)" if j >= n_off else "")
         acc_s, dws = _tabulated(table, j, grid, grid.soil_xi_step, grid.soil_n_xi, grid.soil_period_factor,
-                                progress, f"soil y = {table.offsets[j]:g} m")
+                                progress, label)
         for p in range(P):
             soil_rows[j, p] = _taps(_to_time(acc_s[p], dws), grid.n_mem)[0]
         del acc_s
+    roll = {} if not two else {"rail_roll": rows["rail_roll"], "ballast_roll": rows["ballast_roll"],
+                               "rail_roll_pre": pres["rail_roll"], "ballast_roll_pre": pres["ballast_roll"]}
     return GreensFunction(grid=grid, rail=rows["rail"], ballast=rows["ballast"], soil=soil_rows,
-                          offsets=np.asarray(table.offsets[:n_soil], float), track=table.track,
-                          rail_pre=pres["rail"], ballast_pre=pres["ballast"], info=info)
+                          offsets=np.asarray(table.offsets[:n_off], float), track=table.track,
+                          rail_pre=pres["rail"], ballast_pre=pres["ballast"], info=info, **roll)

@@ -175,10 +175,24 @@ class VariableSpeedTrack:
     table : ReceptanceTable, optional
         For the speed-dependent static residual of the memory tail (module docstring); without
         it no residual is applied.
+
+    mode : {'heave', 'roll'}
+        Of a two-rail Green's function: 'heave' (default): a force F at a wheel is a load F on
+        each rail (q_L = q_R = F), the outputs are the heave response (rail, ballast, the soil's
+        heave rows); 'roll': F is an antisymmetric load (q_L = -q_R = F), the outputs are the
+        left rail's roll, the ballast's under it and the soil's roll rows times sgn(y). A load
+        F_L, F_R then gives heave((F_L + F_R)/2) +- roll((F_L - F_R)/2) on the left/right side.
+        ``precursor`` and ``residual`` hold both modes' tables (the two-rail kernel file
+        combines them into its side blocks, :func:`poro_model.fmu.kernel_file.
+        make_variable_speed_kernels`).
     """
 
     def __init__(self, greens: GreensFunction, wheels, observers=(), speed_range=(0.0, math.inf),
-                 table: ReceptanceTable | None = None):
+                 table: ReceptanceTable | None = None, mode: str = "heave"):
+        if mode not in ("heave", "roll") or (mode == "roll" and "rail_roll" not in greens.quantities):
+            raise ValueError(f"mode = {mode!r} must be 'heave' or, of a two-rail Green's function, 'roll'")
+        suffix = "_roll" if mode == "roll" else ""
+        self._q = {"rail": "rail" + suffix, "ballast": "ballast" + suffix}
         self.greens = greens
         g = greens.grid
         self.dt, self.n_mem = g.dt, g.n_mem
@@ -193,7 +207,9 @@ class VariableSpeedTrack:
             if hit.size == 0:
                 raise ValueError(f"observer offset |y| = {abs(y):g} m is not among the Green's function's "
                                  f"offsets {greens.offsets.tolist()}")
-            self.observer_row.append(int(hit[0]))
+            self.observer_row.append(greens.soil_row(int(hit[0]), roll=mode == "roll"))
+        # the roll rows are at y = +offset, odd in y
+        self.observer_sign = np.sign(obs[:, 1]) if mode == "roll" else np.ones(obs.shape[0])
         self.c_min, self.c_max = (float(v) for v in speed_range)
         if not (0 <= self.c_min <= self.c_max):
             raise ValueError(f"speed range {self.c_min:g}:{self.c_max:g} m/s must satisfy 0 <= MIN <= MAX")
@@ -207,11 +223,11 @@ class VariableSpeedTrack:
         self.residual_speed = np.linspace(self.c_min, self.c_max, n_c)
         shape = self.d.shape
         self.precursor = {q: precursor_fold(greens, q, self.residual_speed, uniq)[:, inv.reshape(shape)]
-                          for q in ("rail", "ballast")}                        # (n_c, nw, nw)
+                          for q in greens.quantities}                          # (n_c, nw, nw)
         self.residual = None
         if table is not None:
             self.residual = {q: static_residual(table, greens, q, self.residual_speed, uniq)[:, inv.reshape(shape)]
-                             for q in ("rail", "ballast")}
+                             for q in greens.quantities}
         self.reset()
 
     # ---- state -------------------------------------------------------------------------
@@ -253,12 +269,14 @@ class VariableSpeedTrack:
         lags = np.arange(1, k + 1)
         X, c, F = self._X[:k], self._c[:k], self._F[:k]
         xi = self.d[None, :, :] + (s_end - X)[:, None, None]
+        q = self._q[q]
         G = _g_track(self.greens, q, xi, lags[:, None, None], c[:, None, None])      # (k, nw, nw)
         if self.residual is not None:
             G = G + self.window[lags][:, None, None] * self._resid(q, c)
         return np.einsum("lji,li->j", G, F)
 
     def _compliance(self, q, c):
+        q = self._q[q]
         G = _g_track(self.greens, q, self.d + 0.5 * c * self.dt, 0, c) + self._resid(q, np.array(c), "precursor")
         if self.residual is not None:
             G = G + self.window[0] * self._resid(q, np.array(c))
@@ -290,7 +308,7 @@ class VariableSpeedTrack:
             G = 0.0
             for p in range(rows.shape[0]):
                 G = G + c[:, None] ** p * interp_lag_rows(rows[p], h, xi, lags[:, None], (-1) ** p)
-            out[o] = np.sum(G * F)
+            out[o] = self.observer_sign[o] * np.sum(G * F)
         return out
 
     def step(self, speed: float, forces) -> dict:

@@ -429,6 +429,8 @@ def load_kernels(path) -> "Kernels | VariableSpeedKernels":
 # ---------------------------------------------------------------------------------------------
 VS_FORMAT_VERSION = 3
 VS_HEADER_SIZE = 104
+#: header size of a variable-speed file with the two-rail extension (``rails`` and a reserved field)
+VS_HEADER_SIZE_RAILS = 112
 _VS_HEADER = np.dtype([("magic", "S8"), ("format_version", "<u4"), ("header_size", "<u4"),
                        ("nw", "<u4"), ("no", "<u4"), ("n_mem", "<u4"), ("n_track", "<u4"),
                        ("n_order", "<u4"), ("n_c", "<u4"), ("n_xs", "<u4"), ("n_band", "<u4"),
@@ -442,14 +444,25 @@ SPEED_RANGE_RTOL = 1e-12
 
 def decode_variable_kernels(buf, path="kernels") -> dict:
     """The in-memory arrays of a format-v3 file's bytes (track rows trimmed per lag: ``track_lo``,
-    ``track_count`` and rail/ballast (P, n_track, max count); soil (no, P, n_xs, n_mem))."""
+    ``track_count`` and rail/ballast (P, n_track, max count); soil (no, P, n_xs, n_mem); two rails
+    also rail_cross/ballast_cross, soil_right, rails and contact_side)."""
     buf = memoryview(buf).cast("B")
     if len(buf) < VS_HEADER_SIZE or bytes(buf[:8]) != KERNEL_MAGIC:
         raise KernelFileError(f"{path}: not a poro-model kernel file (no {KERNEL_MAGIC[:7].decode()} header)")
     h = np.frombuffer(buf, _VS_HEADER, count=1)[0]
-    if int(h["format_version"]) != VS_FORMAT_VERSION or int(h["header_size"]) != VS_HEADER_SIZE:
+    header_size = int(h["header_size"])
+    if int(h["format_version"]) != VS_FORMAT_VERSION or header_size not in (VS_HEADER_SIZE, VS_HEADER_SIZE_RAILS):
         raise KernelFileError(f"{path}: format_version {int(h['format_version'])} / header size "
-                              f"{int(h['header_size'])} is not the variable-speed format v3 ({VS_HEADER_SIZE})")
+                              f"{header_size} is not the variable-speed format v3 ({VS_HEADER_SIZE}, or "
+                              f"{VS_HEADER_SIZE_RAILS} with the two-rail extension)")
+    S = 1
+    if header_size == VS_HEADER_SIZE_RAILS:
+        if len(buf) < VS_HEADER_SIZE_RAILS:
+            raise KernelFileError(f"{path}: file shorter than its header")
+        S, reserved = (int(v) for v in np.frombuffer(buf, "<u4", count=2, offset=VS_HEADER_SIZE))
+        if S != 2 or reserved != 0:
+            raise KernelFileError(f"{path}: rails = {S} must be 2 in the two-rail header (reserved field "
+                                  f"{reserved} must be 0)")
     nw, no, n_mem, n_track, P, n_c, n_xs, n_band, n_soil = (int(h[k]) for k in (
         "nw", "no", "n_mem", "n_track", "n_order", "n_c", "n_xs", "n_band", "n_soil"))
     if (max(nw, no, n_mem, n_xs, n_band, n_soil, n_c) > MAX_COUNT or not (
@@ -457,13 +470,14 @@ def decode_variable_kernels(buf, path="kernels") -> dict:
             or int(h["reserved"]) != 0):
         raise KernelFileError(f"{path}: header sizes out of range (nw {nw}, no {no}, n_mem {n_mem}, n_track "
                               f"{n_track}, P {P}, n_c {n_c}, n_xs {n_xs})")
-    n_f = 2 * P * n_band + n_soil
-    n_rows = no * P * n_xs
-    size = (VS_HEADER_SIZE + 8 * (nw + 2 * no + n_c + n_mem + 4 * n_c * nw * nw)
-            + 4 * (2 * n_track + 2 * n_rows) + 4 * n_f)
+    n_f = 2 * S * P * n_band + n_soil
+    n_rows = S * no * P * n_xs
+    n_side = nw if S == 2 else 0
+    size = (header_size + 8 * (nw + 2 * no + n_c + n_mem + 4 * n_c * nw * nw)
+            + 4 * (n_side + 2 * n_track + 2 * n_rows) + 4 * n_f)
     if len(buf) != size:
         raise KernelFileError(f"{path}: file size {len(buf)} bytes does not match its header ({size} bytes)")
-    take = _taker(buf, VS_HEADER_SIZE)
+    take = _taker(buf, header_size)
 
     out = {"format_version": VS_FORMAT_VERSION, "n_mem": n_mem, "tolerance": float(h["tolerance"])}
     for key in ("dt", "speed_min", "speed_max", "xi_step", "soil_xi_step"):
@@ -473,6 +487,7 @@ def decode_variable_kernels(buf, path="kernels") -> dict:
         out[key] = take("<f8", n).astype(np.float64)
     for key in _VS_RESIDUALS:
         out[key] = take("<f8", n_c * nw * nw).astype(np.float64).reshape(n_c, nw, nw)
+    side = take("<i4", n_side).astype(np.int64)
     lo = take("<i4", n_track).astype(np.int64)
     count = take("<i4", n_track).astype(np.int64)
     start = take("<i4", n_rows).astype(np.int64)
@@ -485,7 +500,8 @@ def decode_variable_kernels(buf, path="kernels") -> dict:
     width = max(1, int(count.max()))
     cols = np.arange(width)
     mask = cols[None, :] < count[:, None]                          # (n_track, width)
-    for q, part in (("rail", 0), ("ballast", 1)):
+    names = [q + suffix for q in ("rail", "ballast") for suffix in ("", "_cross")[:S]]
+    for part, q in enumerate(names):                               # rail sets, then ballast sets
         rows = np.zeros((P, n_track, width))
         v = values[part * P * n_band:(part + 1) * P * n_band].reshape(P, n_band)
         for p in range(P):
@@ -493,20 +509,28 @@ def decode_variable_kernels(buf, path="kernels") -> dict:
         out[q] = rows
     out["track_lo"] = lo
     out["track_count"] = count
-    soil = np.zeros((no * P * n_xs, n_mem))
-    row_values = np.split(values[2 * P * n_band:], np.cumsum(scount)[:-1]) if scount.size else []
+    soil = np.zeros((n_rows, n_mem))
+    row_values = np.split(values[2 * S * P * n_band:], np.cumsum(scount)[:-1]) if scount.size else []
     for r, (s0, v) in enumerate(zip(start, row_values)):
         soil[r, s0:s0 + v.size] = v
-    out["soil"] = soil.reshape(no, P, n_xs, n_mem)
+    soil = soil.reshape(S, no, P, n_xs, n_mem)
+    out["soil"] = soil[0]
+    if S == 2:
+        out.update(rails=2, contact_side=side, soil_right=soil[1])
     return out
 
 
 class VariableSpeedKernels:
     """The validated content of a format-v3 (variable-speed) kernel file: ``speed`` is an FMU
-    input in [speed_min, speed_max]. Read-only arrays, shared by the instances of a process."""
+    input in [speed_min, speed_max]. Read-only arrays, shared by the instances of a process.
+
+    Two rails (``rails`` = 2): nw contacts, the left wheels then the right wheels
+    (``contact_side``); ``rail``/``ballast`` are the rows between contacts on the same rail,
+    ``rail_cross``/``ballast_cross`` across the rails, ``soil``/``soil_right`` the soil kernels
+    of left/right contacts (``soil_sets``); ``track_rows`` stacks the rail rows then the
+    ballast rows (set s = 0 same rail, 1 across)."""
 
     variable_speed = True
-    rails = 1
 
     def __init__(self, data, path="kernels"):
         self.format_version = VS_FORMAT_VERSION
@@ -526,7 +550,13 @@ class VariableSpeedKernels:
         self.nw, self.no = self.wheel_position.size, self.observer_x.size
         if self.nw < 1 or self.observer_y.size != self.no:
             raise KernelFileError(f"{path}: wheel_position / observer_x / observer_y sizes do not fit")
-        self.contact_side = np.zeros(self.nw, dtype=np.intp)
+        self.rails = int(data.get("rails", 1))
+        if self.rails not in (1, 2):
+            raise KernelFileError(f"{path}: rails = {self.rails!r} must be 1 or 2")
+        side = np.asarray(data.get("contact_side", np.zeros(self.nw)))
+        if side.shape != (self.nw,) or not np.all((side == 0) | (self.rails == 2) & (side == 1)):
+            raise KernelFileError(f"{path}: contact_side must hold nw = {self.nw} values 0 (one rail: 0 only) or 1")
+        self.contact_side = side.astype(np.intp)
         self.residual_speed = _float_array(data, "residual_speed", path, 1)
         if self.residual_speed.size < 2 or not np.all(np.diff(self.residual_speed) > 0):
             raise KernelFileError(f"{path}: residual_speed must be >= 2 increasing speeds")
@@ -536,26 +566,35 @@ class VariableSpeedKernels:
             if a.shape != (self.residual_speed.size, self.nw, self.nw):
                 raise KernelFileError(f"{path}: '{key}' must have shape (n_c, nw, nw)")
             setattr(self, key, a)
-        self.rail = _float_array(data, "rail", path, 3)
-        self.ballast = _float_array(data, "ballast", path, 3)
+        two = self.rails == 2
+        names = ("rail", "rail_cross", "ballast", "ballast_cross") if two else ("rail", "ballast")
+        rows = [_float_array(data, q, path, 3) for q in names]
+        self.rail, self.ballast = rows[0], rows[len(rows) // 2]
+        self.rail_cross, self.ballast_cross = (rows[1], rows[3]) if two else (None, None)
         self.track_lo = np.asarray(data["track_lo"], np.int64)
         self.n_order, self.n_track = self.rail.shape[:2]
-        if self.ballast.shape != self.rail.shape or self.track_lo.shape != (self.n_track,) \
+        if any(r.shape != self.rail.shape for r in rows) or self.track_lo.shape != (self.n_track,) \
                 or self.window.shape != (self.n_mem,) or not 1 <= self.n_track <= self.n_mem:
             raise KernelFileError(f"{path}: track rows, track_lo and window do not fit n_mem = {self.n_mem}")
         self.soil = _float_array(data, "soil", path, 4)
-        if self.soil.shape[:2] != (self.no, self.n_order) or self.soil.shape[3] != self.n_mem:
-            raise KernelFileError(f"{path}: 'soil' must have shape (no, P, n_xs, n_mem)")
+        self.soil_right = _float_array(data, "soil_right", path, 4) if two else None
+        self.soil_sets = [self.soil] + ([self.soil_right] if two else [])   # kernel set s = contact side
+        for a in self.soil_sets:
+            if a.shape[:2] != (self.no, self.n_order) or a.shape[3] != self.n_mem or a.shape != self.soil.shape:
+                raise KernelFileError(f"{path}: 'soil' (and 'soil_right') must have shape (no, P, n_xs, n_mem)")
         self.n_xs = self.soil.shape[2]
         d = self.wheel_position[:, None] - self.wheel_position[None, :]
         self.distances, inv = np.unique(np.round(d, 9), return_inverse=True)
         self.pair_index = inv.reshape(d.shape)                    # d[j, i] = distances[pair_index[j, i]]
-        self.track_rows = np.stack([self.rail, self.ballast])      # (2, P, n_track, width)
+        # a pair's rows: set (0 same rail, 1 across) x distance, flat index into pair_values' columns
+        pair_set = (self.contact_side[:, None] != self.contact_side[None, :]).astype(np.intp)
+        self.pair_flat = pair_set * self.distances.size + self.pair_index
+        self.track_rows = np.stack(rows)                           # (2 rails, P, n_track, width)
         self.speed = self.speed_min                               # start value of the input
         self.compliance = self.compliance_at(self.speed_min)
         for a in (self.wheel_position, self.observer_x, self.observer_y, self.residual_speed, self.window,
-                  self.rail, self.ballast, self.track_lo, self.soil, self.track_rows, self.pair_index,
-                  self.distances, self.compliance, *(getattr(self, k) for k in _VS_RESIDUALS)):
+                  self.track_lo, self.track_rows, self.pair_index, self.pair_flat, self.contact_side,
+                  self.distances, self.compliance, *rows, *self.soil_sets, *(getattr(self, k) for k in _VS_RESIDUALS)):
             a.setflags(write=False)
 
     def speed_ok(self, c) -> bool:
@@ -576,9 +615,20 @@ class VariableSpeedKernels:
         f = np.asarray(f)[..., None, None]
         return (1.0 - f) * T[i] + f * T[i + 1]
 
+    def pair_values(self, delta, lags, speeds) -> np.ndarray:
+        """g_c(d_ji + delta_l, l) of rail and ballast for every contact pair (j, i) at lags (k,),
+        shifts delta (k,) [m] and pulse speeds (k,): (2, k, nw, nw); a two-rail pair takes the
+        rows of its set (same rail or across)."""
+        xi = self.distances[None, :] + np.asarray(delta, np.float64)[:, None]
+        G = self.track_values(xi, lags, speeds)                      # (2 rails, k, n_d)
+        k = xi.shape[0]
+        G = G.reshape(2, self.rails, k, -1).transpose(0, 2, 1, 3).reshape(2, k, -1)
+        return G[:, :, self.pair_flat]
+
     def track_values(self, xi, lags, speeds) -> np.ndarray:
-        """g_c(xi, l) of rail and ballast at xi (k, m) [m], lags (k,) int < n_track and speeds (k,):
-        (2, k, m) by Catmull-Rom over the stored nodes (zero outside them)."""
+        """g_c(xi, l) of the track rows (rail, then ballast; two rails: rail, rail_cross, ballast,
+        ballast_cross) at xi (k, m) [m], lags (k,) int < n_track and speeds (k,): (2 rails, k, m)
+        by Catmull-Rom over the stored nodes (zero outside them)."""
         h = self.xi_step
         u = xi / h
         i = np.floor(u)
@@ -587,7 +637,7 @@ class VariableSpeedKernels:
         w = ((-s3 + 2 * s2 - s) * 0.5, (3 * s3 - 5 * s2 + 2) * 0.5, (-3 * s3 + 4 * s2 + s) * 0.5, (s3 - s2) * 0.5)
         col0 = i.astype(np.int64) - 1 - self.track_lo[lags][:, None]          # column of tap 0
         width = self.rail.shape[2]
-        out = np.zeros((2,) + xi.shape)
+        out = np.zeros((self.track_rows.shape[0],) + xi.shape)
         taps = []
         for t in range(4):
             col = col0 + t
@@ -612,9 +662,7 @@ class VariableSpeedKernels:
     def step_matrices(self, c) -> tuple:
         """(rail, ballast) (nw, nw) [m/N]: the end-of-step response to the step's own forces at
         speed c (lag 0 at d + c dt / 2, the precursor fold and the window's lag-0 share)."""
-        d = self.distances
-        G = self.track_values((d + 0.5 * c * self.dt)[None, :], np.zeros(1, np.int64), np.array([c]))[:, 0]
-        G = G[:, self.pair_index]
+        G = self.pair_values(np.array([0.5 * c * self.dt]), np.zeros(1, np.int64), np.array([c]))[:, 0]
         out = []
         for k, q in enumerate(("rail", "ballast")):
             out.append(G[k] + self.table_at("precursor_" + q, c) + self.window[0] * self.table_at("residual_" + q, c))

@@ -491,8 +491,7 @@ class PoroTrackSlave(Fmi2Slave):
             s_end = self._position[0] + c * dt
             kt = min(k, K.n_track - 1)          # lags 1..kt have stored track rows
             if kt > 0:
-                xi = K.distances[None, :] + (s_end - X[:kt])[:, None]
-                G = K.track_values(xi, lags[:kt], cs[:kt])[:, :, K.pair_index]   # (2, kt, nw, nw)
+                G = K.pair_values(s_end - X[:kt], lags[:kt], cs[:kt])           # (2, kt, nw, nw)
                 free += np.einsum("qlji,li->qj", G, F[:kt])
             w = K.window[lags]
             on = np.flatnonzero(w)
@@ -535,15 +534,16 @@ class PoroTrackSlave(Fmi2Slave):
         self._p = 0 if p == W else p
 
     def _soil_scatter(self, F, X, c, p):
-        """Each wheel's new pulse adds g_c(x_o - x_i0 - X, l) F_i to observer o's end of step n + l."""
+        """Each wheel's new pulse adds g_c(x_o - x_i0 - X, l) F_i to observer o's end of step n + l
+        (two rails: the soil kernel of the contact's side)."""
         K = self._K
         hs, n_xs, P = K.soil_xi_step, K.n_xs, K.n_order
         xi = self._xi_base - X                                    # (no, nw)
         u = np.abs(xi) / hs
         for o in range(K.no):
-            rows = K.soil[o]                                      # (P, n_xs, n_mem)
             acc = None
             for i in range(K.nw):
+                rows = K.soil_sets[K.contact_side[i]][o]          # (P, n_xs, n_mem)
                 if not (u[o, i] <= n_xs - 1) or F[i] == 0.0:
                     continue
                 i0 = min(int(u[o, i]), n_xs - 2)
