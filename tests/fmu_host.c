@@ -12,6 +12,8 @@
  * c(n) = MIN + (MAX - MIN) (1 - cos(0.004 n)) / 2 (set with the forces), the outputs add
  * train_position, and "checks" checks the speed's refusals instead of the fixed parameter's.
  * FMU_HOST_PRELOAD=F: every wheel_preload_<i> is set to F [N] in initialization mode (run, bench).
+ * A two-rail FMU: NW counts the contacts (the left wheels then the right wheels, as the value
+ * references); FMU_HOST_FORCE_NAME=wheel_force_left_1 is the first force's name "checks" expects.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -246,7 +248,8 @@ static int run_checks(void)
         double nan_f = NAN, before, after;
         get(&fv, 1, &before);
         e = n_errors_logged;
-        check(set(&fv, 1, &nan_f) == 3 && logged("wheel_force_1", e), "NaN force -> Error naming the variable");
+        const char *force_name = getenv("FMU_HOST_FORCE_NAME") ? getenv("FMU_HOST_FORCE_NAME") : "wheel_force_1";
+        check(set(&fv, 1, &nan_f) == 3 && logged(force_name, e), "NaN force -> Error naming the variable");
         get(&fv, 1, &after);
         check(memcmp(&before, &after, sizeof before) == 0, "NaN force: the input is untouched");
         double huge = 1e300;

@@ -325,12 +325,10 @@ def test_cli_speed_range_bad_values(cli, tmp_path, value, needle):
     assert not (tmp_path / "x.fmu").exists()
 
 
-def test_cli_speed_range_with_speed_and_two_rails_refused(cli, tmp_path):
+def test_cli_speed_range_with_speed_refused(cli, tmp_path):
+    """(A two-rail case's --speed-range is built: tests/test_two_rail_variable_speed.py.)"""
     r = cli("build-fmu", _default_case(), "-o", tmp_path / "x.fmu", "--speed-range", "10:20", "--speed", "15")
     assert r.returncode == 2 and "exclude each other" in r.stderr, r.stderr
-    two = Path(__file__).resolve().parent.parent / "examples" / "cases" / "two_rail_default.toml"
-    r = cli("build-fmu", two, "-o", tmp_path / "x.fmu", "--speed-range", "10:20")
-    assert r.returncode == 2 and "two-rail" in r.stderr and "poro-model: error:" in r.stderr, r.stderr
 
 
 def test_cli_build_variable_speed_fmu(cli, small_table_path, tmp_path):

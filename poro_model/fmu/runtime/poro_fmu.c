@@ -49,6 +49,7 @@
 #define MAX_COUNT (1u << 28)
 #define VS_FORMAT_VERSION 3u
 #define VS_HEADER_SIZE 104u
+#define VS_HEADER_SIZE_RAILS 112u /* v3's two-rail extension: rails (= 2), reserved */
 #define MAX_FORCE 1e9 /* [N] largest |wheel force| accepted (a wheel load is ~1e5 N), as the Python runtime */
 #define STATE_MAGIC 0x504f524fu /* "PORO" */
 #define STATE_VERSION 2u
@@ -81,6 +82,8 @@ typedef struct {
     size_t *row_offset;               /* [j][k] index into soil */
     /* format v3 (variable speed; vs = 1): the fixed-frame Green's function, see kernels.py */
     int vs, P, n_c, n_xs, nu;
+    int nq;                           /* track rows: 2 (rail, ballast), two rails 4 (rail, rail across,
+                                         ballast, ballast across) */
     double speed_min, speed_max, xi_step, soil_xi_step;
     double *res_speed;                /* [n_c] */
     double *window;                   /* [n_mem] */
@@ -88,12 +91,13 @@ typedef struct {
     int *track_lo, *track_count;      /* [n_track] */
     size_t *track_off;                /* [n_track] start of lag l in each (quantity, term) row */
     size_t n_band;                    /* values per (quantity, term) row */
-    float *trk;                       /* [q][p][n_band] as stored (freed once trk6 is made) */
+    float *trk;                       /* [q][p][n_band] as stored, q < nq (freed once trk6 is made) */
     float *trk6;                      /* lag l: (count + 6) nodes (3 zero nodes each side) x [q][p] */
     size_t *off6;                     /* [n_track] start of lag l in trk6 */
     int *order6;                      /* [n_track] series terms of lag l that are not all zero */
     double *dist;                     /* [nu] distinct wheel distances d = x_j - x_i (rounded to 1e-9 m) */
     int *pair;                        /* [j][i] index into dist */
+    int *pset;                        /* [j][i] track row set: 0 same rail, 1 across (two rails) */
 } Kernels;
 
 /* ----------------------------------------------------------------------------- instance */
@@ -141,7 +145,7 @@ typedef struct {
     int64_t pred_n;
     double pred_c;
     double *pred;     /* free rail [nw], free ballast [nw], C rail [nw nw], C ballast [nw nw] */
-    double *gwork;    /* [2 nu] */
+    double *gwork;    /* [nq nu] */
 } Instance;
 
 /* ----------------------------------------------------------------------------- logging */
@@ -209,11 +213,21 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
 {
     Kernels *K = &c->K;
     const unsigned char *b;
-    uint32_t nw, no, n_mem, n_track, P, n_c, n_xs, n_band, n_soil;
-    size_t nr, n_f, expect, total = 0, nn;
-    if (size < VS_HEADER_SIZE || rd_u32(buf + 12) != VS_HEADER_SIZE || rd_u32(buf + 52) != 0) {
-        logf_(c, 1, "kernel file %s: a format v3 file needs the %u-byte header", path, VS_HEADER_SIZE);
+    uint32_t nw, no, n_mem, n_track, P, n_c, n_xs, n_band, n_soil, hsize, S = 1;
+    size_t nr, n_f, expect, total = 0, nn, nq;
+    hsize = size >= VS_HEADER_SIZE ? rd_u32(buf + 12) : 0;
+    if (size < VS_HEADER_SIZE || (hsize != VS_HEADER_SIZE && hsize != VS_HEADER_SIZE_RAILS) || rd_u32(buf + 52) != 0
+        || size < hsize) {
+        logf_(c, 1, "kernel file %s: a format v3 file needs the %u-byte header (%u with the two-rail extension)",
+              path, VS_HEADER_SIZE, VS_HEADER_SIZE_RAILS);
         return 0;
+    }
+    if (hsize == VS_HEADER_SIZE_RAILS) {
+        S = rd_u32(buf + VS_HEADER_SIZE);
+        if (S != 2 || rd_u32(buf + VS_HEADER_SIZE + 4) != 0) {
+            logf_(c, 1, "kernel file %s: rails = %u must be 2 in the two-rail header (reserved field 0)", path, S);
+            return 0;
+        }
     }
     nw = rd_u32(buf + 16); no = rd_u32(buf + 20); n_mem = rd_u32(buf + 24); n_track = rd_u32(buf + 28);
     P = rd_u32(buf + 32); n_c = rd_u32(buf + 36); n_xs = rd_u32(buf + 40); n_band = rd_u32(buf + 44);
@@ -225,16 +239,17 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
         return 0;
     }
     nn = (size_t)nw * nw;
-    nr = (size_t)no * P * n_xs;
-    n_f = 2 * (size_t)P * n_band + n_soil;
-    expect = VS_HEADER_SIZE + 8 * ((size_t)nw + 2 * (size_t)no + n_c + n_mem + 4 * (size_t)n_c * nn)
-             + 4 * (2 * (size_t)n_track + 2 * nr) + 4 * n_f;
+    nq = 2 * (size_t)S;
+    nr = (size_t)S * no * P * n_xs;
+    n_f = nq * P * n_band + n_soil;
+    expect = hsize + 8 * ((size_t)nw + 2 * (size_t)no + n_c + n_mem + 4 * (size_t)n_c * nn)
+             + 4 * ((S == 2 ? (size_t)nw : 0) + 2 * (size_t)n_track + 2 * nr) + 4 * n_f;
     if (size != expect) {
         logf_(c, 1, "kernel file %s: size %lu bytes does not match its header (%lu bytes)", path,
               (unsigned long)size, (unsigned long)expect);
         return 0;
     }
-    K->vs = 1; K->rails = 1;
+    K->vs = 1; K->rails = (int)S; K->nq = (int)nq;
     K->nw = (int)nw; K->no = (int)no; K->n_mem = (int)n_mem; K->n_track = (int)n_track; K->P = (int)P;
     K->n_c = (int)n_c; K->n_xs = (int)n_xs; K->n_band = n_band; K->n_xi = 2;
     K->dt = rd_f64(buf + 56); K->speed_min = rd_f64(buf + 64); K->speed_max = rd_f64(buf + 72);
@@ -255,7 +270,7 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
     K->track_lo = (int *)mem_alloc(c, sizeof(int) * n_track);
     K->track_count = (int *)mem_alloc(c, sizeof(int) * n_track);
     K->track_off = (size_t *)mem_alloc(c, sizeof(size_t) * n_track);
-    K->trk = (float *)mem_alloc(c, sizeof(float) * (2 * (size_t)P * n_band + 1));
+    K->trk = (float *)mem_alloc(c, sizeof(float) * (nq * P * n_band + 1));
     K->soil = (float *)mem_alloc(c, sizeof(float) * (n_soil + 1));
     K->row_start = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
     K->row_count = (int *)mem_alloc(c, sizeof(int) * (nr + 1));
@@ -263,18 +278,19 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
     K->side = (int *)mem_alloc(c, sizeof(int) * nw);
     K->off6 = (size_t *)mem_alloc(c, sizeof(size_t) * n_track);
     K->order6 = (int *)mem_alloc(c, sizeof(int) * n_track);
-    K->trk6 = (float *)mem_alloc(c, sizeof(float) * 2 * (size_t)P * (n_band + 6 * (size_t)n_track));
+    K->trk6 = (float *)mem_alloc(c, sizeof(float) * nq * P * (n_band + 6 * (size_t)n_track));
     if (!K->off6 || !K->trk6 || !K->order6) { logf_(c, 1, "kernel file %s: out of memory", path); return 0; }
     K->dist = (double *)mem_alloc(c, sizeof(double) * nn);
     K->pair = (int *)mem_alloc(c, sizeof(int) * nn);
+    K->pset = (int *)mem_alloc(c, sizeof(int) * nn);
     K->compliance = (double *)mem_alloc(c, sizeof(double) * nn);
     if (!K->wheel0 || !K->obs_x0 || !K->obs_y0 || !K->res_speed || !K->window || !K->res[0] || !K->res[1]
         || !K->res[2] || !K->res[3] || !K->track_lo || !K->track_count || !K->track_off || !K->trk || !K->soil
-        || !K->row_start || !K->row_count || !K->row_offset || !K->side || !K->dist || !K->pair || !K->compliance) {
+        || !K->row_start || !K->row_count || !K->row_offset || !K->side || !K->dist || !K->pair || !K->pset || !K->compliance) {
         logf_(c, 1, "kernel file %s: out of memory", path);
         return 0;
     }
-    b = buf + VS_HEADER_SIZE;
+    b = buf + hsize;
     for (size_t i = 0; i < nw; i++, b += 8) K->wheel0[i] = rd_f64(b);
     for (size_t j = 0; j < no; j++, b += 8) K->obs_x0[j] = rd_f64(b);
     for (size_t j = 0; j < no; j++, b += 8) K->obs_y0[j] = rd_f64(b);
@@ -286,6 +302,16 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
         if (!(K->res_speed[k + 1] > K->res_speed[k])) {
             logf_(c, 1, "kernel file %s: residual_speed must be increasing", path);
             return 0;
+        }
+    for (size_t i = 0; i < nw; i++) K->side[i] = 0;
+    if (S == 2)   /* contact_side: the left wheels then as many right wheels (the variable layout) */
+        for (size_t i = 0; i < nw; i++, b += 4) {
+            K->side[i] = (int)rd_u32(b);
+            if (nw % 2 || K->side[i] != (i >= nw / 2)) {
+                logf_(c, 1, "kernel file %s: contact_side must be the left wheels then as many right wheels "
+                      "(0 ... 0 1 ... 1)", path);
+                return 0;
+            }
         }
     for (size_t l = 0; l < n_track; l++, b += 4) K->track_lo[l] = (int)rd_u32(b);
     for (size_t l = 0; l < n_track; l++, b += 4) {
@@ -314,17 +340,17 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
     for (size_t v = 0; v < n_f; v++) {
         float f = plane_float(b, n_f, v);
         if (!isfinite(f)) { logf_(c, 1, "kernel file %s: non-finite kernel value", path); return 0; }
-        if (v < 2 * (size_t)P * n_band) K->trk[v] = f;
-        else K->soil[v - 2 * (size_t)P * n_band] = f;
+        if (v < nq * P * n_band) K->trk[v] = f;
+        else K->soil[v - nq * P * n_band] = f;
     }
     /* the stepping's layout: each lag's nodes padded with 3 zero nodes on each side (a stencil
-     * that touches the stored nodes lies inside), the 2 P values of a node side by side */
+     * that touches the stored nodes lies inside), the nq P values of a node side by side */
     total = 0;
     for (size_t l = 0; l < n_track; l++) {
-        const size_t m6 = 2 * (size_t)P;
+        const size_t m6 = nq * (size_t)P;
         K->off6[l] = total;
         K->order6[l] = 1;
-        for (int q = 0; q < 2; q++)
+        for (int q = 0; q < (int)nq; q++)
             for (size_t p = 0; p < P; p++)
                 for (int k = 0; k < K->track_count[l]; k++) {
                     const float v = K->trk[((size_t)q * P + p) * n_band + K->track_off[l] + k];
@@ -344,8 +370,8 @@ static int load_vs_kernels(Instance *c, const unsigned char *buf, size_t size, c
             while (u < K->nu && K->dist[u] != d) u++;
             if (u == K->nu) K->dist[K->nu++] = d;
             K->pair[j * nw + i] = u;
+            K->pset[j * nw + i] = K->side[j] != K->side[i];
         }
-    for (size_t i = 0; i < nw; i++) K->side[i] = 0;
     return 1;
 }
 
@@ -574,7 +600,7 @@ static void free_kernels(Instance *c)
     for (int k = 0; k < 4; k++) mem_free(c, K->res[k]);
     mem_free(c, K->track_lo); mem_free(c, K->track_count); mem_free(c, K->track_off); mem_free(c, K->trk);
     mem_free(c, K->trk6); mem_free(c, K->off6); mem_free(c, K->order6);
-    mem_free(c, K->dist); mem_free(c, K->pair);
+    mem_free(c, K->dist); mem_free(c, K->pair); mem_free(c, K->pset);
 }
 
 /* ----------------------------------------------------------------------------- instance set-up */
@@ -674,7 +700,7 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         n_sacc = (size_t)no * 2 * c->W;
         c->state_bytes = sizeof(Scalars) + sizeof(double) * (n_values + n_acc + n_sacc + (size_t)K->block * nw);
         c->pred = (double *)mem_alloc(c, sizeof(double) * (2 * nw + 2 * nw * nw));
-        c->gwork = (double *)mem_alloc(c, sizeof(double) * (2 * nw * nw + 2));
+        c->gwork = (double *)mem_alloc(c, sizeof(double) * (4 * nw * nw + 2));   /* nq nu <= 4 nw^2 */
         if (!c->pred || !c->gwork) { logf_(c, 1, "instantiate: out of memory"); goto fail; }
         c->fwork = (double *)mem_alloc(c, sizeof(double) * 2 * ((size_t)K->fft_len * (nw + 1) + 1));
         c->state = (unsigned char *)mem_alloc(c, c->state_bytes);
@@ -795,16 +821,17 @@ static void table_at(const Kernels *K, int k, double v, double *out)
     for (int m = 0; m < nn; m++) out[m] = (1.0 - f) * K->res[k][(size_t)i * nn + m] + f * K->res[k][(size_t)(i + 1) * nn + m];
 }
 
-/* g_c(xi, l) of rail (g[0]) and ballast (g[1]): Catmull-Rom over lag l's stored nodes (zero
- * outside them), series in the pulse's speed cl: sum_p cl^p sum_t w_t g_p(node_t, l) */
+/* g_c(xi, l) of the track rows g[q], q < nq (rail, ballast; two rails rail, rail across, ballast,
+ * ballast across): Catmull-Rom over lag l's stored nodes (zero outside them), series in the
+ * pulse's speed cl: sum_p cl^p sum_t w_t g_p(node_t, l) */
 static void track_value(const Kernels *K, double xi, int l, double cl, double *g)
 {
-    const int P = K->P, m6 = 2 * P;
+    const int P = K->P, nq = K->nq, m6 = nq * P;
     const double u = xi / K->xi_step, fl = floor(u), s = u - fl;
     const long col0 = (long)fl - 1 - K->track_lo[l];
-    double s2, s3, w[4], acc[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    double s2, s3, w[4], acc[12] = {0.0};
     const float *r;
-    g[0] = g[1] = 0.0;
+    for (int q = 0; q < nq; q++) g[q] = 0.0;
     if (col0 < -3 || col0 > (long)K->track_count[l] - 1) return;   /* every tap outside the stored nodes */
     s2 = s * s; s3 = s2 * s;
     w[0] = (-s3 + 2 * s2 - s) * 0.5; w[1] = (3 * s3 - 5 * s2 + 2) * 0.5; w[2] = (-3 * s3 + 4 * s2 + s) * 0.5;
@@ -816,10 +843,10 @@ static void track_value(const Kernels *K, double xi, int l, double cl, double *g
     } else {   /* the terms beyond order6[l] are zero at this lag: skipped (the same sums) */
         const int n = K->order6[l];
         for (int t = 0; t < 4; t++, r += m6)
-            for (int q = 0; q < 2; q++)
+            for (int q = 0; q < nq; q++)
                 for (int p = 0; p < n; p++) acc[q * P + p] += w[t] * (double)r[q * P + p];
     }
-    for (int q = 0; q < 2; q++) {
+    for (int q = 0; q < nq; q++) {
         const double *a = acc + q * P;
         double out = a[0];
         if (P > 1) out += cl * a[1];
@@ -832,7 +859,7 @@ static void track_value(const Kernels *K, double xi, int l, double cl, double *g
 static const double *vs_predict(Instance *c, double v)
 {
     const Kernels *K = &c->K;
-    const int nw = K->nw, nn = nw * nw, n_mem = K->n_mem;
+    const int nw = K->nw, nn = nw * nw, n_mem = K->n_mem, nq = K->nq, S = K->rails;
     const int64_t n = c->s->n;
     double *fr = c->pred, *fb = c->pred + nw, *Cr = c->pred + 2 * nw, *Cb = Cr + nn;
     double *g = c->gwork, *R = c->gwork;
@@ -847,13 +874,13 @@ static const double *vs_predict(Instance *c, double v)
             const int idx = (int)((n - l) % n_mem);
             const double delta = s_end - c->histX[idx], cl = c->histc[idx];
             const double *F = c->histF + (size_t)idx * nw;
-            for (int u = 0; u < K->nu; u++) track_value(K, K->dist[u] + delta, l, cl, g + 2 * u);
+            for (int u = 0; u < K->nu; u++) track_value(K, K->dist[u] + delta, l, cl, g + nq * u);
             for (int j = 0; j < nw; j++) {
                 double ar = 0.0, ab = 0.0;
-                for (int i = 0; i < nw; i++) {
-                    const double *gu = g + 2 * K->pair[j * nw + i];
+                for (int i = 0; i < nw; i++) {   /* the pair's rows: rail g[set], ballast g[S + set] */
+                    const double *gu = g + nq * K->pair[j * nw + i] + K->pset[j * nw + i];
                     ar += gu[0] * F[i];
-                    ab += gu[1] * F[i];
+                    ab += gu[S] * F[i];
                 }
                 fr[j] += ar;
                 fb[j] += ab;
@@ -877,8 +904,12 @@ static const double *vs_predict(Instance *c, double v)
         }
     }
     /* compliances: lag 0 at d + v dt / 2, the precursor fold and the window's lag-0 share */
-    for (int u = 0; u < K->nu; u++) track_value(K, K->dist[u] + 0.5 * v * K->dt, 0, v, g + 2 * u);
-    for (int m = 0; m < nn; m++) { Cr[m] = g[2 * K->pair[m]]; Cb[m] = g[2 * K->pair[m] + 1]; }
+    for (int u = 0; u < K->nu; u++) track_value(K, K->dist[u] + 0.5 * v * K->dt, 0, v, g + nq * u);
+    for (int m = 0; m < nn; m++) {
+        const double *gu = g + nq * K->pair[m] + K->pset[m];
+        Cr[m] = gu[0];
+        Cb[m] = gu[S];
+    }
     for (int q = 0; q < 2; q++) {
         double *C = q ? Cb : Cr;
         table_at(K, 2 + q, v, R);
@@ -914,7 +945,7 @@ static void vs_soil_pulse(Instance *c, int j, int i, double f, double X, double 
             double a;
             const float *row;
             if (jj > K->n_xs - 1) continue;
-            r = ((size_t)j * K->P + p) * K->n_xs + k;
+            r = (((size_t)K->side[i] * K->no + j) * K->P + p) * K->n_xs + k;   /* kernel set = contact side */
             a = cp * w[t] * outer * (jj < 0 ? par : 1.0);
             row = K->soil + K->row_offset[r] - K->row_start[r];
             for (int l = K->row_start[r]; l < K->row_start[r] + K->row_count[r]; l++) sacc[l] += a * (double)row[l];
