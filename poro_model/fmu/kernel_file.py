@@ -312,6 +312,15 @@ def make_variable_speed_kernels(table: ReceptanceTable, speed_range, dt: float, 
         same floor as the fixed-speed kernels' ground part in :func:`zoh_kernels`).
 
     The working memory is checked before anything is computed (:func:`variable_speed_grid`).
+
+    A two-rail table (track rails = 2): the heave and roll Green's functions combined into side
+    blocks as :func:`make_kernels` does (2 nw contacts, the left wheels then the right wheels;
+    ``rail``/``ballast`` between contacts on the same rail, ``rail_cross``/``ballast_cross``
+    across, ``soil``/``soil_right`` the left/right contacts' soil; see
+    :func:`_two_rail_variable_arrays`). Side blocks rather than heave and roll rows: the same
+    storage (two row sets per quantity) and the same cost per step (each distinct distance
+    evaluates two sets), but the runtimes only pick a pair's set, with no combination of modes
+    in either of them.
     """
     import time
 

@@ -26,6 +26,13 @@ dt = 1 ms; tests/test_variable_speed.py measures it against the exact moving pul
 
 By symmetry (T even in kx) g_p(-xi) = (-1)^p g_p(xi): only xi >= 0 is stored.
 
+Two rails (a table with track rails = 2): the heave and the roll of the track are computed
+separately as the table stores them (table.py, "Two-rail tables"): rail and ballast heave per
+unit load on each rail, ``rail_roll`` and ``ballast_roll`` per unit antisymmetric load at the left
+rail, and each offset's heave and roll soil rows. Each mode's rail has its own rigid-track part
+T_rigid = 1 / (EI k^4 + s(W)) in closed form (:func:`_support_stiffness`); a load on one rail
+is (heave +- roll)/2 (:mod:`poro_model.fmu.kernel_file` combines them into the FMU's side blocks).
+
 How it is computed
 ------------------
 * Rail, rigid part: the track on rigid ground has T_rigid = 1 / (EI k^4 + s(W)) with the

@@ -1,4 +1,5 @@
-"""Kernel file (``kernels.bin``, format v2) of the track-ground FMU: reader and validation.
+"""Kernel file (``kernels.bin``, format v2, or v3 for variable speed) of the track-ground FMU:
+reader and validation.
 
 This module imports numpy only. It is used twice:
 
@@ -120,6 +121,33 @@ runtime for a step at speed c: train position s (end of the last step), pulses (
 past steps (X: mid-step train position), u_j = sum_i sum_l [g_c(d_ji + s + c dt - X, l) + window[l]
 R(c_l, d_ji)] F_i + the new step's compliance (g_c(d_ji + c dt / 2, 0) + Q(c, d_ji) + window[0]
 R(c, d_ji)) F_i; soil: each new pulse adds g_c(x_o - x_i0 - X, l) F_i to the end of step m + l.
+
+Two-rail extension of v3 (a reader tells it by ``header_size`` = 112; one-rail files keep the
+104-byte header, unchanged). nw counts the contacts, the left wheels then the right wheels at the
+same positions (contact_side 0 ... 0 1 ... 1, as many of each), as in v2's extension. The track
+rows come in two sets, as the fixed-speed file's side blocks: set 0 between contacts on the same
+rail, g = (heave + roll)/2, and set 1 across the rails, (heave - roll)/2 (heave per unit load on
+each rail, roll per unit antisymmetric load at the left rail; ``poro_model.receptance.greens``);
+a pair (j, i) takes set (contact_side[j] != contact_side[i]), so the stepping is the one-rail
+gather over its rows (no arithmetic on the modes). Residual and precursor tables are over the
+contacts in blocks; soil kernel set s = the loading contact's side, (heave(|y|) +- sgn(y)
+roll(|y|))/2 for left/right contacts (y > 0 on the left)::
+
+    offset  type        name            meaning
+    0..104              the v3 header, header_size = 112
+    104     uint32      rails           = 2 (n_set = 2 track row sets and soil kernel sets)
+    108     uint32      reserved        = 0
+    112     float64     wheel_position[nw] .. precursor_ballast[n_c][nw][nw] as v3 (nw contacts)
+            int32       contact_side[nw]     0 (left rail) or 1 (right rail) of each contact
+            int32       track_lo[n_track], track_count[n_track]  as v3 (shared by all track rows)
+            int32       soil_start[n_set*no*P*n_xs], soil_count[...]  rows (s, o, p, k)
+            float32 x 4 byte planes          rail[s][p][l][node] (s = 0, 1), ballast[s][p][l][node],
+                                             then the soil rows (s, o, p, k); n_f = 2 n_set P n_band
+                                             + n_soil
+
+In memory (``VariableSpeedKernels``, the writer's input) a two-rail file adds ``rails`` (= 2),
+``contact_side`` (nw,), ``rail_cross``, ``ballast_cross`` (P, n_mem, width; set 1) and
+``soil_right`` (no, P, n_xs, n_mem; the right contacts' soil kernel).
 """
 
 import numpy as np

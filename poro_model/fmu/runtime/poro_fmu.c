@@ -27,6 +27,9 @@
  * nw counts the contacts, the left wheels then the right wheels (contact_side 0 ... 0 1 ... 1,
  * as many of each): the same groups over the contacts, named <group>_left_<i> / _right_<i> and
  * rail_compliance_<side><i>_<side><k>; a contact's soil rows are those of its side's kernel set.
+ * Variable speed (format v3) on two rails (header size 112, rails = 2): the same contacts; a pair's
+ * track rows are set 0 (same rail) or set 1 (across the rails), nq = 4 rows (rail, rail across,
+ * ballast, ballast across) evaluated per distinct distance, each pair taking its set's.
  *
  * Refusals (wrong call order, a step that is not an integer multiple of dt, a non-finite input,
  * a parameter different from the build value, an unknown value reference) return fmi2Error /
