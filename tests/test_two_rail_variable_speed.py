@@ -229,9 +229,10 @@ def test_native_equals_python(vs):
 
 
 # --------------------------------------------------------------------------- C host, checker, builder
-def _host(host, fmu, dest, *args):
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(dest)
+def _host(host, fmu, dest, *args, unpack=True):
+    if unpack:
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(dest)
     so = next((Path(dest) / "binaries").glob("*/*.so"))
     token = read_model_description(fmu).guid
     return subprocess.run(["env", "-i", f"FMU_HOST_SPEED={RANGE[0]:g}:{RANGE[1]:g}", f"FMU_HOST_DT={DT:g}",
@@ -260,6 +261,27 @@ def test_c_host(host, vs, tmp_path):
     for k, key in ((slice(0, 4), "rail"), (slice(4, 8), "ballast"), (slice(8, 10), "soil"), (slice(14, 15),
                                                                                           "train_position")):
         assert _rel(native[:, k], py[key]) <= REL_NATIVE, key
+
+
+def test_c_runtime_refuses_a_bad_two_rail_file(host, vs, tmp_path):
+    """The native runtime refuses a two-rail file with rails != 2, a wrong contact layout (a right
+    contact first) or a truncated file, naming the reason (instantiation fails)."""
+    dest = tmp_path / "x"
+    with zipfile.ZipFile(vs["native"]) as z:
+        z.extractall(dest)
+    kfile = dest / "resources" / "kernels.bin"
+    data = kfile.read_bytes()
+    K = load_kernels(vs["kernels"])
+    n_c = K.residual_speed.size    # contact_side follows the float64 arrays (the format's table)
+    side_at = VS_HEADER_SIZE_RAILS + 8 * (K.nw + 2 * K.no + n_c + K.n_mem + 4 * n_c * K.nw ** 2)
+    assert data[side_at:side_at + 16] == np.array([0, 0, 1, 1], "<i4").tobytes()
+    swapped = data[:side_at] + np.array([1, 0, 1, 0], "<i4").tobytes() + data[side_at + 16:]
+    rails3 = data[:104] + (3).to_bytes(4, "little") + data[108:]
+    for bad, needle in ((rails3, "rails = 3 must be 2"), (swapped, "contact_side must be the left wheels"),
+                        (data[:-4], "does not match its header")):
+        kfile.write_bytes(bad)
+        r = _host(host, vs["native"], dest, "run", "1", unpack=False)
+        assert r.returncode != 0 and needle in r.stderr, r.stderr
 
 
 def test_fmucheck(vs, tmp_path):

@@ -596,6 +596,9 @@ class VariableSpeedKernels:
             setattr(self, key, a)
         two = self.rails == 2
         names = ("rail", "rail_cross", "ballast", "ballast_cross") if two else ("rail", "ballast")
+        missing = [k for k in names + (("soil_right",) if two else ()) if k not in data]
+        if missing:
+            raise KernelFileError(f"{path}: a {self.rails}-rail variable-speed kernel file needs {', '.join(missing)}")
         rows = [_float_array(data, q, path, 3) for q in names]
         self.rail, self.ballast = rows[0], rows[len(rows) // 2]
         self.rail_cross, self.ballast_cross = (rows[1], rows[3]) if two else (None, None)
