@@ -452,8 +452,8 @@ def encode_variable_kernels(arrays: dict, tolerance: float = VS_DEFAULT_TOLERANC
     top = np.abs(soil32).reshape(S * no * P, -1).max(axis=1) if no else np.zeros(0)
     for r in range(soil.shape[0]):
         sranges[r] = _row_range(soil[r], tolerance * float(top[r // K.n_xs]))
-    rows = [soil[r, s0:s0 + c] for r, (s0, c) in enumerate(sranges)]
-    values = np.concatenate([*track_vals, *rows]).astype("<f4")
+    soil_rows = [soil[r, s0:s0 + c] for r, (s0, c) in enumerate(sranges)]
+    values = np.concatenate([*track_vals, *soil_rows]).astype("<f4")
     header = np.zeros((), _VS_HEADER)
     header["magic"] = KERNEL_MAGIC
     n_band = int(ranges[:, 1].sum())
