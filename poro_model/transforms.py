@@ -881,7 +881,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         return _checked(lambda t: line_response(
             ground, load, x, y, flexibility=flexibility, kmax=kmax, tolerance=t, window=window, nx=nx,
             ky_max=ky_max, integrand=integrand, n_out=n_out, needs_y0=needs_y0, names=names,
-            store=store, check=False), tolerance)
+            store=store, check=False), tolerance, edges=(-load.half_length, load.half_length))
     p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx)
     if store is None:
         store = load.speed == 0 and not isinstance(flexibility, FlexibilityStore)
@@ -1005,9 +1005,33 @@ def near_real_pole(ground: Ground, load) -> bool:
     return bool(np.any(np.abs(load.speed - v) < NEAR_SPEED * v))
 
 
-def _checked(solve, tol):
+def _change(cur, prev, edges) -> float:
+    """max |u_cur - u_prev| / max |u_cur| over the line's points, leaving out those within
+    pi / kmax of a load edge x = e (kmax: the coarser solve's kx truncation). At an edge itself
+    the truncated kx integral converges only like 1 / (kmax a) (the footprint's jump: the tail
+    of sinc(kx a) e^{i kx a} G has a non-oscillating part ~ 1/kx^2), a truncation term that
+    shrinks with the tolerance (kmax ~ tol^-1/2) whether or not poles are near; a band of one
+    truncation wavelength keeps it out of the test of the quadrature. (All points when the
+    band would leave none.)"""
+    x = np.asarray(cur.x, float)
+    keep = np.ones(x.shape, bool)
+    kmax = prev.info.get("kmax_x") if prev.info else None
+    if kmax and len(edges) and x.size == np.size(cur.u):
+        band = math.pi / kmax
+        for e in edges:
+            keep &= np.abs(x - e) >= band
+        if not keep.any():
+            keep[:] = True
+    else:
+        keep = slice(None)
+    du = np.abs(np.asarray(cur.u) - np.asarray(prev.u))
+    return float(np.max(du[keep]) / max(np.max(np.abs(cur.u)), 1e-300))
+
+
+def _checked(solve, tol, edges=()):
     """The convergence check in tolerance: solve at tol and tol/10; while the two differ by
-    more than CHECK_FACTOR x tol (relative to max |u|), the per-panel estimate was optimistic:
+    more than CHECK_FACTOR x tol (relative to max |u|, away from the load's ``edges``: see
+    :func:`_change`), the per-panel estimate was optimistic:
     go a decade further (down to CHECK_TOL_MIN, then a ResolutionWarning). Returns the
     tightest result, with info['error_estimate'] = the last change (an estimate of the error of
     the returned result's coarser neighbour, so an upper estimate of its own), and the
@@ -1023,7 +1047,7 @@ def _checked(solve, tol):
         cur = solve(t)
         evals += cur.info["evaluations"]
         hist.append((t, float(np.max(np.abs(cur.u)))))
-        change = float(np.max(np.abs(cur.u - prev.u)) / max(np.max(np.abs(cur.u)), 1e-300))
+        change = _change(cur, prev, edges)
         if change <= CHECK_FACTOR * tol or t <= CHECK_TOL_MIN * (1 + 1e-9):
             break
         prev = cur

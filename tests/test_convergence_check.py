@@ -58,6 +58,31 @@ def test_check_warns_when_it_cannot_converge_and_stops_when_converged():
     assert r.info["tolerance_used"] == pytest.approx(1e-5)
 
 
+
+def _line(u, x, kmax=None):
+    return LineResult(np.asarray(x, float), np.asarray(u, complex), {"evaluations": 1, "kmax_x": kmax})
+
+
+def test_the_check_leaves_out_the_load_edges_where_the_truncation_converges_slowly():
+    # at x = +-a the truncated kx integral converges like 1 / (kmax a) whatever the poles do
+    # (seed 4.1 case, 0.8 v_S: 1.1e-3 between tolerances 1e-4 and 1e-5 at x = a, <= 4.7e-4
+    # one sample away): the change is measured outside |x -+ a| < pi / kmax
+    a, kmax = 0.15, 500.0
+    x = np.linspace(-1.0, 1.0, 201)                    # includes x = -0.15 and 0.15
+    prev = _line(np.ones(x.size), x, kmax)
+    du = np.where(np.isclose(np.abs(x), a), 5e-3, 1e-5)
+    cur = _line(np.ones(x.size) + du, x)
+    assert T._change(cur, prev, ()) == pytest.approx(5e-3 / (1 + 5e-3))
+    assert T._change(cur, prev, (-a, a)) == pytest.approx(1e-5 / (1 + 5e-3))
+    # a point one band away counts again
+    du_near = np.where(np.isclose(np.abs(x), a + 0.01), 5e-3, 1e-5)     # 0.01 m > pi/500
+    assert T._change(_line(1 + du_near, x), prev, (-a, a)) == pytest.approx(5e-3 / (1 + 5e-3))
+    # only edge points asked for: they are all that can be compared
+    xe = np.array([-a, a])
+    assert T._change(_line([1.0, 1.002], xe), _line([1.0, 1.0], xe, kmax), (-a, a)) == \
+        pytest.approx(0.002 / 1.002)
+
+
 @pytest.mark.slow
 def test_viscoelastic_near_c_r_is_converged_with_the_check():
     # the seed's 4.1 viscoelastic 1 case, 64 Hz, c = 0.96 v_S (just above its c_R): at tolerance
