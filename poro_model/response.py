@@ -547,13 +547,15 @@ def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility
     todo = sorted(set([0.0] + [float(c) for c in speeds] + ([c_plus] if jump else [])))
     if workers is None:
         workers = min(os.cpu_count() or 1, len(todo))
-    jobs = [(ground, load, c, method, numerics, track, rails) for c in todo]
     if flexibility is not None:   # a user's flexibility function: evaluated in this process
         workers = 1
+    # the costliest speeds first (longest job first keeps the workers busy to the end): those
+    # the convergence check re-solves, then the fastest (more kx panels near the Doppler points)
+    todo_run = sorted(todo, key=lambda c: (not T.near_real_pole(ground, replace(load, speed=c)), -c))
+    jobs = [(ground, load, c, method, numerics, track, rails, flexibility) for c in todo_run]
     results = {}
-    for done, (i, res) in enumerate(parallel_map(_sweep_one, [j + (flexibility,) for j in jobs],
-                                                 workers), 1):
-        results[todo[i]] = res
+    for done, (i, res) in enumerate(parallel_map(_sweep_one, jobs, workers), 1):
+        results[todo_run[i]] = res
         if progress:
             progress(done, len(jobs))
     u0 = results[0.0][0]
