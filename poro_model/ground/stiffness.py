@@ -653,6 +653,13 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
         raise ValueError("kr must be >= 0")
     if not ground.layers and isinstance(ground.base, Rigid):
         return np.zeros(shape, complex)
+    if method == "auto":
+        return _auto_flexibility(ground, kr_b, om_b).reshape(shape)
+    return _assembled_flexibility(ground, k, om, method).reshape(shape)
+
+
+def _assembled_flexibility(ground, k, om, method):
+    """G of flat (kr, Omega) by the stiffness assembly (any method, any point)."""
     singular = (k == 0) & (om == 0) & (not isinstance(ground.base, Rigid))
     k_eval = np.where(singular, 1.0, k)
     out = np.empty(k.shape, complex)
@@ -661,7 +668,46 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
             Z, masks, _, _ = _assemble(ground, k_eval[sl], om[sl], method)
             out[sl] = _surface_solve(Z, masks[0])[1]
     out[singular] = np.inf
-    return out.reshape(shape)
+    return out
+
+
+def _auto_flexibility(ground, kr_b, om_b):
+    """'auto': the reflection recursion (ground/reflection.py) where the modal basis is valid,
+    in blocks of rows of one Omega; the assembly with 'auto' routing at the other points."""
+    from .reflection import omega_rows, reflection_flexibility  # (imports this module)
+
+    K, W = omega_rows(kr_b, om_b)
+    out = np.empty(K.shape, complex)
+    step = max(1, 4096 // K.shape[1])
+    with np.errstate(all="ignore"):
+        for i in range(0, K.shape[0], step):   # kr (m, rows), Omega (1, rows): long inner loops
+            out[i:i + step] = reflection_flexibility(ground, np.ascontiguousarray(K[i:i + step].T),
+                                                     W[i:i + step].T).T
+    bad = ~_modal_valid(ground, K, W)
+    if bad.any():
+        Wb = np.broadcast_to(W, K.shape)
+        out[bad] = _assembled_flexibility(ground, K[bad], Wb[bad], "auto")
+    return out
+
+
+def _modal_valid(ground, k, omega):
+    """Points of blocks k (R, m), omega (R, 1) where 'auto' would take the modal basis for
+    every medium: Omega != 0 and no point of ``_degenerate`` or (in a layer) ``_grazing``."""
+    media = [lay.medium for lay in ground.layers]
+    if not isinstance(ground.base, Rigid):
+        media.append(ground.base)
+    ok = np.broadcast_to(omega != 0, k.shape).copy()
+    k2 = k * k
+    for j, med in enumerate(media):
+        kj2s = med.wavenumbers_squared(omega)
+        if isinstance(med, BiotMedium):        # drained regime: |k_slow| < SLOW_DEGENERACY kr
+            ok &= ~(np.abs(kj2s[1]) < SLOW_DEGENERACY ** 2 * k2)
+        if j < len(ground.layers) and isinstance(med, BiotMedium):
+            ok &= ~(np.abs(kj2s[1]) * ground.layers[j].thickness ** 2 < 1.0)
+        if j < len(ground.layers):             # a grazing wave of a layer
+            for kj2 in kj2s:
+                ok &= ~(np.abs(k2 - kj2) < GRAZING ** 2 * np.abs(kj2))
+    return ok
 
 
 def _det3(a):
