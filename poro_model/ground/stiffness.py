@@ -690,9 +690,18 @@ def _auto_flexibility(ground, kr_b, om_b):
     return out
 
 
+#: the reflection recursion needs |k_slow| h >= SLOW_LAYER in every Biot layer (h its thickness)
+SLOW_LAYER = 0.3
+
+
 def _modal_valid(ground, k, omega):
-    """Points of blocks k (R, m), omega (R, 1) where 'auto' would take the modal basis for
-    every medium: Omega != 0 and no point of ``_degenerate`` or (in a layer) ``_grazing``."""
+    """Points of the blocks k, omega (broadcast together) where 'auto' takes the reflection recursion:
+    where it would take the modal basis for every medium (Omega != 0, no point of
+    ``_degenerate`` or, in a layer, ``_grazing``), and |k_slow| h >= SLOW_LAYER in each Biot
+    layer. Below that (Omega < 0.09 c_v / h^2, c_v the consolidation coefficient: a near-static
+    layer in its drained regime) the recursion's round-off grows past the assembly's, by up to
+    1e3 at |k_slow| h ~ 1e-2; from 0.3 on, the two differ by <= 1e-9 and less than either
+    differs from the transfer evaluation (tests/test_reflection.py)."""
     media = [lay.medium for lay in ground.layers]
     if not isinstance(ground.base, Rigid):
         media.append(ground.base)
@@ -703,7 +712,7 @@ def _modal_valid(ground, k, omega):
         if isinstance(med, BiotMedium):        # drained regime: |k_slow| < SLOW_DEGENERACY kr
             ok &= ~(np.abs(kj2s[1]) < SLOW_DEGENERACY ** 2 * k2)
         if j < len(ground.layers) and isinstance(med, BiotMedium):
-            ok &= ~(np.abs(kj2s[1]) * ground.layers[j].thickness ** 2 < 1.0)
+            ok &= ~(np.abs(kj2s[1]) * ground.layers[j].thickness ** 2 < SLOW_LAYER ** 2)
         if j < len(ground.layers):             # a grazing wave of a layer
             for kj2 in kj2s:
                 ok &= ~(np.abs(k2 - kj2) < GRAZING ** 2 * np.abs(kj2))
