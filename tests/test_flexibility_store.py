@@ -39,6 +39,23 @@ def test_store_interpolates_g_within_its_tolerance():
     assert store.unconverged == []
 
 
+def test_horner_evaluation_equals_the_chebyshev_series():
+    # A column is evaluated by Horner's rule on the power series in t of each panel's
+    # Chebyshev interpolant; numpy's chebval (Clenshaw's recurrence on the Chebyshev
+    # coefficients) evaluates the same polynomial independently. The round-off bound of the
+    # power form is 3e-15 S (_Column.__call__; observed <= 2.2e-15 S); 1e-13 S leaves room, and a wrong conversion
+    # matrix or an off-by-one degree fails by O(S).
+    store = FlexibilityStore(CASE.ground, 60.0, 1e-4, size_scale=0.8)
+    rng = np.random.default_rng(5)
+    for f in (0.0, 10.0, 64.0, 150.0):
+        col = store.column(2 * math.pi * f)
+        kr = np.concatenate([rng.uniform(0.0, 60.0, 3000), col.lo, col.hi])
+        i = np.clip(np.searchsorted(col.lo, kr, side="right") - 1, 0, col.lo.size - 1)
+        t = (2.0 * kr - (col.lo[i] + col.hi[i])) / (col.hi[i] - col.lo[i])
+        ref = np.polynomial.chebyshev.chebval(t, col.coef[:, i], tensor=False)
+        assert np.max(np.abs(col(kr) - ref)) <= 1e-13 * col.scale
+
+
 def test_store_groups_broadcast_omega_rows_like_single_points():
     # the quadratures pass one Omega per row (broadcast along the nodes): the store groups the
     # rows; the same points with Omega materialised (grouped point by point) give the same G,

@@ -26,10 +26,11 @@ Sampling (per Omega, all panels of a pass in one batched G call):
   thereby located: bisection concentrates there, down to a width comparable to the distance
   of the pole from the real axis; ``poles(omega)`` lists the deepest-refined panels.
 
-Evaluation: the panel by ``searchsorted``, then the panel's Chebyshev series (its 17
-coefficients from the samples) by Clenshaw's recurrence, G = g / kr. Points outside [0, kr_max] and kr = 0 are
-evaluated directly (counted in ``direct``). The store is a drop-in ``flexibility`` callable,
-flex(ground, kr, omega) -> G, for the ground it was made for.
+Evaluation: the panel by ``searchsorted``, then the panel's interpolant (its 17 Chebyshev
+coefficients from the samples, turned into a power series in t) by Horner's rule, G = g / kr.
+Points outside [0, kr_max] and kr = 0 are evaluated directly (counted in ``direct``). The store
+is a drop-in ``flexibility`` callable, flex(ground, kr, omega) -> G, for the ground it was made
+for.
 
 References
 ----------
@@ -64,32 +65,40 @@ _FIRST_DIV = 6.0     # first panels below K_dyn: width <= K_dyn / _FIRST_DIV
 
 # Chebyshev coefficients from the values at the 17 points: c = _CHEB @ f (f ascending in t)
 _CHEB = np.linalg.inv(np.cos(np.outer(np.arccos(_T), np.arange(_N))))
+# power-series coefficients in t from the Chebyshev ones: a = _POW @ c (column k: T_k in powers)
+_POW = np.stack([np.pad(np.polynomial.chebyshev.cheb2poly(np.eye(_N)[k]), (0, _N - 1 - k)) for k in range(_N)],
+                axis=1)
 
 
 class _Column:
     """The panels of one Omega: left edges ``lo`` (sorted), ``hi``, samples g (P, 17), their
-    refinement ``levels``, and the error scale ``scale``; evaluated from the Chebyshev
-    coefficients of each panel (``coef``, (17, P)) by Clenshaw's recurrence."""
+    refinement ``levels``, and the error scale ``scale``; evaluated from the power series in
+    t of each panel's Chebyshev interpolant (``pcoef``, (17, P)) by Horner's rule."""
 
     def __init__(self, lo, hi, g, levels, scale):
         order = np.argsort(lo)
         self.lo, self.hi, self.g, self.levels = lo[order], hi[order], g[order], levels[order]
         self.coef = np.ascontiguousarray((self.g @ _CHEB.T).T)   # c_k of each panel, k-major
+        self.pcoef = np.ascontiguousarray(_POW @ self.coef)       # a_j: g = sum_j a_j t^j
         self.scale = float(scale)   # S: the error scale of the column
 
     def __call__(self, kr):
-        """g(kr) = sum_k c_k T_k(t) on kr's panel, t in [-1, 1] (Clenshaw: b_k = c_k + 2 t b_{k+1}
-        - b_{k+2}, g = c_0 + t b_1 - b_2); one gather of N coefficients per k, no (N, 17)
-        temporaries (about 10x cheaper than the barycentric formula on the samples)."""
+        """g(kr) = sum_j a_j t^j on kr's panel, t in [-1, 1], by Horner's rule (b = a_j + t b);
+        one gather of N coefficients per j, no (N, 17) temporaries.
+
+        The same polynomial as the Chebyshev series sum_k c_k T_k(t), in three passes per
+        degree instead of Clenshaw's four. Its round-off is eps sum_k |c_k| ||T_k||_1 with
+        ||T_k||_1 <= (1 + sqrt 2)^k / 2 the sum of T_k's power coefficients; on an accepted
+        panel |c_14..16| <= 1e-5 S, so |c_k| <= S 2.27^-k and the sum stays below 14 S: a
+        round-off under 3e-15 S, far below the samples' own (_NOISE = 1e-11); checked
+        against Clenshaw's recurrence in tests/test_flexibility_store.py."""
         i = np.clip(np.searchsorted(self.lo, kr, side="right") - 1, 0, self.lo.size - 1)
         lo, hi = self.lo[i], self.hi[i]
         t = (2.0 * kr - (lo + hi)) / (hi - lo)
-        t2 = 2.0 * t
-        b1 = self.coef[_N - 1].take(i)
-        b2 = np.zeros_like(b1)
-        for k in range(_N - 2, 0, -1):
-            b1, b2 = self.coef[k].take(i) + t2 * b1 - b2, b1
-        return self.coef[0].take(i) + t * b1 - b2
+        b = self.pcoef[_N - 1].take(i)
+        for j in range(_N - 2, -1, -1):
+            b = self.pcoef[j].take(i) + t * b
+        return b
 
 
 def _row_groups(om_b):

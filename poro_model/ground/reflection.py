@@ -16,9 +16,11 @@ stiffness matrices:
   b = R a and X = E R = -E (Q F Dd - P F Sd)^-1 (Q Dd + P Sd) E.
 * Then d_top = (Dd + F Dd X) a =: Dt a, s_top = (Sd - F Sd X) a =: St a; the layer with
   everything below has the impedance Z_top = -St Dt^-1 (f_top = -s_top), the recursion's next
-  Z. At the surface, f_top = (0, 1, 0) (w_z free with p = 0 over a Biot layer): a = -St^-1 e_1
-  and G = -(Dt St^-1)[1, 1], from the second column of St^-1 (cofactors) and the second row
-  of Dt only.
+  Z. At the surface, f_top = (0, 1, 0) (w_z free with p = 0 over a Biot layer), so
+  G = (Z_top^-1)[1, 1], one cofactor over det Z_top. (Mathematically -(Dt St^-1)[1, 1], but
+  Dt and St inherit the near-parallel fast- and slow-P columns of the drained regime,
+  kr >> |k_slow|, and that cofactor form loses accuracy as eps (kr/|k_slow|)^2; the
+  stiffness Z_top is free of the basis.)
 
 Only decaying exponentials appear (the stability of seed eq. (18)); the matrices inverted are
 Q F Dd - P F Sd (singular only where the up-going waves alone satisfy the bottom condition,
@@ -44,7 +46,6 @@ from .stiffness import vertical_wavenumber
 __all__ = ["omega_rows", "reflection_flexibility"]
 
 _FD = (1.0, -1.0, -1.0)   # F: the z-reflection of (u_r, u_z, w_z)
-_VIA_Z = True
 _ROW_MAX = 2048           # longer rows of one Omega are split into points (cache-sized blocks)
 
 
@@ -162,12 +163,14 @@ def _decay(nus, dnu, h):
     """(e_P, e_S, e_PS[, e_sl]): exp(-nu h) and the divided difference (e_S - e_P)/(nu_S - nu_P)
     (``stiffness._phi_dd``: by expm1 where |dnu h| < 0.5)."""
     eP, eS = np.exp(-nus[0] * h), np.exp(-nus[1] * h)
+    ePS = (eS - eP) / dnu
     x = -dnu * h
     small = np.abs(x) < 0.5
-    xs = np.where(small, x, 0.5)
-    phi = np.where(xs == 0, 1.0, np.expm1(xs) / np.where(xs == 0, 1.0, xs))
-    direct = (eS - eP) / np.where(small, 1.0, dnu)
-    out = [eP, eS, np.where(small, -h * eP * phi, direct)]
+    if small.any():                  # only there the expm1 form (no cancellation)
+        xs = x[small]
+        phi = np.where(xs == 0, 1.0, np.expm1(xs) / np.where(xs == 0, 1.0, xs))
+        ePS[small] = -h * np.broadcast_to(eP, small.shape)[small] * phi
+    out = [eP, eS, ePS]
     if len(nus) == 3:
         out.append(np.exp(-nus[2] * h))
     return out
@@ -176,44 +179,41 @@ def _decay(nus, dnu, h):
 # ---- the recursion ------------------------------------------------------------------------
 def _through_layer(Dd, Sd, e, Z, mask):
     """(Dt, St) of a layer given the impedance Z below (None: rigid) and the interface's
-    active dofs ``mask`` (tuple of bool, length n)."""
+    active dofs ``mask`` (tuple of bool, length n).
+
+    The signs of F = diag(1, -1, -1) are applied as additions and subtractions, and the
+    minus of X as Y = -X: Dt = Dd - F Dd Y, St = Sd + F Sd Y."""
     n = len(Dd)
-    fd = _FD[:n]
-    A1, A2 = [], []
+    A1, A2 = [], []                           # Q F Dd - P F Sd and Q Dd + P Sd, row by row
     for i in range(n):
-        if not mask[i]:                     # d_bot[i] = 0
-            A1.append([fd[i] * x for x in Dd[i]])
-            A2.append(list(Dd[i]))
+        if not mask[i]:                       # d_bot[i] = 0
+            A1.append(Dd[i] if i == 0 else [-x for x in Dd[i]])
+            A2.append(Dd[i])
             continue
-        r1 = [-fd[i] * x for x in Sd[i]]    # P Su = -P F Sd
+        r1 = [-x for x in Sd[i]] if i == 0 else list(Sd[i])
         r2 = list(Sd[i])
         for j in range(n):
             if mask[j] and Z[i][j] is not None:
-                z = Z[i][j]
-                r1 = [x + z * fd[j] * y for x, y in zip(r1, Dd[j])]
-                r2 = [x + z * y for x, y in zip(r2, Dd[j])]
+                p = [Z[i][j] * y for y in Dd[j]]
+                r1 = [x + q for x, q in zip(r1, p)] if j == 0 else [x - q for x, q in zip(r1, p)]
+                r2 = [x + q for x, q in zip(r2, p)]
         A1.append(r1)
         A2.append(r2)
-    X = _e_left(e, _mm(_inv(A1), _e_right(A2, e)))
-    X = [[-x for x in row] for row in X]
-    DX, SX = _mm(Dd, X), _mm(Sd, X)
-    Dt = [[x + fd[i] * y for x, y in zip(Dd[i], DX[i])] for i in range(n)]
-    St = [[x - fd[i] * y for x, y in zip(Sd[i], SX[i])] for i in range(n)]
+    Y = _e_left(e, _mm(_inv(A1), _e_right(A2, e)))
+    DY, SY = _mm(Dd, Y), _mm(Sd, Y)
+    Dt = [[x - y for x, y in zip(Dd[0], DY[0])]] + [[x + y for x, y in zip(Dd[i], DY[i])] for i in range(1, n)]
+    St = [[x + y for x, y in zip(Sd[0], SY[0])]] + [[x - y for x, y in zip(Sd[i], SY[i])] for i in range(1, n)]
     return Dt, St
 
 
-def _g_from_top(Dt, St):
-    """G = -(Dt St^-1)[1, 1]: the surface displacement for f_top = -s_top = e_1."""
-    a = St
+def _inv11(a):
+    """The (1, 1) entry of the inverse of a dense 2x2 or 3x3 nested-list matrix."""
     if len(a) == 2:
-        c0, c1 = -a[0][1], a[0][0]          # second column of adj(St)
-        det = a[0][0] * a[1][1] - a[0][1] * a[1][0]
-        return -(Dt[1][0] * c0 + Dt[1][1] * c1) / det
-    c0 = a[0][2] * a[2][1] - a[0][1] * a[2][2]
-    c1 = a[0][0] * a[2][2] - a[0][2] * a[2][0]
-    c2 = a[0][1] * a[2][0] - a[0][0] * a[2][1]
-    det = a[1][0] * c0 + a[1][1] * c1 + a[1][2] * c2
-    return -(Dt[1][0] * c0 + Dt[1][1] * c1 + Dt[1][2] * c2) / det
+        return a[0][0] / (a[0][0] * a[1][1] - a[0][1] * a[1][0])
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    c11 = a00 * a22 - a02 * a20
+    det = a10 * (a02 * a21 - a01 * a22) + a11 * c11 + a12 * (a01 * a20 - a00 * a21)
+    return c11 / det
 
 
 def _biot(medium) -> bool:
@@ -234,7 +234,7 @@ def reflection_flexibility(ground: Ground, kr, om) -> np.ndarray:
         Dd, Sd, _, _ = _columns(_omega_data(base, om), om, kr, k2)
         Z = [[-x for x in row] for row in _mm(Sd, _inv(Dd))]
         if not layers:
-            return -_mm(Dd, _inv(Sd))[1][1]
+            return _inv11(Z)
     below = _biot(base)
     for i in range(len(layers) - 1, -1, -1):
         med = layers[i].medium
@@ -243,11 +243,8 @@ def reflection_flexibility(ground: Ground, kr, om) -> np.ndarray:
         # active bottom dofs: none on a rigid base; w_z only between two Biot media
         mask = (False,) * n if Z is None else (True, True, _biot(med) and below)[:n]
         Dt, St = _through_layer(Dd, Sd, _decay(nus, dnu, layers[i].thickness), Z, mask)
-        if i == 0 and not _VIA_Z:
-            return _g_from_top(Dt, St)
-        if i == 0:
-            Zt = _mm(St, _inv(Dt))
-            return -_inv(Zt)[1][1]
+        if i == 0:     # G = (Z_top^-1)[1, 1] = -((St Dt^-1)^-1)[1, 1]
+            return -_inv11(_mm(St, _inv(Dt)))
         Z = [[-x for x in row] for row in _mm(St, _inv(Dt))]
         below = _biot(med)
     raise AssertionError("unreachable")

@@ -73,10 +73,15 @@ __all__ = [
 # helpers
 # ----------------------------------------------------------------------------------------
 def vertical_wavenumber(kr2, k2, omega) -> np.ndarray:
-    """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation)."""
-    nu = np.sqrt(kr2 - k2 + 0j)
-    nu = np.where(nu.real < 0, -nu, nu)
-    flip = (np.abs(nu.real) <= 1e-14 * np.abs(nu)) & (nu.imag * np.sign(omega) < 0)
+    """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation).
+
+    The principal square root has Re nu >= 0 already; only where Re nu vanishes (to 1e-14
+    |nu|: an undamped propagating wave) is the sign chosen by Omega."""
+    nu = np.sqrt(np.asarray(kr2 - k2, complex))
+    cut = nu.real <= 1e-14 * np.abs(nu)
+    if not cut.any():
+        return nu
+    flip = cut & (nu.imag * np.sign(omega) < 0)
     return np.where(flip, -nu, nu)
 
 
@@ -671,6 +676,10 @@ def _assembled_flexibility(ground, k, om, method):
     return out
 
 
+#: points per block of the reflection recursion (1024 and 2048 measured no faster in a table)
+_BLOCK = 4096
+
+
 def _auto_flexibility(ground, kr_b, om_b):
     """'auto': the reflection recursion (ground/reflection.py) where the modal basis is valid,
     in blocks of rows of one Omega; the assembly with 'auto' routing at the other points."""
@@ -678,7 +687,7 @@ def _auto_flexibility(ground, kr_b, om_b):
 
     K, W = omega_rows(kr_b, om_b)
     out = np.empty(K.shape, complex)
-    step = max(1, 4096 // K.shape[1])
+    step = max(1, _BLOCK // K.shape[1])
     with np.errstate(all="ignore"):
         for i in range(0, K.shape[0], step):   # kr (m, rows), Omega (1, rows): long inner loops
             out[i:i + step] = reflection_flexibility(ground, np.ascontiguousarray(K[i:i + step].T),
@@ -714,8 +723,10 @@ def _modal_valid(ground, k, omega):
         if j < len(ground.layers) and isinstance(med, BiotMedium):
             ok &= ~(np.abs(kj2s[1]) * ground.layers[j].thickness ** 2 < SLOW_LAYER ** 2)
         if j < len(ground.layers):             # a grazing wave of a layer
-            for kj2 in kj2s:
-                ok &= ~(np.abs(k2 - kj2) < GRAZING ** 2 * np.abs(kj2))
+            for kj2 in kj2s:                   # (impossible where |Im k_j^2| <= |k^2 - k_j^2| is large)
+                lim = GRAZING ** 2 * np.abs(kj2)
+                if np.any(np.abs(np.imag(kj2)) < lim):
+                    ok &= ~(np.abs(k2 - kj2) < lim)
     return ok
 
 
