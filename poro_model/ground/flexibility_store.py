@@ -252,15 +252,17 @@ class FlexibilityStore:
         if ground is not self.ground:
             raise ValueError("this FlexibilityStore was made for another ground")
         kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
-        k, om = kr_b.ravel(), om_b.ravel()
+        k = kr_b.ravel()
         out = np.empty(k.shape, complex)
         outside = (k <= 0) | (k > self.kr_max)
-        if outside.any():
+        any_out = bool(outside.any())
+        if any_out:
+            om = om_b.ravel()
             out[outside] = self.flex(self.ground, k[outside], om[outside])
             self.direct += int(outside.sum())
             self.evaluations += int(outside.sum())
-        if outside.all():
-            return out.reshape(kr_b.shape)
+            if outside.all():
+                return out.reshape(kr_b.shape)
         # group the points by Omega: by rows when Omega is constant along the last axis (the
         # quadratures pass one Omega per panel, broadcast), so the sort is over rows, not points
         rows, m = _row_groups(om_b)
@@ -268,18 +270,27 @@ class FlexibilityStore:
         self.prepare(oms)
         order = np.argsort(inv, kind="stable")
         bounds = np.searchsorted(inv[order], np.arange(oms.size + 1))
+        k_rows, out_rows = k.reshape(-1, m), out.reshape(-1, m)
         for j, w in enumerate(oms):      # one interpolation per distinct Omega
             r = order[bounds[j]:bounds[j + 1]]
-            sel = (r[:, None] * m + np.arange(m)[None, :]).ravel() if m > 1 else r
-            sel = sel[~outside[sel]]
-            if not sel.size:
+            if any_out:                  # the points of the rows r inside the stored range
+                sel = (r[:, None] * m + np.arange(m)[None, :]).ravel() if m > 1 else r
+                sel = sel[~outside[sel]]
+                ks = k[sel]
+            else:                        # all of them: whole rows
+                ks = k_rows[r].ravel()
+            if not ks.size:
                 continue
             col = self.column(w)
             if col is None:
-                out[sel] = self.flex(self.ground, k[sel], om[sel])
-                self.direct += sel.size
-                self.evaluations += sel.size
+                g = self.flex(self.ground, ks, np.full(ks.shape, w))
+                self.direct += ks.size
+                self.evaluations += ks.size
             else:
-                out[sel] = col(k[sel]) / k[sel]
-                self.lookups += sel.size
+                g = col(ks) / ks
+                self.lookups += ks.size
+            if any_out:
+                out[sel] = g
+            else:
+                out_rows[r] = g.reshape(r.size, m)
         return out.reshape(kr_b.shape)
