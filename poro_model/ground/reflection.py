@@ -43,7 +43,7 @@ from .layers import Ground, Rigid
 from .materials import BiotMedium
 from .stiffness import vertical_wavenumber
 
-__all__ = ["omega_rows", "reflection_flexibility"]
+__all__ = ["omega_data", "omega_data_block", "omega_rows", "reflection_flexibility"]
 
 _FD = (1.0, -1.0, -1.0)   # F: the z-reflection of (u_r, u_z, w_z)
 _ROW_MAX = 2048           # longer rows of one Omega are split into points (cache-sized blocks)
@@ -220,25 +220,42 @@ def _biot(medium) -> bool:
     return isinstance(medium, BiotMedium)
 
 
-def reflection_flexibility(ground: Ground, kr, om) -> np.ndarray:
+def omega_data(ground: Ground, om) -> list:
+    """The Omega-only quantities (``_omega_data``) of every layer, then of the base (none for
+    a rigid one), at om (1, R) [rad/s]."""
+    media = [lay.medium for lay in ground.layers]
+    if not isinstance(ground.base, Rigid):
+        media.append(ground.base)
+    return [_omega_data(med, om) for med in media]
+
+
+def omega_data_block(ods, sl) -> list:
+    """The entries of ``omega_data`` for the rows ``sl`` (a slice of the last axis)."""
+    return [{key: v[..., sl] if isinstance(v, np.ndarray) and v.ndim == 2 else v for key, v in od.items()}
+            for od in ods]
+
+
+def reflection_flexibility(ground: Ground, kr, om, ods=None) -> np.ndarray:
     """G(kr, Omega) [m/Pa] on a block kr (m, R) [rad/m], om (1, R) [rad/s] (Omega != 0 and
     the modal basis valid at every point; see the module docstring). Returns (m, R) complex.
+    ``ods``: ``omega_data(ground, om)`` if already at hand.
 
     Omega varies along the last axis, so that the operations between Omega-only (1, R) and
     per-point (m, R) arrays run along contiguous rows of length R."""
     k2 = kr * kr
     layers = ground.layers
     base = ground.base
+    ods = omega_data(ground, om) if ods is None else ods
     Z = None
     if not isinstance(base, Rigid):
-        Dd, Sd, _, _ = _columns(_omega_data(base, om), om, kr, k2)
+        Dd, Sd, _, _ = _columns(ods[-1], om, kr, k2)
         Z = [[-x for x in row] for row in _mm(Sd, _inv(Dd))]
         if not layers:
             return _inv11(Z)
     below = _biot(base)
     for i in range(len(layers) - 1, -1, -1):
         med = layers[i].medium
-        Dd, Sd, nus, dnu = _columns(_omega_data(med, om), om, kr, k2)
+        Dd, Sd, nus, dnu = _columns(ods[i], om, kr, k2)
         n = len(Dd)
         # active bottom dofs: none on a rigid base; w_z only between two Biot media
         mask = (False,) * n if Z is None else (True, True, _biot(med) and below)[:n]

@@ -683,15 +683,18 @@ _BLOCK = 4096
 def _auto_flexibility(ground, kr_b, om_b):
     """'auto': the reflection recursion (ground/reflection.py) where the modal basis is valid,
     in blocks of rows of one Omega; the assembly with 'auto' routing at the other points."""
-    from .reflection import omega_rows, reflection_flexibility  # (imports this module)
+    from .reflection import omega_data, omega_data_block, omega_rows, reflection_flexibility
 
     K, W = omega_rows(kr_b, om_b)
-    out = np.empty(K.shape, complex)
-    step = max(1, _BLOCK // K.shape[1])
+    KT, WT = np.ascontiguousarray(K.T), W.T    # kr (m, rows), Omega (1, rows): long inner loops
+    out = np.empty(KT.shape, complex)
+    step = max(1, _BLOCK // KT.shape[0])
     with np.errstate(all="ignore"):
-        for i in range(0, K.shape[0], step):   # kr (m, rows), Omega (1, rows): long inner loops
-            out[i:i + step] = reflection_flexibility(ground, np.ascontiguousarray(K[i:i + step].T),
-                                                     W[i:i + step].T).T
+        ods = omega_data(ground, WT)            # once for all rows
+        for i in range(0, KT.shape[1], step):
+            sl = slice(i, i + step)
+            out[:, sl] = reflection_flexibility(ground, KT[:, sl], WT[:, sl], omega_data_block(ods, sl))
+    out = out.T
     bad = ~_modal_valid(ground, K, W)
     if bad.any():
         Wb = np.broadcast_to(W, K.shape)
