@@ -24,15 +24,19 @@ stiffness matrices:
 
 Only decaying exponentials appear (the stability of seed eq. (18)); the matrices inverted are
 Q F Dd - P F Sd (singular only where the up-going waves alone satisfy the bottom condition,
-an interface wave that damping moves off the real kr axis) and St (the surface-wave poles of
-G itself). About a third of the small-matrix products of the stiffness assembly.
+an interface wave that damping moves off the real kr axis), Dt (singular where the layer and
+everything below resonate with a clamped top: a pole of Z_top, where G stays finite) and
+Z_top at the surface (the surface-wave poles of G itself). About half the small-matrix
+operations of the stiffness assembly, which forms every layer's full 2n x 2n stiffness.
 
 Every quantity that depends on Omega only (moduli, body wavenumbers, mode ratios, slownesses)
 is formed once per row when Omega is constant along the last axis of the input (the
 FlexibilityStore's samples: 17 kr points of one panel share Omega), and broadcast along kr.
 
 Valid where the modal basis is (Omega != 0, no Biot medium in its drained regime, no grazing
-wave in a layer); ``stiffness.surface_flexibility`` routes the other points to ``_assemble``.
+wave in a layer) and the slow wave decays across each Biot layer (|k_slow| h >= 0.3,
+``stiffness.SLOW_LAYER``); ``stiffness.surface_flexibility`` routes the other points to
+``_assemble``. Checked against it in tests/test_reflection.py.
 """
 
 from __future__ import annotations

@@ -645,6 +645,9 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
     omega : array_like
         Frequency Omega [rad/s] seen by the ground (any sign); broadcast against kr.
     method : {'auto', 'modal', 'transfer'}
+        'auto': the reflection recursion of ground/reflection.py (the modal solution, without
+        the full layer matrices) where it is valid, else the assembly with the routing of
+        ``_per_medium``; 'modal' and 'transfer': the assembly with that evaluation.
 
     Returns
     -------
@@ -653,14 +656,13 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
     """
     kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
     shape = kr_b.shape
-    k, om = kr_b.ravel().copy(), om_b.ravel().copy()
-    if np.any(k < 0):
+    if np.any(kr_b < 0):
         raise ValueError("kr must be >= 0")
     if not ground.layers and isinstance(ground.base, Rigid):
         return np.zeros(shape, complex)
     if method == "auto":
         return _auto_flexibility(ground, kr_b, om_b).reshape(shape)
-    return _assembled_flexibility(ground, k, om, method).reshape(shape)
+    return _assembled_flexibility(ground, kr_b.ravel().copy(), om_b.ravel().copy(), method).reshape(shape)
 
 
 def _assembled_flexibility(ground, k, om, method):
