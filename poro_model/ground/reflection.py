@@ -17,10 +17,10 @@ stiffness matrices:
 * Then d_top = (Dd + F Dd X) a =: Dt a, s_top = (Sd - F Sd X) a =: St a; the layer with
   everything below has the impedance Z_top = -St Dt^-1 (f_top = -s_top), the recursion's next
   Z. At the surface, f_top = (0, 1, 0) (w_z free with p = 0 over a Biot layer), so
-  G = (Z_top^-1)[1, 1], one cofactor over det Z_top. (Mathematically -(Dt St^-1)[1, 1], but
-  Dt and St inherit the near-parallel fast- and slow-P columns of the drained regime,
-  kr >> |k_slow|, and that cofactor form loses accuracy as eps (kr/|k_slow|)^2; the
-  stiffness Z_top is free of the basis.)
+  G = (Z_top^-1)[1, 1] = -(Dt St^-1)[1, 1]: from the second row of Dt and one column of
+  adj(St); but in a Biot layer's drained regime, kr >> |k_slow|, Dt and St inherit the
+  near-parallel fast- and slow-P columns and that form loses accuracy as eps (kr/|k_slow|)^2,
+  so there G comes from the basis-free stiffness Z_top (``_surface``).
 
 Only decaying exponentials appear (the stability of seed eq. (18)); the matrices inverted are
 Q F Dd - P F Sd (singular only where the up-going waves alone satisfy the bottom condition,
@@ -220,6 +220,41 @@ def _inv11(a):
     return c11 / det
 
 
+#: G from Dt and St directly where kr^2 <= _DIRECT_TOP |k_slow|^2 in a Biot top layer
+_DIRECT_TOP = 1e3
+
+
+def _surface(Dt, St, kr, od):
+    """G = (Z_top^-1)[1, 1] = -(Dt St^-1)[1, 1] at the surface (f_top = -s_top = e_1).
+
+    From the second row of Dt and the second column of adj(St) (a few products), except in a
+    Biot top layer's drained regime, where the fast- and slow-P columns of Dt and St are
+    nearly parallel and that form loses accuracy as eps (kr / |k_slow|)^2 (measured
+    1.3e-16 (kr / |k_slow|)^2): rows (points of one Omega) with kr^2 > _DIRECT_TOP |k_slow|^2
+    (error > ~1e-13) take the inverse of the basis-free stiffness Z_top = -St Dt^-1 instead.
+    """
+    g = _g_direct(Dt, St)
+    if od["biot"]:
+        rows = np.flatnonzero(np.any(kr * kr > _DIRECT_TOP * np.abs(od["ksl2"]), axis=0))
+        if rows.size:
+            def sub(M):
+                return [[x[..., rows] for x in row] for row in M]
+            g[..., rows] = -_inv11(_mm(sub(St), _inv(sub(Dt))))
+    return g
+
+
+def _g_direct(Dt, St):
+    """-(Dt St^-1)[1, 1] from the second column of adj(St)."""
+    a = St
+    if len(a) == 2:
+        return -(a[0][0] * Dt[1][1] - a[0][1] * Dt[1][0]) / (a[0][0] * a[1][1] - a[0][1] * a[1][0])
+    c0 = a[0][2] * a[2][1] - a[0][1] * a[2][2]
+    c1 = a[0][0] * a[2][2] - a[0][2] * a[2][0]
+    c2 = a[0][1] * a[2][0] - a[0][0] * a[2][1]
+    det = a[1][0] * c0 + a[1][1] * c1 + a[1][2] * c2
+    return -(Dt[1][0] * c0 + Dt[1][1] * c1 + Dt[1][2] * c2) / det
+
+
 def _biot(medium) -> bool:
     return isinstance(medium, BiotMedium)
 
@@ -264,8 +299,8 @@ def reflection_flexibility(ground: Ground, kr, om, ods=None) -> np.ndarray:
         # active bottom dofs: none on a rigid base; w_z only between two Biot media
         mask = (False,) * n if Z is None else (True, True, _biot(med) and below)[:n]
         Dt, St = _through_layer(Dd, Sd, _decay(nus, dnu, layers[i].thickness), Z, mask)
-        if i == 0:     # G = (Z_top^-1)[1, 1] = -((St Dt^-1)^-1)[1, 1]
-            return -_inv11(_mm(St, _inv(Dt)))
+        if i == 0:
+            return _surface(Dt, St, kr, ods[0])
         Z = [[-x for x in row] for row in _mm(St, _inv(Dt))]
         below = _biot(med)
     raise AssertionError("unreachable")
