@@ -73,10 +73,15 @@ __all__ = [
 # helpers
 # ----------------------------------------------------------------------------------------
 def vertical_wavenumber(kr2, k2, omega) -> np.ndarray:
-    """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation)."""
-    nu = np.sqrt(kr2 - k2 + 0j)
-    nu = np.where(nu.real < 0, -nu, nu)
-    flip = (np.abs(nu.real) <= 1e-14 * np.abs(nu)) & (nu.imag * np.sign(omega) < 0)
+    """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation).
+
+    The principal square root has Re nu >= 0 already; only where Re nu vanishes (to 1e-14
+    |nu|: an undamped propagating wave) is the sign chosen by Omega."""
+    nu = np.sqrt(np.asarray(kr2 - k2, complex))
+    cut = nu.real <= 1e-14 * np.abs(nu)
+    if not cut.any():
+        return nu
+    flip = cut & (nu.imag * np.sign(omega) < 0)
     return np.where(flip, -nu, nu)
 
 
@@ -640,6 +645,9 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
     omega : array_like
         Frequency Omega [rad/s] seen by the ground (any sign); broadcast against kr.
     method : {'auto', 'modal', 'transfer'}
+        'auto': the reflection recursion of ground/reflection.py (the modal solution, without
+        the full layer matrices) where it is valid, else the assembly with the routing of
+        ``_per_medium``; 'modal' and 'transfer': the assembly with that evaluation.
 
     Returns
     -------
@@ -648,11 +656,17 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
     """
     kr_b, om_b = np.broadcast_arrays(np.asarray(kr, float), np.asarray(omega, float))
     shape = kr_b.shape
-    k, om = kr_b.ravel().copy(), om_b.ravel().copy()
-    if np.any(k < 0):
+    if np.any(kr_b < 0):
         raise ValueError("kr must be >= 0")
     if not ground.layers and isinstance(ground.base, Rigid):
         return np.zeros(shape, complex)
+    if method == "auto":
+        return _auto_flexibility(ground, kr_b, om_b).reshape(shape)
+    return _assembled_flexibility(ground, kr_b.ravel().copy(), om_b.ravel().copy(), method).reshape(shape)
+
+
+def _assembled_flexibility(ground, k, om, method):
+    """G of flat (kr, Omega) by the stiffness assembly (any method, any point)."""
     singular = (k == 0) & (om == 0) & (not isinstance(ground.base, Rigid))
     k_eval = np.where(singular, 1.0, k)
     out = np.empty(k.shape, complex)
@@ -661,7 +675,64 @@ def surface_flexibility(ground: Ground, kr, omega, method="auto") -> np.ndarray:
             Z, masks, _, _ = _assemble(ground, k_eval[sl], om[sl], method)
             out[sl] = _surface_solve(Z, masks[0])[1]
     out[singular] = np.inf
-    return out.reshape(shape)
+    return out
+
+
+#: points per block of the reflection recursion (1024 and 2048 measured no faster in a table)
+_BLOCK = 4096
+
+
+def _auto_flexibility(ground, kr_b, om_b):
+    """'auto': the reflection recursion (ground/reflection.py) where the modal basis is valid,
+    in blocks of rows of one Omega; the assembly with 'auto' routing at the other points."""
+    from .reflection import omega_data, omega_data_block, omega_rows, reflection_flexibility
+
+    K, W = omega_rows(kr_b, om_b)
+    KT, WT = np.ascontiguousarray(K.T), W.T    # kr (m, rows), Omega (1, rows): long inner loops
+    out = np.empty(KT.shape, complex)
+    step = max(1, _BLOCK // KT.shape[0])
+    with np.errstate(all="ignore"):
+        ods = omega_data(ground, WT)            # once for all rows
+        for i in range(0, KT.shape[1], step):
+            sl = slice(i, i + step)
+            out[:, sl] = reflection_flexibility(ground, KT[:, sl], WT[:, sl], omega_data_block(ods, sl))
+    out = out.T
+    bad = ~_modal_valid(ground, K, W)
+    if bad.any():
+        Wb = np.broadcast_to(W, K.shape)
+        out[bad] = _assembled_flexibility(ground, K[bad], Wb[bad], "auto")
+    return out
+
+
+#: the reflection recursion needs |k_slow| h >= SLOW_LAYER in every Biot layer (h its thickness)
+SLOW_LAYER = 0.3
+
+
+def _modal_valid(ground, k, omega):
+    """Points of the blocks k, omega (broadcast together) where 'auto' takes the reflection recursion:
+    where it would take the modal basis for every medium (Omega != 0, no point of
+    ``_degenerate`` or, in a layer, ``_grazing``), and |k_slow| h >= SLOW_LAYER in each Biot
+    layer. Below that (Omega < 0.09 c_v / h^2, c_v the consolidation coefficient: a near-static
+    layer in its drained regime) the recursion's round-off grows past the assembly's, by up to
+    1e3 at |k_slow| h ~ 1e-2; from 0.3 on, the two differ by <= 1e-9 and less than either
+    differs from the transfer evaluation (tests/test_reflection.py)."""
+    media = [lay.medium for lay in ground.layers]
+    if not isinstance(ground.base, Rigid):
+        media.append(ground.base)
+    ok = np.broadcast_to(omega != 0, k.shape).copy()
+    k2 = k * k
+    for j, med in enumerate(media):
+        kj2s = med.wavenumbers_squared(omega)
+        if isinstance(med, BiotMedium):        # drained regime: |k_slow| < SLOW_DEGENERACY kr
+            ok &= ~(np.abs(kj2s[1]) < SLOW_DEGENERACY ** 2 * k2)
+        if j < len(ground.layers) and isinstance(med, BiotMedium):
+            ok &= ~(np.abs(kj2s[1]) * ground.layers[j].thickness ** 2 < SLOW_LAYER ** 2)
+        if j < len(ground.layers):             # a grazing wave of a layer
+            for kj2 in kj2s:                   # (impossible where |Im k_j^2| <= |k^2 - k_j^2| is large)
+                lim = GRAZING ** 2 * np.abs(kj2)
+                if np.any(np.abs(np.imag(kj2)) < lim):
+                    ok &= ~(np.abs(k2 - kj2) < lim)
+    return ok
 
 
 def _det3(a):
