@@ -23,7 +23,7 @@ Case: examples/cases/seed_4_1_K1e-9.toml (18 m Biot layer, K = 1e-9, on a stiff 
 The issue's target, a sweep <= 0.1x that engine's time within 0.5 % of the reference, needs a
 fast path for the moving load (a G store in (kr, Omega) with the poles subtracted); it is not
 built (``"fast_path": null`` in the JSON line): the ratios measure what the shared engine
-changes (the store's cheaper lookups, one BLAS thread per worker, the check) did to a sweep.
+changes (G by reflection matrices, one BLAS thread per worker, the check) did to a sweep.
 
 Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--baseline] [--make-reference]
 Ends with one JSON line.
