@@ -2,10 +2,12 @@
 
 Near a surface-wave mode the ground's line flexibility A6 has an inverse-square-root edge
 (kx -> k_n(Omega)); the table rebuilds T from the interpolated line stiffness K = 1/A6 and K^2
-(linear across the edge) with the track algebra in closed form (ReceptanceTable, "The ridges").
-References: the direct moving-load solution (adaptive line path, tolerance 1e-4; against 1e-6
-it moves by 1e-5 on the seed case at 70 m/s, 50 Hz), point-like rail load (a = 1 cm) against
-the table's unit point force.
+(linear across the edge) with the track algebra in closed form (ReceptanceTable, "The ridges"),
+and the soil rows as the ground displacement u_g of that algebra times the interpolated ratio
+rho = T_soil / u_g (in log form). References: the direct moving-load solution (adaptive line
+path, tolerance 1e-4; against 1e-6 it moves by 1e-5 on the seed case's rail at 70 m/s, 50 Hz
+and by 0.15 % on the soft site's static 3 m soil), point-like rail load (a = 1 cm) against
+the table's unit point force; the soil at (x, y) = (0, offset) in the moving frame.
 
 Cases: tests/cases/soft_site_track.toml (ours: soft layered site, soil losses 0.02-0.04, the
 seed's hysteretic track) and examples/cases/seed_4_2_track_K1e-9.toml (the seed's undamped
@@ -24,19 +26,25 @@ from poro_model.case import load_case
 from poro_model.fmu.build import DEFAULT_CASE
 from poro_model.receptance import Envelope, ReceptanceTable, TableFormatError, moving_receptance
 from poro_model.receptance.table import _stiffness, lightly_damped, table_grid
-from poro_model.response import moving_load_response
+from poro_model.response import line_response, moving_load_response
 from poro_model.track import track_response
 from poro_model.transforms import line_flexibility
 
 HERE = Path(__file__).parent
 SOFT = load_case(HERE / "cases" / "soft_site_track.toml")
 SEED = load_case(HERE.parent / "examples" / "cases" / "seed_4_2_track_K1e-9.toml")
-SOFT_ENV = Envelope(12.0, 30.0, 5.0, ())
+OFFSETS = (3.0, 7.5)
+SOFT_ENV = Envelope(12.0, 30.0, 5.0, OFFSETS)
 
 
 def _direct(case, f, c):
     load = replace(case.load, frequency=f, speed=c, half_length=0.01)
     return complex(moving_load_response(case.ground, load, track=case.track, x=[0.0]).rail[0])
+
+
+def _direct_soil(case, f, c, y):
+    load = replace(case.load, frequency=f, speed=c, half_length=0.01)
+    return complex(line_response(case.ground, load, x=[0.0], y=y, track=case.track).u[0])
 
 
 def _soft_table(scale=1.0):
@@ -144,3 +152,48 @@ def test_seed_4_2_rail_within_one_percent():
             ref = _direct(SEED, float(f), c)
             worst = max(worst, abs(v / ref - 1))
     assert worst < 1e-2, worst
+
+
+def _plain(t):
+    """The table without its ground entries: the soil rows interpolated as T_soil - f S."""
+    return ReceptanceTable(t.meta, t.kx, t.omega, t.delta, t.soil, t.offsets)
+
+
+def test_soil_rows_across_the_ridges_soft_site(soft_table):
+    # the soil rows over the stretch of the 30 m/s, 10 Hz line across the fundamental and the
+    # next modes' edges (kx 0.2-0.6 rad/m, Omega 45-57 rad/s), against the exact T_soil
+    # = F A_y (A6 and A_y by the direct ky integral, tolerance 1e-4): the rebuilt rows
+    # (u_g rho, rho in log form) and the plain interpolation of T_soil on the same nodes.
+    # Measured (integral over the stretch, relative): 3 m 3.8 % against 23.5 %, 7.5 m 6.1 %
+    # against 28.8 % (rho itself interpolated linearly: 8.8 % and 19.8 %). What is left: far
+    # from the track A_y ~ e^{-y gamma} / gamma (gamma ~ sqrt(kx - k_n)) varies on the scale
+    # 1 / (2 k_n y^2) ~ 0.15 and 0.024 rad/m, against the 0.1 rad/m spacing.
+    w, c = 2 * math.pi * 10.0, 30.0
+    k = np.arange(0.2, 0.6, 0.0025)
+    om = w - c * k
+    L = SOFT.track.ballast_half_width
+    a6, _ = line_flexibility(SOFT.ground, k, om, L, tolerance=1e-4)
+    force = track_response(SOFT.track, k, om, a6)["force"]
+    plain = _plain(soft_table)
+    for j, (y, tol) in enumerate(zip(OFFSETS, (0.05, 0.08))):
+        ay, _ = line_flexibility(SOFT.ground, k, om, L, y, tolerance=1e-4)
+        exact = force * ay
+        ref = abs(np.sum(exact))
+        err = abs(np.sum(soft_table.interp(j, k, om) - exact)) / ref
+        err_plain = abs(np.sum(plain.interp(j, k, om) - exact)) / ref
+        assert err < tol and err < 0.3 * err_plain, (y, err, err_plain)
+
+
+@pytest.mark.parametrize("f", [0.0, 10.0])
+def test_soil_rows_soft_site_against_direct(soft_table, f):
+    # the soil at 3 and 7.5 m beside the moving load (30 m/s): before the rebuild 22 % and
+    # 190 % at 0 Hz (the origin's logarithm sampled by the kx rule's node at kx = 0), 4.5 %
+    # and 7.2 % at 10 Hz; measured now 0.44 % and 2.7 % at 0 Hz, 0.73 % and 2.5 % at 10 Hz.
+    # Tolerances 1 % (3 m) and 4 % (7.5 m): at 7.5 m the row's structure at the mode edges
+    # is finer than the grid (see above), and its static value (5.5e-11 m/N) is near the
+    # entries' floor (the ky integral to 1e-3 leaves ~4e-12 m/N, nearly constant in kx; a
+    # table with tolerance 1e-4 has 0.74 % at 0 Hz, 7.5 m).
+    for j, (y, tol) in enumerate(zip(OFFSETS, (1e-2, 4e-2))):
+        ref = _direct_soil(SOFT, f, 30.0, y)
+        h = moving_receptance(soft_table, 30.0, [2 * math.pi * f], 0.0, j)[0]
+        assert abs(h - ref) < tol * abs(ref), (y, abs(h / ref - 1))

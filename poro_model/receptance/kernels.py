@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from .greens import MIN_PERIOD
-from .table import TRACK_QUANTITIES, ReceptanceTable
+from .table import ReceptanceTable
 
 __all__ = ["moving_receptance", "zoh_kernels", "observer_kernels"]
 
@@ -108,8 +108,9 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
                 kc = k[np.arange(w.size), np.maximum(idx, 0)]
                 vals = _at_crossing(vals, idx, table.interp_regular(q, kc, np.zeros(w.size)).real)
             acc = acc + (vals @ Ed) * np.exp(1j * sh[:, None] * d[None, :])
-        if "delta" in parts and not soil and q in TRACK_QUANTITIES:   # the heave quantities carry S
-            acc = acc + 2 * math.pi * table.singular_transfer(speed, w, d)
+        f = table.singular_factor(q) if "delta" in parts else 0.0   # the heave quantities carry f S
+        if f:
+            acc = acc + 2 * math.pi * f * table.singular_transfer(speed, w, d)
         if "rigid" in parts and not soil:
             k, sh, idx = _crossing_rule(kr, wr[0], w, speed)
             Om = w[:, None] - k * speed

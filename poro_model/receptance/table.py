@@ -329,6 +329,14 @@ def _taper_at(u, n):
 ORIGIN_BLEND = 3.0
 
 
+#: |u_g| below SOIL_TINY x its largest node value: no ratio rho = T_soil / u_g at that node (the
+#: soil row is interpolated as T_soil - f S near it; see "The ridges")
+SOIL_TINY = 1e-12
+#: the soil rows' |rho| is floored e^-LOG_RANGE below its largest node value (its log spline
+#: then has no -inf; e^-30 = 1e-13)
+LOG_RANGE = 30.0
+
+
 #: |cos| between the root of K^2 and the interpolated K above which the root is taken as is
 ROOT_SWITCH = 4.0
 
@@ -526,11 +534,18 @@ class ReceptanceTable(_TableAxes):
         # the logarithmic part S at the origin is the heave quantities' (the roll ones are bounded)
         self._pad = {q: _padded((self._regular_nodes(self.delta[q]) if q in TRACK_QUANTITIES else self.delta[q])
                                 * taper) for q in self.quantities}
-        self._pad_soil = [_padded(s * taper) for s in self.soil]
+        # the heave soil rows F A_y carry F(0, 0) S (A_y ~ (C/pi) ln(1/k) like A6); the roll rows
+        # M K1(y) are bounded
+        n_off = self.offsets.size
+        f0 = float(np.real(track_transfer(self.track, 0.0, 0.0, 1.0)["force"]))   # 1; two rails 2
+        self._soil_singular = [f0 if r < n_off else 0.0 for r in range(self.soil.shape[0])]
+        self._pad_soil = [_padded(self._regular_nodes(s, f, along_kx=True) * taper)
+                          for s, f in zip(self.soil, self._soil_singular)]
         self.ground = self._ground_entries(ground, shape)
         # the ground's line stiffnesses 1/A (no ridges: see "The ridges"), extrapolated past the edge
         self._pad_stiff = {n: (_padded(1.0 / a, extend=True), _padded(1.0 / a ** 2, extend=True))
                            for n, a in self.ground.items()}
+        self._pad_ratio, self._pad_bad = self._soil_ratios()
 
     def _ground_entries(self, ground, shape) -> dict:
         """The ground line flexibilities ('a6', two rails also 'a_roll'), checked; {} when
@@ -548,6 +563,31 @@ class ReceptanceTable(_TableAxes):
                 raise TableFormatError(f"table ground entry {n!r} must be finite and nonzero")
             out[n] = a.astype(complex)
         return out
+
+    def _soil_ratios(self) -> tuple[list, list]:
+        """The soil rows' log ratios log rho = log(T_soil / u_g) at the nodes (see "The ridges"),
+        padded (linear extrapolation past the edge, like the stiffnesses; the phase is the
+        principal one, the query wraps its differences), and the padded marks of the nodes
+        where u_g is too small to divide by (None for a row without one); ([], []) without
+        ground entries. u_g: the ground's displacement under the track (the ballast base)
+        w_B = F A6 for the heave rows, its rotation psi = M A_R for the roll rows, by the track
+        algebra on the stored A6, A_R (so rho = A_y / A6, K1(y) / A_R to rounding)."""
+        if not self.ground or self.soil.shape[0] == 0:
+            return [], []
+        K, W = np.meshgrid(self.kx, self.omega, indexing="ij")
+        full = track_transfer(self.track, K, W, self.ground["a6"], self.ground.get("a_roll", 0.0))
+        n_off = self.offsets.size
+        logs, bad = [], []
+        for r, s in enumerate(self.soil):
+            ug = full["ballast"] if r < n_off else full["ballast_roll"] / (0.5 * self.track.rail_spacing)
+            fin = np.isfinite(ug)
+            tiny = ~fin | (np.abs(ug) <= SOIL_TINY * np.max(np.abs(ug[fin]), initial=0.0))
+            rho = np.where(tiny, 1.0, s / np.where(tiny, 1.0, ug))
+            # |rho| floored LOG_RANGE below its largest value (a zero node: no -inf in the spline)
+            mag = np.maximum(np.abs(rho), np.exp(-LOG_RANGE) * np.max(np.abs(rho)))
+            logs.append(_padded(np.log(mag) + 1j * np.angle(rho), extend=True))
+            bad.append(_padded(tiny.astype(complex)).real != 0 if np.any(tiny) else None)
+        return logs, bad
 
     # ---- computing -----------------------------------------------------------------------
     @staticmethod
@@ -751,14 +791,17 @@ class ReceptanceTable(_TableAxes):
         R = np.sqrt(A + d * d)
         return self.static_singular / (2 * math.pi) * np.exp(1j * k0 * d - b * R) / R
 
-    def _regular_nodes(self, a):
-        """dT - S at the nodes; the origin node (A6 infinite) takes its Omega neighbour's."""
-        if self.static_singular == 0.0:
+    def _regular_nodes(self, a, factor: float = 1.0, along_kx: bool = False):
+        """a - factor S at the nodes; the origin node (A6 infinite) takes its Omega neighbour's
+        (``along_kx``: its kx neighbour's, the static limit)."""
+        if self.static_singular == 0.0 or factor == 0.0:
             return a
         K, W = np.meshgrid(self.kx, self.omega, indexing="ij")
         with np.errstate(invalid="ignore"):
-            r = a - self.singular(K, W, floor=False)   # the exact S, as its transform
-        if r.shape[1] > 1:
+            r = a - factor * self.singular(K, W, floor=False)   # the exact S, as its transform
+        if along_kx and r.shape[0] > 1:
+            r[0, 0] = r[1, 0]
+        elif r.shape[1] > 1:
             r[0, 0] = r[0, 1]
         return r
 
@@ -788,21 +831,31 @@ class ReceptanceTable(_TableAxes):
                 out = out + (wu[p] * wv[r]) * flat.take(base + ((1 + p) * pad.shape[1] + 1 + r))
         return out
 
+    def singular_factor(self, q) -> float:
+        """The multiple f of S in quantity q (interp = interp_regular + f S): 1 for 'rail',
+        'sleeper', 'ballast'; F(0, 0) for a heave soil row (1; two rails 2); 0 for the roll
+        quantities and rows (bounded)."""
+        if isinstance(q, (int, np.integer)):
+            return self._soil_singular[int(q)]
+        return 1.0 if q in TRACK_QUANTITIES else 0.0
+
     def interp_regular(self, q, kx, omega) -> np.ndarray:
-        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
-        for an offset index (int). Zero outside the table.
+        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil - f S
+        for a soil row (int; f = :meth:`singular_factor`). Zero outside the table.
 
         Track quantities of a table with its ground entries: the track algebra in closed form
         on the interpolated line stiffness 1/A6 (see "The ridges"), tapered like the nodes;
-        within ORIGIN_BLEND mapped cells of the origin blended into the interpolated nodes'
-        dT - S (1/A6 -> 0 there, like 1/ln)."""
+        soil rows: the ground displacement u_g of that algebra times the interpolated ratio
+        rho = T_soil / u_g. Within ORIGIN_BLEND mapped cells of the origin both blend into the
+        interpolated nodes' bounded part (1/A6 -> 0 there, like 1/ln)."""
         soil = isinstance(q, (int, np.integer))
         pad = self._pad_soil[int(q)] if soil else self._pad[q]
         kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
         neg = omega < 0
         weights, inside, u, v = self._weights(kx, omega)
-        if not soil and self.ground:
-            out = self._reconstructed(q, kx, omega, weights, u, v)
+        if self.ground and (not soil or self._pad_ratio):
+            out = (self._soil_rebuilt(int(q), kx, omega, weights, u, v) if soil
+                   else self._reconstructed(q, kx, omega, weights, u, v))
             b = np.where(inside, _origin_weight(u, v), 0.0)
             if np.any(b > 0):
                 out = b * self._spline(pad, weights) + (1.0 - b) * out
@@ -811,26 +864,74 @@ class ReceptanceTable(_TableAxes):
         out = np.where(inside, out, 0.0)
         return np.where(neg, np.conj(out), out)
 
+    def _rebuilt(self, q, kx, om, weights):
+        """T of a track quantity by the track algebra on the interpolated ground stiffness, at
+        (kx, Omega) >= 0 (untapered)."""
+        need = "a_roll" if q in ROLL_QUANTITIES else "a6"     # the half of the algebra that holds q
+        pk, pk2 = self._pad_stiff[need]
+        a = 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
+        return track_transfer(self.track, kx, om, a if need == "a6" else 0.0,
+                              a if need == "a_roll" else 0.0, q)[q]
+
     def _reconstructed(self, q, kx, omega, weights, u, v):
         """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
         kx = np.abs(kx)
         om = np.abs(omega)
-        need = "a_roll" if q in ROLL_QUANTITIES else "a6"     # the half of the algebra that holds q
-        a = {n: 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
-             for n, (pk, pk2) in self._pad_stiff.items() if n == need}
-        full = track_transfer(self.track, kx, om, a.get("a6", 0.0), a.get("a_roll", 0.0), q)[q]
+        full = self._rebuilt(q, kx, om, weights)
         d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
         if q in TRACK_QUANTITIES:
             d = d - self.singular(kx, om)
         return d
 
+    def _soil_rebuilt(self, r, kx, omega, weights, u, v):
+        """T_soil - f S of soil row r as u_g rho (see "The ridges"), at (|kx|, |Omega|): u_g by
+        the track algebra on the interpolated ground stiffness (exact at the point, ridges and
+        all), log rho interpolated (:meth:`_log_spline`); at points whose stencil holds a node
+        without rho (u_g ~ 0 there), the interpolated T_soil - f S."""
+        kx = np.abs(kx)
+        om = np.abs(omega)
+        if r < self.offsets.size:
+            ug = self._rebuilt("ballast", kx, om, weights)                     # w_B = F A6
+        else:
+            ug = self._rebuilt("ballast_roll", kx, om, weights) / (0.5 * self.track.rail_spacing)  # psi
+        out = ug * np.exp(self._log_spline(self._pad_ratio[r], weights))
+        out = out * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
+        f = self._soil_singular[r]
+        if f:
+            out = out - f * self.singular(kx, om)
+        bad = self._pad_bad[r]
+        if bad is not None:
+            i, j, wu, wv = weights
+            near = self._spline(bad.astype(float), (i, j, tuple(np.abs(w) for w in wu),
+                                                   tuple(np.abs(w) for w in wv)))
+            out = np.where(near > 0, self._spline(self._pad_soil[r], weights), out)
+        return out
+
+    @staticmethod
+    def _log_spline(pad, weights):
+        """The Catmull-Rom sum of a padded array of logarithms, taken relative to the cell's
+        first node with each difference's phase wrapped to (-pi, pi] (the nodes hold principal
+        phases; the phase may turn by up to pi between a stencil's nodes)."""
+        i, j, wu, wv = weights
+        flat = pad.ravel()
+        n = pad.shape[1]
+        base = i * n + j
+        ref = flat.take(base + (2 * n + 2))
+        out = ref
+        for p in range(4):
+            for q in range(4):
+                d = flat.take(base + ((1 + p) * n + 1 + q)) - ref
+                d = d.real + 1j * (np.mod(d.imag + math.pi, 2 * math.pi) - math.pi)
+                out = out + (wu[p] * wv[q]) * d
+        return out
+
     def interp(self, q, kx, omega) -> np.ndarray:
         """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
-        'ballast' (the interpolated remainder plus S); T_soil for an offset index (int)."""
+        'ballast' (the interpolated remainder plus S); T_soil for a soil row (int; the heave
+        rows' remainder plus F(0, 0) S)."""
         out = self.interp_regular(q, kx, omega)
-        if isinstance(q, (int, np.integer)) or q not in TRACK_QUANTITIES:   # soil rows, roll: bounded
-            return out
-        return out + self.singular(kx, omega)
+        f = self.singular_factor(q)
+        return out + f * self.singular(kx, omega) if f else out
 
     def rigid(self, q, kx, omega) -> np.ndarray:
         """T_rigid: the track on rigid ground (closed form) for q in the table's quantities."""
