@@ -136,14 +136,21 @@ def test_old_format_is_refused_with_rebuild(soft_table, tmp_path):
         ReceptanceTable.load(old)
 
 
+@pytest.fixture(scope="module")
+def seed_table():
+    # the seed's 4.2 case for the envelope 100 Hz, 70 m/s with soil rows at 3 and 7.5 m
+    # (196 x 340 nodes, 1.6M evaluations, 47 s on 2 cores)
+    return ReceptanceTable.compute(SEED.ground, SEED.track, Envelope(100.0, 70.0, 5.0, OFFSETS))
+
+
 @pytest.mark.slow
-def test_seed_4_2_rail_within_one_percent():
+def test_seed_4_2_rail_within_one_percent(seed_table):
     # issue 12: the seed's undamped Biot soil with its hysteretic track, envelope 100 Hz and
     # 70 m/s: the rail within 1 % of the direct solution on a grid of speeds and frequencies
     # (before: 3.5 % at 50 Hz, 70 m/s; measured now 0.43 % at worst, 50 Hz and 50 m/s, on the
     # lightly damped ground's half spacing; on the full spacing it would be 1.5 %). About
     # 2 min on 2 cores.
-    tab = ReceptanceTable.compute(SEED.ground, SEED.track, Envelope(100.0, 70.0, 5.0, ()))
+    tab = seed_table
     freqs = np.array([0.0, 10.0, 25.0, 50.0, 75.0, 100.0])
     worst = 0.0
     for c in (10.0, 30.0, 50.0, 70.0):
@@ -184,16 +191,44 @@ def test_soil_rows_across_the_ridges_soft_site(soft_table):
         assert err < tol and err < 0.3 * err_plain, (y, err, err_plain)
 
 
-@pytest.mark.parametrize("f", [0.0, 10.0])
-def test_soil_rows_soft_site_against_direct(soft_table, f):
+@pytest.mark.parametrize("f, tols", [(0.0, (1e-2, 4e-2)), (5.0, (3e-2, 0.1)), (10.0, (1e-2, 4e-2))])
+def test_soil_rows_soft_site_against_direct(soft_table, f, tols):
     # the soil at 3 and 7.5 m beside the moving load (30 m/s): before the rebuild 22 % and
-    # 190 % at 0 Hz (the origin's logarithm sampled by the kx rule's node at kx = 0), 4.5 %
-    # and 7.2 % at 10 Hz; measured now 0.44 % and 2.7 % at 0 Hz, 0.73 % and 2.5 % at 10 Hz.
-    # Tolerances 1 % (3 m) and 4 % (7.5 m): at 7.5 m the row's structure at the mode edges
-    # is finer than the grid (see above), and its static value (5.5e-11 m/N) is near the
-    # entries' floor (the ky integral to 1e-3 leaves ~4e-12 m/N, nearly constant in kx; a
-    # table with tolerance 1e-4 has 0.74 % at 0 Hz, 7.5 m).
-    for j, (y, tol) in enumerate(zip(OFFSETS, (1e-2, 4e-2))):
+    # 190 % at 0 Hz (the origin's logarithm sampled by the kx rule's node at kx = 0), 2.4 %
+    # and 11 % at 5 Hz, 4.5 % and 7.2 % at 10 Hz; measured now 0.63 % and 2.2 % at 0 Hz,
+    # 2.3 % and 8.3 % at 5 Hz, 0.73 % and 2.5 % at 10 Hz. Tolerances 1 % (3 m) and 4 %
+    # (7.5 m) at 0 and 10 Hz: at 7.5 m the row's structure at the mode edges is finer than
+    # the grid (see above), and its static value (5.5e-11 m/N) is near the entries' floor
+    # (the ky integral to 1e-3 leaves ~4e-12 m/N, nearly constant in kx; with tolerance 1e-4
+    # 0.034 % and 1.1 % at 0 Hz). At 5 Hz (3 % and 10 %) the path crosses a ridge at kx ~
+    # -0.15 rad/m, Omega ~ 36 rad/s (a mode near its cut-on) that the grid does not resolve:
+    # half and quarter spacing (tolerance 1e-4) 1.8 % and 5.4 %, 1.4 % and 4.4 %.
+    for j, (y, tol) in enumerate(zip(OFFSETS, tols)):
         ref = _direct_soil(SOFT, f, 30.0, y)
         h = moving_receptance(soft_table, 30.0, [2 * math.pi * f], 0.0, j)[0]
         assert abs(h - ref) < tol * abs(ref), (y, abs(h / ref - 1))
+
+
+@pytest.mark.slow
+def test_seed_4_2_soil_rows(seed_table):
+    # the soil at 3 and 7.5 m beside the load, 10-70 m/s and 0-100 Hz, against the direct
+    # solution (32 of them, ~5 min on 2 cores). The 1 % goal is NOT met on this undamped,
+    # many-mode ground: measured worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz: 0.29 % and 0.89 %),
+    # against 65 % and 86 % before (the rows interpolated as T_soil) and as the plain
+    # interpolation of T_soil - S here; on a quarter spacing 16 % and 21 % (plain 32 % and
+    # 40 %). Far from the track each of the lossless layer's modes puts its own phase
+    # e^{i y ky0}, ky0 = sqrt(k_n^2 - kx^2), on A_y: it turns fast at every edge in kx, and in
+    # Omega near each mode's cut-on (group speed -> 0), on scales under the grid's. The
+    # tolerances hold the measured state with a margin (25 %, 35 %) and the gain against the
+    # plain interpolation (at most half its error).
+    plain = _plain(seed_table)
+    freqs = np.array([0.0, 25.0, 50.0, 100.0])
+    worst = np.zeros((2, 2))
+    for c in (10.0, 30.0, 50.0, 70.0):
+        for j, y in enumerate(OFFSETS):
+            refs = np.array([_direct_soil(SEED, float(f), c, y) for f in freqs])
+            for n, tab in enumerate((seed_table, plain)):
+                h = moving_receptance(tab, c, 2 * math.pi * freqs, 0.0, j)
+                worst[n, j] = max(worst[n, j], np.max(np.abs(h / refs - 1)))
+    assert worst[0, 0] < 0.25 and worst[0, 1] < 0.35, worst
+    assert np.all(worst[0] < 0.5 * worst[1]), worst

@@ -14,7 +14,7 @@ T(kx, -Omega) = conj T(kx, Omega)). For the rail, sleeper and ballast the differ
 dT = T - T_rigid from the same track on rigid ground, which has a closed form (the Sheng
 algebra with A6 = 0) and carries the high-frequency behaviour (rail on pads on sleeper
 masses): the table can end at its band while T_rigid goes on to any frequency. For the soil
-surface at offsets y, T_soil = (F/q) A6(kx, Omega; y).
+surface at offsets y, T_soil = (F/q) A6(kx, Omega; y) (rebuilt at a query: "The ridges").
 
 Validity envelope and grid (the stated rule)
 --------------------------------------------
@@ -51,7 +51,10 @@ dT - S with the closed-form singular part
     S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2)),  l = 12/K, tau = 12/W
 
 (K0 ~ ln(2/r) - gamma: the same logarithm in every direction; 12 puts S below 1e-5 of its
-origin value at the table's edges). Its moving-frame transform has a closed form
+origin value at the table's edges). The heave soil rows F A_y carry F(0, 0) S (A_y has the
+same logarithm as A6; F(0, 0) = 1, two rails 2 per unit load on each rail), the roll
+quantities and rows none (:meth:`ReceptanceTable.singular_factor`); the soil rows' origin node
+takes the remainder of its kx neighbour (the static limit). Its moving-frame transform has a closed form
 (:meth:`ReceptanceTable.singular_transfer`), so the kernels never sample the logarithm. The
 origin node itself (kx = Omega = 0+, where A6 is infinite) takes the remainder of its Omega
 neighbour. C is stored in ``grid.static_singular``; a table without it (or on a rigid base,
@@ -87,7 +90,42 @@ edges, where the trapezoid rule converges like h^1.5. Measured against the direc
 solution (tests/test_table_ridges.py): the soft site at 30 m/s and 10 Hz, rail from 2.15 %
 to 0.30 % (default grid), 0.28 % (half), 0.030 % (quarter spacing); the seed's 4.2 case
 (lightly damped: half spacing) within 0.43 % at 10-70 m/s and 0-100 Hz (1.5 % on the full
-spacing). The soil rows are still interpolated as T_soil (not rebuilt).
+spacing).
+
+The soil rows T_soil(y) = F A_y (two rails: heave F K0(y), roll M K1(y)) have the same edges:
+near a mode A6 = S_n + s0 and A_y = c_y S_n + s_y with S_n ~ a / sqrt(kx - k_n). They are
+rebuilt as T_soil = u_g rho with u_g = F A6 = w_B (roll: psi = M A_R) from the track algebra on
+the interpolated K (exact at the point, like the rail) and the ratio rho = T_soil / u_g = A_y /
+A6 interpolated; rho = c_y + (s_y - c_y s0) K has at most K's bounded sqrt-type edge, not the
+1/sqrt peak. Its nodes are the stored soil / u_g (u_g by the algebra on the stored A6), so the
+file format is unchanged. Far from the track a mode's part of A_y is ~ e^{-y gamma} / gamma
+(gamma ~ sqrt(kx - k_n)), i.e. c_y = cosh(y gamma) varies on the scale 1 / (2 k_n y^2) in kx:
+rho is interpolated in log form (Catmull-Rom of log rho, each tap's phase difference from the
+cell's first node wrapped to (-pi, pi]; |rho| floored e^-LOG_RANGE below its largest node),
+where e^{-y gamma} is linear in gamma. Nodes where u_g is below SOIL_TINY x its largest value
+have no rho: points whose stencil holds one take the plain interpolation; within ORIGIN_BLEND
+cells of the origin the rows blend into their interpolated nodes' T_soil - f S, as the track
+quantities do. Measured on the stretch of the soft site's 30 m/s, 10 Hz line across its edges
+(integral over kx 0.2-0.6 rad/m against the exact F A_y): 3 m 3.8 % (plain T_soil 23.5 %, rho
+interpolated linearly 8.8 %), 7.5 m 6.1 % (28.8 %, 19.8 %); a local fit of rho or log rho
+linear in K (c, d fitted on the stencil, K from its K^2) did not help (8.1 %, 4.1 % at 3 m;
+20 %, 9.1 % at 7.5 m). Against the direct solution (tests/test_table_ridges.py): the soft site
+(default grid) at 30 m/s, 3 and 7.5 m, 0.63 % and 2.2 % at 0 Hz, 2.3 % and 8.3 % at 5 Hz (a
+ridge near a mode's cut-on, not resolved: 1.4 % and 4.4 % on a quarter spacing), 0.73 % and
+2.5 % at 10 Hz (before: 22 % and 190 %, 2.4 % and 11 %, 4.5 % and 7.2 %); the seed's 4.2 case
+(half spacing) at 10-70 m/s, 0-100 Hz, worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz 0.29 % and
+0.89 %; before 65 % and 86 %; on a quarter spacing 16 % and 21 %): the lossless layer's many
+modes each put their phase e^{i y ky0}, ky0 = sqrt(k_n^2 - kx^2), on A_y, which turns fast at
+every edge in kx and in Omega near each mode's cut-on, below the grid's scales; the 1 % of the
+rail is not reached there. Two further limits of the soil rows: the entries' ky integral
+(tolerance 1e-3) leaves an error ~1e-4 |A6| nearly constant in kx (its truncation), large
+against a far row's static value (the soft site at 7.5 m: 4e-12 against 5.5e-11 m/N, 2.2 % at 0
+Hz; 1.1 % with tolerance 1e-4); and the remainder T_soil - f S has no limit at the origin
+(drained along Omega = 0, dynamic along kx = 0, undrained along a slow path: -1.8e-9, 0,
+-3.0e-9 m/N for the soft site's 7.5 m row): the rows' origin node holds the kx axis's (static)
+value, which the fixed observers' W = 0 line needs, and the moving-frame rule puts the path's
+own limit on its node at kx = 0 (poro_model.receptance.kernels._origin_on_path; the soft site
+at 30 m/s, 7.5 m, tolerance 1e-4: 6.0 % with the origin node's value, 1.1 % with the path's).
 
 File format (NumPy ``.npz``, no pickled objects), version 2
 ----------------------------------------------------------
