@@ -191,16 +191,18 @@ def test_soil_rows_across_the_ridges_soft_site(soft_table):
         assert err < tol and err < 0.3 * err_plain, (y, err, err_plain)
 
 
-@pytest.mark.parametrize("f, tols", [(0.0, (1e-2, 4e-2)), (5.0, (3e-2, 0.1)), (10.0, (1e-2, 4e-2))])
+@pytest.mark.parametrize("f, tols", [(0.0, (2e-2, 8e-2)), (5.0, (3e-2, 0.1)), (10.0, (1e-2, 4e-2))])
 def test_soil_rows_soft_site_against_direct(soft_table, f, tols):
     # the soil at 3 and 7.5 m beside the moving load (30 m/s): before the rebuild 22 % and
     # 190 % at 0 Hz (the origin's logarithm sampled by the kx rule's node at kx = 0), 2.4 %
-    # and 11 % at 5 Hz, 4.5 % and 7.2 % at 10 Hz; measured now 0.63 % and 2.2 % at 0 Hz,
-    # 2.3 % and 8.3 % at 5 Hz, 0.73 % and 2.5 % at 10 Hz. Tolerances 1 % (3 m) and 4 %
-    # (7.5 m) at 0 and 10 Hz: at 7.5 m the row's structure at the mode edges is finer than
-    # the grid (see above), and its static value (5.5e-11 m/N) is near the entries' floor
-    # (the ky integral to 1e-3 leaves ~4e-12 m/N, nearly constant in kx; with tolerance 1e-4
-    # 0.034 % and 1.1 % at 0 Hz). At 5 Hz (3 % and 10 %) the path crosses a ridge at kx ~
+    # and 11 % at 5 Hz, 4.5 % and 7.2 % at 10 Hz; measured now 0.44 % and 2.7 % at 0 Hz,
+    # 2.3 % and 8.3 % at 5 Hz, 0.73 % and 2.5 % at 10 Hz. At 10 Hz 1 % (3 m) and 4 % (7.5 m):
+    # at 7.5 m the row's structure at the mode edges is finer than the grid (see above). At
+    # 0 Hz 2 % and 8 %: the remainder T_soil - S has no limit at the origin and the path's
+    # node at kx = 0 takes the origin node's (static) value (1.0 % and 6.0 % on a table with
+    # tolerance 1e-4), partly cancelled here by the entries' floor (the ky integral to 1e-3
+    # leaves ~4e-12 m/N, nearly constant in kx, against the static 5.5e-11 m/N at 7.5 m;
+    # ReceptanceTable, "The ridges"). At 5 Hz (3 % and 10 %) the path crosses a ridge at kx ~
     # -0.15 rad/m, Omega ~ 36 rad/s (a mode near its cut-on) that the grid does not resolve:
     # half and quarter spacing (tolerance 1e-4) 1.8 % and 5.4 %, 1.4 % and 4.4 %.
     for j, (y, tol) in enumerate(zip(OFFSETS, tols)):
@@ -213,7 +215,7 @@ def test_soil_rows_soft_site_against_direct(soft_table, f, tols):
 def test_seed_4_2_soil_rows(seed_table):
     # the soil at 3 and 7.5 m beside the load, 10-70 m/s and 0-100 Hz, against the direct
     # solution (32 of them, ~5 min on 2 cores). The 1 % goal is NOT met on this undamped,
-    # many-mode ground: measured worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz: 0.29 % and 0.89 %),
+    # many-mode ground: measured worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz: 0.35 % and 1.5 %),
     # against 65 % and 86 % before (the rows interpolated as T_soil) and as the plain
     # interpolation of T_soil - S here; on a quarter spacing 16 % and 21 % (plain 32 % and
     # 40 %). Far from the track each of the lossless layer's modes puts its own phase

@@ -78,35 +78,6 @@ def _at_crossing(vals, idx, mean_vals):
     return vals
 
 
-def _origin_on_path(vals, k, w, speed, h):
-    """A soil row's node nearest kx = 0 where the path passes within a step of the origin
-    (w < c h).
-
-    The bounded remainder has no limit at the origin: it depends on the direction (drained
-    along Omega = 0, dynamic along kx = 0, quasi-static undrained along a slow path; the soft
-    site's 7.5 m soil row: -1.8e-9, 0 and -3.0e-9 m/N), and the step cannot resolve the path's
-    passage from one to the other (over |kx| ~ w / c_S). At w = 0 the node kx = 0 takes the
-    mean of its two path neighbours, the path's own limit to O(h), instead of the table's
-    origin node (the soft site at 30 m/s, 7.5 m, tolerance 1e-4: 6.0 % -> 1.1 %); for
-    0 < w < c h the weight of that mean falls linearly to 0, so H stays continuous in w (the
-    unresolved passage's share grows like w / c_S, as the mean's complement does). Only the
-    soil rows: on the rail the change (0.04 %) is below its other errors and would move the
-    zero-order-hold kernels' static sum off the neighbouring frequencies' (their frequency
-    step exceeds c h).
-    """
-    if speed <= 0 or k.shape[1] < 3:
-        return vals
-    rows = np.flatnonzero(w < speed * h)
-    if rows.size == 0:
-        return vals
-    i = np.clip(np.argmin(np.abs(k[rows]), axis=1), 1, k.shape[1] - 2)
-    b = 1.0 - w[rows] / (speed * h)
-    mean = 0.5 * (vals[rows, i - 1] + vals[rows, i + 1])
-    mean = np.where(w[rows] == 0, mean.real, mean)
-    vals[rows, i] = b * mean + (1.0 - b) * vals[rows, i]
-    return vals
-
-
 def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"), window=None,
                      chunk=64):
     """H(d, w) = (1/2 pi) int T(kx, w - kx c) e^{i kx d} dkx for w >= 0: (n_w, n_d) complex.
@@ -136,8 +107,6 @@ def _transfer_matrix(table, q, speed, omegas, distances, parts=("delta", "rigid"
             if np.any(idx >= 0):
                 kc = k[np.arange(w.size), np.maximum(idx, 0)]
                 vals = _at_crossing(vals, idx, table.interp_regular(q, kc, np.zeros(w.size)).real)
-            if soil:
-                vals = _origin_on_path(vals, k, w, speed, wd[0])
             acc = acc + (vals @ Ed) * np.exp(1j * sh[:, None] * d[None, :])
         f = table.singular_factor(q) if "delta" in parts else 0.0   # the heave quantities carry f S
         if f:

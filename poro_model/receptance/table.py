@@ -110,22 +110,25 @@ quantities do. Measured on the stretch of the soft site's 30 m/s, 10 Hz line acr
 interpolated linearly 8.8 %), 7.5 m 6.1 % (28.8 %, 19.8 %); a local fit of rho or log rho
 linear in K (c, d fitted on the stencil, K from its K^2) did not help (8.1 %, 4.1 % at 3 m;
 20 %, 9.1 % at 7.5 m). Against the direct solution (tests/test_table_ridges.py): the soft site
-(default grid) at 30 m/s, 3 and 7.5 m, 0.63 % and 2.2 % at 0 Hz, 2.3 % and 8.3 % at 5 Hz (a
+(default grid) at 30 m/s, 3 and 7.5 m, 0.44 % and 2.7 % at 0 Hz, 2.3 % and 8.3 % at 5 Hz (a
 ridge near a mode's cut-on, not resolved: 1.4 % and 4.4 % on a quarter spacing), 0.73 % and
 2.5 % at 10 Hz (before: 22 % and 190 %, 2.4 % and 11 %, 4.5 % and 7.2 %); the seed's 4.2 case
-(half spacing) at 10-70 m/s, 0-100 Hz, worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz 0.29 % and
-0.89 %; before 65 % and 86 %; on a quarter spacing 16 % and 21 %): the lossless layer's many
+(half spacing) at 10-70 m/s, 0-100 Hz, worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz 0.35 % and
+1.5 %; before 65 % and 86 %; on a quarter spacing 16 % and 21 %): the lossless layer's many
 modes each put their phase e^{i y ky0}, ky0 = sqrt(k_n^2 - kx^2), on A_y, which turns fast at
 every edge in kx and in Omega near each mode's cut-on, below the grid's scales; the 1 % of the
 rail is not reached there. Two further limits of the soil rows: the entries' ky integral
 (tolerance 1e-3) leaves an error ~1e-4 |A6| nearly constant in kx (its truncation), large
-against a far row's static value (the soft site at 7.5 m: 4e-12 against 5.5e-11 m/N, 2.2 % at 0
-Hz; 1.1 % with tolerance 1e-4); and the remainder T_soil - f S has no limit at the origin
-(drained along Omega = 0, dynamic along kx = 0, undrained along a slow path: -1.8e-9, 0,
--3.0e-9 m/N for the soft site's 7.5 m row): the rows' origin node holds the kx axis's (static)
-value, which the fixed observers' W = 0 line needs, and the moving-frame rule puts the path's
-own limit on its node at kx = 0 (poro_model.receptance.kernels._origin_on_path; the soft site
-at 30 m/s, 7.5 m, tolerance 1e-4: 6.0 % with the origin node's value, 1.1 % with the path's).
+against a far row's static value (the soft site at 7.5 m: 4e-12 against 5.5e-11 m/N); and the
+remainder T_soil - f S has no limit at the origin (drained along Omega = 0, dynamic along kx =
+0, undrained along a slow path: -1.8e-9, 0, -3.0e-9 m/N for the soft site's 7.5 m row): the
+rows' origin node holds the kx axis's (static) value, which the fixed observers' W = 0 line
+samples, and a 0 Hz moving path's node at kx = 0 takes it too (the soft site at 30 m/s, 3 and
+7.5 m, 0 Hz, tolerance 1e-4: 1.0 % and 6.0 %; with tolerance 1e-3 the floor cancels part of it:
+0.44 % and 2.7 %). The path's own limit on that node (the mean of its path neighbours, for w <
+c h) measured 0.034 % and 1.1 %, but it parts the moving-frame rows from the FMU's
+fixed-observer kernels, which sample the origin node (tests/test_fmu_physics.py, the observer
+passed by a constant load: 3.2 % -> 5.3 % between the two), so it is not done.
 
 File format (NumPy ``.npz``, no pickled objects), version 2
 ----------------------------------------------------------
