@@ -90,3 +90,19 @@ def test_constant_load_converged_under_refinement():
                                     dk=0.1 * scale, dw=2 * math.pi * 1.5 * scale)
         h = moving_receptance(t, SPEED, [0.0], 0.0, "rail")[0]
         assert abs(h - ref) < 5e-4 * abs(ref), scale
+
+
+def test_two_rail_heave_carries_twice_the_logarithm():
+    # heave per unit load on each rail puts F(0, 0) = 2 on the ground, so the heave quantities grow
+    # like 2 (C/pi) ln(1/k): the table subtracts 2 S (with 1 S a logarithm stayed in the
+    # interpolated remainder). The seed track on two rails over the soft site, constant load at
+    # 30 m/s: the heave rail within 1e-3 of the direct two-rail solution (measured 5e-4; 1.4e-3
+    # with 1 S)
+    two = load_case(Path(__file__).parent.parent / "examples" / "cases" / "two_rail_default.toml")
+    tab = ReceptanceTable.compute(CASE.ground, two.track, Envelope(2.0, SPEED, 5.0, ()), workers=1)
+    assert tab.singular_factor("rail") == pytest.approx(2.0, rel=1e-6)
+    assert tab.singular_factor("rail_roll") == 0.0
+    load = replace(two.load, frequency=0.0, speed=SPEED, half_length=0.01)
+    ref = moving_load_response(CASE.ground, load, track=two.track, x=[0.0], rails="both").sides["rail_left"][0]
+    h = moving_receptance(tab, SPEED, [0.0], 0.0, "rail")[0]
+    assert abs(h - ref) < 1e-3 * abs(ref)

@@ -44,17 +44,18 @@ The static singularity at the origin
 ------------------------------------
 On a half-space base the static flexibility is singular, G(kr, 0) -> C / kr (C = lim kr G, the
 base's static coefficient), so A6 and with it the rail, sleeper and ballast T grow like
-(C/pi) ln(1/k) towards (kx, Omega) = (0, 0), the point a constant moving load's path
-Omega = -kx c runs through. The table stores, and interpolates, the bounded remainder
-dT - S with the closed-form singular part
+(C/pi) F(0, 0) ln(1/k) towards (kx, Omega) = (0, 0) (F(0, 0) the static ground force per
+unit load: 1, two rails 2 per unit load on each rail), the point a constant moving load's path
+Omega = -kx c runs through. The table interpolates the bounded remainder dT - F(0, 0) S with
+the closed-form singular part
 
     S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2)),  l = 12/K, tau = 12/W
 
 (K0 ~ ln(2/r) - gamma: the same logarithm in every direction; 12 puts S below 1e-5 of its
-origin value at the table's edges). The heave soil rows F A_y carry F(0, 0) S (A_y has the
-same logarithm as A6; F(0, 0) = 1, two rails 2 per unit load on each rail), the roll
-quantities and rows none (:meth:`ReceptanceTable.singular_factor`); the soil rows' origin node
-takes the remainder of its kx neighbour (the static limit). Its moving-frame transform has a closed form
+origin value at the table's edges). The heave soil rows F A_y carry F(0, 0) S too (A_y has
+the same logarithm as A6), the roll quantities and rows none
+(:meth:`ReceptanceTable.singular_factor`); the soil rows' origin node takes the remainder of
+its kx neighbour (the static limit). Its moving-frame transform has a closed form
 (:meth:`ReceptanceTable.singular_transfer`), so the kernels never sample the logarithm. The
 origin node itself (kx = Omega = 0+, where A6 is infinite) takes the remainder of its Omega
 neighbour. C is stored in ``grid.static_singular``; a table without it (or on a rigid base,
@@ -572,13 +573,14 @@ class ReceptanceTable(_TableAxes):
         if not math.isfinite(self.static_singular):
             raise TableFormatError("table grid.static_singular must be finite")
         taper = _taper(self.kx.size)[:, None] * _taper(self.omega.size)[None, :]
-        # the logarithmic part S at the origin is the heave quantities' (the roll ones are bounded)
-        self._pad = {q: _padded((self._regular_nodes(self.delta[q]) if q in TRACK_QUANTITIES else self.delta[q])
-                                * taper) for q in self.quantities}
-        # the heave soil rows F A_y carry F(0, 0) S (A_y ~ (C/pi) ln(1/k) like A6); the roll rows
-        # M K1(y) are bounded
+        # the logarithmic part at the origin is the heave quantities' and rows' F(0, 0) S: the
+        # static ground force F(0, 0) (1 per unit rail force; two rails 2 per unit load on each
+        # rail) on A6 ~ (C/pi) ln(1/k) (A_y alike); the roll quantities and rows are bounded
+        f0 = float(np.real(track_transfer(self.track, 0.0, 0.0, 1.0)["force"]))
+        self._heave_singular = f0
+        self._pad = {q: _padded((self._regular_nodes(self.delta[q], self._heave_singular) if q in TRACK_QUANTITIES
+                                 else self.delta[q]) * taper) for q in self.quantities}
         n_off = self.offsets.size
-        f0 = float(np.real(track_transfer(self.track, 0.0, 0.0, 1.0)["force"]))   # 1; two rails 2
         self._soil_singular = [f0 if r < n_off else 0.0 for r in range(self.soil.shape[0])]
         self._pad_soil = [_padded(self._regular_nodes(s, f, along_kx=True) * taper)
                           for s, f in zip(self.soil, self._soil_singular)]
@@ -873,15 +875,15 @@ class ReceptanceTable(_TableAxes):
         return out
 
     def singular_factor(self, q) -> float:
-        """The multiple f of S in quantity q (interp = interp_regular + f S): 1 for 'rail',
-        'sleeper', 'ballast'; F(0, 0) for a heave soil row (1; two rails 2); 0 for the roll
-        quantities and rows (bounded)."""
+        """The multiple f of S in quantity q (interp = interp_regular + f S): the static
+        ground force F(0, 0) for 'rail', 'sleeper', 'ballast' and a heave soil row (1; two rails
+        2 per unit load on each rail); 0 for the roll quantities and rows (bounded)."""
         if isinstance(q, (int, np.integer)):
             return self._soil_singular[int(q)]
-        return 1.0 if q in TRACK_QUANTITIES else 0.0
+        return self._heave_singular if q in TRACK_QUANTITIES else 0.0
 
     def interp_regular(self, q, kx, omega) -> np.ndarray:
-        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil - f S
+        """The interpolated bounded part: dT - f S for 'rail', 'sleeper', 'ballast'; T_soil - f S
         for a soil row (int; f = :meth:`singular_factor`). Zero outside the table.
 
         Track quantities of a table with its ground entries: the track algebra in closed form
@@ -915,13 +917,14 @@ class ReceptanceTable(_TableAxes):
                               a if need == "a_roll" else 0.0, q)[q]
 
     def _reconstructed(self, q, kx, omega, weights, u, v):
-        """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
+        """dT - F(0, 0) S of a track quantity from the interpolated ground stiffnesses, at
+        (|kx|, |Omega|)."""
         kx = np.abs(kx)
         om = np.abs(omega)
         full = self._rebuilt(q, kx, om, weights)
         d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
         if q in TRACK_QUANTITIES:
-            d = d - self.singular(kx, om)
+            d = d - self._heave_singular * self.singular(kx, om)
         return d
 
     def _soil_rebuilt(self, r, kx, omega, weights, u, v):
