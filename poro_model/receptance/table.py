@@ -14,7 +14,7 @@ T(kx, -Omega) = conj T(kx, Omega)). For the rail, sleeper and ballast the differ
 dT = T - T_rigid from the same track on rigid ground, which has a closed form (the Sheng
 algebra with A6 = 0) and carries the high-frequency behaviour (rail on pads on sleeper
 masses): the table can end at its band while T_rigid goes on to any frequency. For the soil
-surface at offsets y, T_soil = (F/q) A6(kx, Omega; y).
+surface at offsets y, T_soil = (F/q) A6(kx, Omega; y) (rebuilt at a query: "The ridges").
 
 Validity envelope and grid (the stated rule)
 --------------------------------------------
@@ -44,14 +44,18 @@ The static singularity at the origin
 ------------------------------------
 On a half-space base the static flexibility is singular, G(kr, 0) -> C / kr (C = lim kr G, the
 base's static coefficient), so A6 and with it the rail, sleeper and ballast T grow like
-(C/pi) ln(1/k) towards (kx, Omega) = (0, 0), the point a constant moving load's path
-Omega = -kx c runs through. The table stores, and interpolates, the bounded remainder
-dT - S with the closed-form singular part
+(C/pi) F(0, 0) ln(1/k) towards (kx, Omega) = (0, 0) (F(0, 0) the static ground force per
+unit load: 1, two rails 2 per unit load on each rail), the point a constant moving load's path
+Omega = -kx c runs through. The table interpolates the bounded remainder dT - F(0, 0) S with
+the closed-form singular part
 
     S(kx, Omega) = (C/pi) K0(sqrt((l kx)^2 + (tau Omega)^2)),  l = 12/K, tau = 12/W
 
 (K0 ~ ln(2/r) - gamma: the same logarithm in every direction; 12 puts S below 1e-5 of its
-origin value at the table's edges). Its moving-frame transform has a closed form
+origin value at the table's edges). The heave soil rows F A_y carry F(0, 0) S too (A_y has
+the same logarithm as A6), the roll quantities and rows none
+(:meth:`ReceptanceTable.singular_factor`); the soil rows' origin node takes the remainder of
+its kx neighbour (the static limit). Its moving-frame transform has a closed form
 (:meth:`ReceptanceTable.singular_transfer`), so the kernels never sample the logarithm. The
 origin node itself (kx = Omega = 0+, where A6 is infinite) takes the remainder of its Omega
 neighbour. C is stored in ``grid.static_singular``; a table without it (or on a rigid base,
@@ -87,7 +91,45 @@ edges, where the trapezoid rule converges like h^1.5. Measured against the direc
 solution (tests/test_table_ridges.py): the soft site at 30 m/s and 10 Hz, rail from 2.15 %
 to 0.30 % (default grid), 0.28 % (half), 0.030 % (quarter spacing); the seed's 4.2 case
 (lightly damped: half spacing) within 0.43 % at 10-70 m/s and 0-100 Hz (1.5 % on the full
-spacing). The soil rows are still interpolated as T_soil (not rebuilt).
+spacing).
+
+The soil rows T_soil(y) = F A_y (two rails: heave F K0(y), roll M K1(y)) have the same edges:
+near a mode A6 = S_n + s0 and A_y = c_y S_n + s_y with S_n ~ a / sqrt(kx - k_n). They are
+rebuilt as T_soil = u_g rho with u_g = F A6 = w_B (roll: psi = M A_R) from the track algebra on
+the interpolated K (exact at the point, like the rail) and the ratio rho = T_soil / u_g = A_y /
+A6 interpolated; rho = c_y + (s_y - c_y s0) K has at most K's bounded sqrt-type edge, not the
+1/sqrt peak. Its nodes are the stored soil / u_g (u_g by the algebra on the stored A6), so the
+file format is unchanged. Far from the track a mode's part of A_y is ~ e^{-y gamma} / gamma
+(gamma ~ sqrt(kx - k_n)), i.e. c_y = cosh(y gamma) varies on the scale 1 / (2 k_n y^2) in kx:
+rho is interpolated in log form (Catmull-Rom of log rho, each tap's phase difference from the
+cell's first node wrapped to (-pi, pi]; |rho| floored e^-LOG_RANGE below its largest node),
+where e^{-y gamma} is linear in gamma. Nodes where u_g is below SOIL_TINY x its largest value
+have no rho: points whose stencil holds one take the plain interpolation; within ORIGIN_BLEND
+cells of the origin the rows blend into their interpolated nodes' T_soil - f S, as the track
+quantities do. Measured on the stretch of the soft site's 30 m/s, 10 Hz line across its edges
+(integral over kx 0.2-0.6 rad/m against the exact F A_y): 3 m 3.8 % (plain T_soil 23.5 %, rho
+interpolated linearly 8.8 %), 7.5 m 6.1 % (28.8 %, 19.8 %); a local fit of rho or log rho
+linear in K (c, d fitted on the stencil, K from its K^2) did not help (8.1 %, 4.1 % at 3 m;
+20 %, 9.1 % at 7.5 m). Against the direct solution (tests/test_table_ridges.py): the soft site
+(default grid) at 30 m/s, 3 and 7.5 m, 0.44 % and 2.7 % at 0 Hz, 2.3 % and 8.3 % at 5 Hz (a
+ridge near a mode's cut-on, not resolved: 1.4 % and 4.4 % on a quarter spacing), 0.73 % and
+2.5 % at 10 Hz (before: 22 % and 190 %, 2.4 % and 11 %, 4.5 % and 7.2 %); the seed's 4.2 case
+(half spacing) at 10-70 m/s, 0-100 Hz, worst 18.5 % (3 m) and 28 % (7.5 m) (0 Hz 0.35 % and
+1.5 %; before 65 % and 86 %; on a quarter spacing 16 % and 21 %): the lossless layer's many
+modes each put their phase e^{i y ky0}, ky0 = sqrt(k_n^2 - kx^2), on A_y, which turns fast at
+every edge in kx and in Omega near each mode's cut-on, below the grid's scales; the 1 % of the
+rail is not reached there. Two further limits of the soil rows: the entries' ky integral
+(tolerance 1e-3) leaves an error ~1e-4 |A6| nearly constant in kx (its truncation), large
+against a far row's static value (the soft site at 7.5 m: 4e-12 against 5.5e-11 m/N); and the
+remainder T_soil - f S has no limit at the origin (drained along Omega = 0, dynamic along kx =
+0, undrained along a slow path: -1.8e-9, 0, -3.0e-9 m/N for the soft site's 7.5 m row): the
+rows' origin node holds the kx axis's (static) value, which the fixed observers' W = 0 line
+samples, and a 0 Hz moving path's node at kx = 0 takes it too (the soft site at 30 m/s, 3 and
+7.5 m, 0 Hz, tolerance 1e-4: 1.0 % and 6.0 %; with tolerance 1e-3 the floor cancels part of it:
+0.44 % and 2.7 %). The path's own limit on that node (the mean of its path neighbours, for w <
+c h) measured 0.034 % and 1.1 %, but it parts the moving-frame rows from the FMU's
+fixed-observer kernels, which sample the origin node (tests/test_fmu_physics.py, the observer
+passed by a constant load: 3.2 % -> 5.3 % between the two), so it is not done.
 
 File format (NumPy ``.npz``, no pickled objects), version 2
 ----------------------------------------------------------
@@ -329,6 +371,14 @@ def _taper_at(u, n):
 ORIGIN_BLEND = 3.0
 
 
+#: |u_g| below SOIL_TINY x its largest node value: no ratio rho = T_soil / u_g at that node (the
+#: soil row is interpolated as T_soil - f S near it; see "The ridges")
+SOIL_TINY = 1e-12
+#: the soil rows' |rho| is floored e^-LOG_RANGE below its largest node value (its log spline
+#: then has no -inf; e^-30 = 1e-13)
+LOG_RANGE = 30.0
+
+
 #: |cos| between the root of K^2 and the interpolated K above which the root is taken as is
 ROOT_SWITCH = 4.0
 
@@ -523,14 +573,22 @@ class ReceptanceTable(_TableAxes):
         if not math.isfinite(self.static_singular):
             raise TableFormatError("table grid.static_singular must be finite")
         taper = _taper(self.kx.size)[:, None] * _taper(self.omega.size)[None, :]
-        # the logarithmic part S at the origin is the heave quantities' (the roll ones are bounded)
-        self._pad = {q: _padded((self._regular_nodes(self.delta[q]) if q in TRACK_QUANTITIES else self.delta[q])
-                                * taper) for q in self.quantities}
-        self._pad_soil = [_padded(s * taper) for s in self.soil]
+        # the logarithmic part at the origin is the heave quantities' and rows' F(0, 0) S: the
+        # static ground force F(0, 0) (1 per unit rail force; two rails 2 per unit load on each
+        # rail) on A6 ~ (C/pi) ln(1/k) (A_y alike); the roll quantities and rows are bounded
+        f0 = float(np.real(track_transfer(self.track, 0.0, 0.0, 1.0)["force"]))
+        self._heave_singular = f0
+        self._pad = {q: _padded((self._regular_nodes(self.delta[q], self._heave_singular) if q in TRACK_QUANTITIES
+                                 else self.delta[q]) * taper) for q in self.quantities}
+        n_off = self.offsets.size
+        self._soil_singular = [f0 if r < n_off else 0.0 for r in range(self.soil.shape[0])]
+        self._pad_soil = [_padded(self._regular_nodes(s, f, along_kx=True) * taper)
+                          for s, f in zip(self.soil, self._soil_singular)]
         self.ground = self._ground_entries(ground, shape)
         # the ground's line stiffnesses 1/A (no ridges: see "The ridges"), extrapolated past the edge
         self._pad_stiff = {n: (_padded(1.0 / a, extend=True), _padded(1.0 / a ** 2, extend=True))
                            for n, a in self.ground.items()}
+        self._pad_ratio, self._pad_bad = self._soil_ratios()
 
     def _ground_entries(self, ground, shape) -> dict:
         """The ground line flexibilities ('a6', two rails also 'a_roll'), checked; {} when
@@ -548,6 +606,31 @@ class ReceptanceTable(_TableAxes):
                 raise TableFormatError(f"table ground entry {n!r} must be finite and nonzero")
             out[n] = a.astype(complex)
         return out
+
+    def _soil_ratios(self) -> tuple[list, list]:
+        """The soil rows' log ratios log rho = log(T_soil / u_g) at the nodes (see "The ridges"),
+        padded (linear extrapolation past the edge, like the stiffnesses; the phase is the
+        principal one, the query wraps its differences), and the padded marks of the nodes
+        where u_g is too small to divide by (None for a row without one); ([], []) without
+        ground entries. u_g: the ground's displacement under the track (the ballast base)
+        w_B = F A6 for the heave rows, its rotation psi = M A_R for the roll rows, by the track
+        algebra on the stored A6, A_R (so rho = A_y / A6, K1(y) / A_R to rounding)."""
+        if not self.ground or self.soil.shape[0] == 0:
+            return [], []
+        K, W = np.meshgrid(self.kx, self.omega, indexing="ij")
+        full = track_transfer(self.track, K, W, self.ground["a6"], self.ground.get("a_roll", 0.0))
+        n_off = self.offsets.size
+        logs, bad = [], []
+        for r, s in enumerate(self.soil):
+            ug = full["ballast"] if r < n_off else full["ballast_roll"] / (0.5 * self.track.rail_spacing)
+            fin = np.isfinite(ug)
+            tiny = ~fin | (np.abs(ug) <= SOIL_TINY * np.max(np.abs(ug[fin]), initial=0.0))
+            rho = np.where(tiny, 1.0, s / np.where(tiny, 1.0, ug))
+            # |rho| floored LOG_RANGE below its largest value (a zero node: no -inf in the spline)
+            mag = np.maximum(np.abs(rho), np.exp(-LOG_RANGE) * np.max(np.abs(rho)))
+            logs.append(_padded(np.log(mag) + 1j * np.angle(rho), extend=True))
+            bad.append(_padded(tiny.astype(complex)).real != 0 if np.any(tiny) else None)
+        return logs, bad
 
     # ---- computing -----------------------------------------------------------------------
     @staticmethod
@@ -751,14 +834,17 @@ class ReceptanceTable(_TableAxes):
         R = np.sqrt(A + d * d)
         return self.static_singular / (2 * math.pi) * np.exp(1j * k0 * d - b * R) / R
 
-    def _regular_nodes(self, a):
-        """dT - S at the nodes; the origin node (A6 infinite) takes its Omega neighbour's."""
-        if self.static_singular == 0.0:
+    def _regular_nodes(self, a, factor: float = 1.0, along_kx: bool = False):
+        """a - factor S at the nodes; the origin node (A6 infinite) takes its Omega neighbour's
+        (``along_kx``: its kx neighbour's, the static limit)."""
+        if self.static_singular == 0.0 or factor == 0.0:
             return a
         K, W = np.meshgrid(self.kx, self.omega, indexing="ij")
         with np.errstate(invalid="ignore"):
-            r = a - self.singular(K, W, floor=False)   # the exact S, as its transform
-        if r.shape[1] > 1:
+            r = a - factor * self.singular(K, W, floor=False)   # the exact S, as its transform
+        if along_kx and r.shape[0] > 1:
+            r[0, 0] = r[1, 0]
+        elif r.shape[1] > 1:
             r[0, 0] = r[0, 1]
         return r
 
@@ -788,21 +874,31 @@ class ReceptanceTable(_TableAxes):
                 out = out + (wu[p] * wv[r]) * flat.take(base + ((1 + p) * pad.shape[1] + 1 + r))
         return out
 
+    def singular_factor(self, q) -> float:
+        """The multiple f of S in quantity q (interp = interp_regular + f S): the static
+        ground force F(0, 0) for 'rail', 'sleeper', 'ballast' and a heave soil row (1; two rails
+        2 per unit load on each rail); 0 for the roll quantities and rows (bounded)."""
+        if isinstance(q, (int, np.integer)):
+            return self._soil_singular[int(q)]
+        return self._heave_singular if q in TRACK_QUANTITIES else 0.0
+
     def interp_regular(self, q, kx, omega) -> np.ndarray:
-        """The interpolated bounded part: dT - S for 'rail', 'sleeper', 'ballast'; T_soil
-        for an offset index (int). Zero outside the table.
+        """The interpolated bounded part: dT - f S for 'rail', 'sleeper', 'ballast'; T_soil - f S
+        for a soil row (int; f = :meth:`singular_factor`). Zero outside the table.
 
         Track quantities of a table with its ground entries: the track algebra in closed form
         on the interpolated line stiffness 1/A6 (see "The ridges"), tapered like the nodes;
-        within ORIGIN_BLEND mapped cells of the origin blended into the interpolated nodes'
-        dT - S (1/A6 -> 0 there, like 1/ln)."""
+        soil rows: the ground displacement u_g of that algebra times the interpolated ratio
+        rho = T_soil / u_g. Within ORIGIN_BLEND mapped cells of the origin both blend into the
+        interpolated nodes' bounded part (1/A6 -> 0 there, like 1/ln)."""
         soil = isinstance(q, (int, np.integer))
         pad = self._pad_soil[int(q)] if soil else self._pad[q]
         kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
         neg = omega < 0
         weights, inside, u, v = self._weights(kx, omega)
-        if not soil and self.ground:
-            out = self._reconstructed(q, kx, omega, weights, u, v)
+        if self.ground and (not soil or self._pad_ratio):
+            out = (self._soil_rebuilt(int(q), kx, omega, weights, u, v) if soil
+                   else self._reconstructed(q, kx, omega, weights, u, v))
             b = np.where(inside, _origin_weight(u, v), 0.0)
             if np.any(b > 0):
                 out = b * self._spline(pad, weights) + (1.0 - b) * out
@@ -811,26 +907,75 @@ class ReceptanceTable(_TableAxes):
         out = np.where(inside, out, 0.0)
         return np.where(neg, np.conj(out), out)
 
+    def _rebuilt(self, q, kx, om, weights):
+        """T of a track quantity by the track algebra on the interpolated ground stiffness, at
+        (kx, Omega) >= 0 (untapered)."""
+        need = "a_roll" if q in ROLL_QUANTITIES else "a6"     # the half of the algebra that holds q
+        pk, pk2 = self._pad_stiff[need]
+        a = 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
+        return track_transfer(self.track, kx, om, a if need == "a6" else 0.0,
+                              a if need == "a_roll" else 0.0, q)[q]
+
     def _reconstructed(self, q, kx, omega, weights, u, v):
-        """dT - S of a track quantity from the interpolated ground stiffnesses, at (|kx|, |Omega|)."""
+        """dT - F(0, 0) S of a track quantity from the interpolated ground stiffnesses, at
+        (|kx|, |Omega|)."""
         kx = np.abs(kx)
         om = np.abs(omega)
-        need = "a_roll" if q in ROLL_QUANTITIES else "a6"     # the half of the algebra that holds q
-        a = {n: 1.0 / _stiffness(self._spline(pk, weights), self._spline(pk2, weights))
-             for n, (pk, pk2) in self._pad_stiff.items() if n == need}
-        full = track_transfer(self.track, kx, om, a.get("a6", 0.0), a.get("a_roll", 0.0), q)[q]
+        full = self._rebuilt(q, kx, om, weights)
         d = (full - self.rigid(q, kx, om)) * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
         if q in TRACK_QUANTITIES:
-            d = d - self.singular(kx, om)
+            d = d - self._heave_singular * self.singular(kx, om)
         return d
+
+    def _soil_rebuilt(self, r, kx, omega, weights, u, v):
+        """T_soil - f S of soil row r as u_g rho (see "The ridges"), at (|kx|, |Omega|): u_g by
+        the track algebra on the interpolated ground stiffness (exact at the point, ridges and
+        all), log rho interpolated (:meth:`_log_spline`); at points whose stencil holds a node
+        without rho (u_g ~ 0 there), the interpolated T_soil - f S."""
+        kx = np.abs(kx)
+        om = np.abs(omega)
+        if r < self.offsets.size:
+            ug = self._rebuilt("ballast", kx, om, weights)                     # w_B = F A6
+        else:
+            ug = self._rebuilt("ballast_roll", kx, om, weights) / (0.5 * self.track.rail_spacing)  # psi
+        out = ug * np.exp(self._log_spline(self._pad_ratio[r], weights))
+        out = out * _taper_at(u, self.kx.size) * _taper_at(v, self.omega.size)
+        f = self._soil_singular[r]
+        if f:
+            out = out - f * self.singular(kx, om)
+        bad = self._pad_bad[r]
+        if bad is not None:
+            i, j, wu, wv = weights
+            near = self._spline(bad.astype(float), (i, j, tuple(np.abs(w) for w in wu),
+                                                   tuple(np.abs(w) for w in wv)))
+            out = np.where(near > 0, self._spline(self._pad_soil[r], weights), out)
+        return out
+
+    @staticmethod
+    def _log_spline(pad, weights):
+        """The Catmull-Rom sum of a padded array of logarithms, taken relative to the cell's
+        first node with each difference's phase wrapped to (-pi, pi] (the nodes hold principal
+        phases; the phase may turn by up to pi between a stencil's nodes)."""
+        i, j, wu, wv = weights
+        flat = pad.ravel()
+        n = pad.shape[1]
+        base = i * n + j
+        ref = flat.take(base + (2 * n + 2))
+        out = ref
+        for p in range(4):
+            for q in range(4):
+                d = flat.take(base + ((1 + p) * n + 1 + q)) - ref
+                d = d.real + 1j * (np.mod(d.imag + math.pi, 2 * math.pi) - math.pi)
+                out = out + (wu[p] * wv[q]) * d
+        return out
 
     def interp(self, q, kx, omega) -> np.ndarray:
         """The tabulated part of quantity ``q`` at (kx, Omega): dT for 'rail', 'sleeper',
-        'ballast' (the interpolated remainder plus S); T_soil for an offset index (int)."""
+        'ballast' (the interpolated remainder plus S); T_soil for a soil row (int; the heave
+        rows' remainder plus F(0, 0) S)."""
         out = self.interp_regular(q, kx, omega)
-        if isinstance(q, (int, np.integer)) or q not in TRACK_QUANTITIES:   # soil rows, roll: bounded
-            return out
-        return out + self.singular(kx, omega)
+        f = self.singular_factor(q)
+        return out + f * self.singular(kx, omega) if f else out
 
     def rigid(self, q, kx, omega) -> np.ndarray:
         """T_rigid: the track on rigid ground (closed form) for q in the table's quantities."""
