@@ -248,6 +248,8 @@ def test_c_host(host, vs, tmp_path):
     r = _host(host, vs["native"], tmp_path / "a", "checks")
     assert r.returncode == 0 and "FAIL" not in r.stdout, r.stdout + r.stderr
     assert f"speed range [{RANGE[0]:g}, {RANGE[1]:g}]" in r.stderr
+    # the instantiation log counts the wheels as the modelDescription does (not the 4 contacts)
+    assert "instantiated: two rails, 2 wheel(s) on each, 2 observer(s)" in r.stderr, r.stderr
     n = 200
     r = _host(host, vs["native"], tmp_path / "b", "run", str(n))
     assert r.returncode == 0, r.stderr

@@ -719,12 +719,19 @@ static Instance *instantiate(int fmi, const char *name, const char *resource_dir
         c->histc = c->histX + K->n_mem;
         reset_state(c);
     }
-    if (c->K.vs)
-        logf_(c, 0, "instantiated: %d wheel(s), %d observer(s), n_mem %d, dt %g s, speed input in [%g, %g] m/s",
-              c->K.nw, c->K.no, c->K.n_mem, c->K.dt, c->K.speed_min, c->K.speed_max);
-    else
-        logf_(c, 0, "instantiated: %d wheel(s), %d observer(s), n_mem %d, dt %g s, speed %g m/s", c->K.nw, c->K.no,
-              c->K.n_mem, c->K.dt, c->K.speed);
+    {   /* the wheels as the modelDescription counts them: nw contacts = rails x wheels per rail */
+        char wheels[64];
+        if (c->K.rails == 2)
+            snprintf(wheels, sizeof wheels, "two rails, %d wheel(s) on each", c->K.nw / 2);
+        else
+            snprintf(wheels, sizeof wheels, "%d wheel(s)", c->K.nw);
+        if (c->K.vs)
+            logf_(c, 0, "instantiated: %s, %d observer(s), n_mem %d, dt %g s, speed input in [%g, %g] m/s",
+                  wheels, c->K.no, c->K.n_mem, c->K.dt, c->K.speed_min, c->K.speed_max);
+        else
+            logf_(c, 0, "instantiated: %s, %d observer(s), n_mem %d, dt %g s, speed %g m/s", wheels, c->K.no,
+                  c->K.n_mem, c->K.dt, c->K.speed);
+    }
     return c;
 fail:
     mem_free(c, c->pred);

@@ -134,8 +134,10 @@ class PoroTrackSlave(Fmi2Slave):
         nw, no, n_mem = K.nw, K.no, K.n_mem
         speed_text = (f"speed an input in [{K.speed_min:.6g}, {K.speed_max:.6g}] m/s" if self._vs
                       else f"speed = {K.speed:.6g} m/s")
+        rails = getattr(K, "rails", 1)
+        wheels = f"{nw} wheel(s)" if rails == 1 else f"two rails, {nw // 2} wheel(s) on each"
         self.description = (
-            f"Railway track-ground system, {nw} wheel(s), {no} ground observer(s); precomputed step "
+            f"Railway track-ground system, {wheels}, {no} ground observer(s); precomputed step "
             f"responses: dt = {K.dt:.6g} s (fixed communication step), {speed_text}, "
             f"memory {n_mem} steps. Forces and displacements downward positive, SI units.")
         self.default_experiment = DefaultExperiment(start_time=0.0, step_size=K.dt)
