@@ -52,7 +52,8 @@ from .variables import UNITS, fmu_variables
 
 __all__ = ["BuiltFMU", "check_speed_range", "DEFAULT_CASE", "DEFAULT_WHEELS",
            "DEFAULT_OBSERVERS", "DEFAULT_SPEED", "DEFAULT_ENVELOPE",
-           "build_fmu", "build_case_fmu", "runtime_source", "model_description", "fmu_identity",
+           "build_fmu", "build_case_fmu", "case_envelope", "case_table", "runtime_source",
+           "model_description", "fmu_identity",
            "VARIABLES_FILE_NAME", "RUNTIMES"]
 
 Runtime = Literal["native", "python"]
@@ -486,6 +487,31 @@ class BuiltFMU:
         return str(self.path)
 
 
+def case_envelope(envelope: dict | None, wheels, observers, speed: float):
+    """The :class:`~poro_model.receptance.Envelope` of a case FMU's table: ``envelope`` (dict of
+    band_hz [Hz], max_speed [m/s], max_spacing [m]; None: DEFAULT_ENVELOPE) widened to the
+    wheels' spread [m] and ``speed`` [m/s], offsets the observers' distinct |y| [m]."""
+    from ..receptance import Envelope
+    env = dict(DEFAULT_ENVELOPE if envelope is None else envelope)
+    obs = np.asarray(observers, float).reshape(-1, 2)
+    env["max_spacing"] = max(env.get("max_spacing", 0.0), float(np.ptp(np.asarray(wheels, float))) or 1.0)
+    env["max_speed"] = max(env.get("max_speed", 0.0), float(speed))
+    offs = sorted(set(float(abs(y)) for y in obs[:, 1]))
+    return Envelope(env["band_hz"], env["max_speed"], env["max_spacing"], offs)
+
+
+def case_table(case_path, envelope, *, workers=None, progress=None, log=print):
+    """The receptance table of a case file for an :class:`~poro_model.receptance.Envelope`
+    (the case text kept as provenance); ``progress(done, total)`` per chunk."""
+    from ..case import load_case
+    from ..receptance import ReceptanceTable
+    case = load_case(case_path)
+    t = ReceptanceTable.compute(case.ground, case.track, envelope, workers=workers,
+                                case_text=Path(case_path).read_text(), progress=progress)
+    log(f"table: {t.kx.size} x {t.omega.size} nodes in {t.meta['seconds']:.1f} s")
+    return t
+
+
 def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAULT_OBSERVERS,
                    dt: float = 1e-3, memory: float = 2.0, speed: float | None = None, table=None,
                    envelope: dict | None = None, workers=None, log=print, runtime: Runtime = "native",
@@ -511,7 +537,7 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
         kernel format v3, one or two rails); None: the fixed-speed FMU at ``speed``
     """
     from ..case import load_case
-    from ..receptance import Envelope, ReceptanceTable
+    from ..receptance import ReceptanceTable
 
     t0 = time.perf_counter()
     case = load_case(case_path)
@@ -525,19 +551,11 @@ def build_case_fmu(case_path, out_fmu, *, wheels=DEFAULT_WHEELS, observers=DEFAU
     obs = np.asarray(observers, float).reshape(-1, 2)
     with tempfile.TemporaryDirectory(prefix="poro_cosim_") as tmp:
         if table is None:
-            env = dict(DEFAULT_ENVELOPE if envelope is None else envelope)
-            wheels_a = np.asarray(wheels, float)
-            env["max_spacing"] = max(env.get("max_spacing", 0.0), float(np.ptp(wheels_a)) or 1.0)
-            env["max_speed"] = max(env.get("max_speed", 0.0), float(speed))
-            offs = sorted(set(float(abs(y)) for y in obs[:, 1]))
-            envelope_ = Envelope(env["band_hz"], env["max_speed"], env["max_spacing"], offs)
+            envelope_ = case_envelope(envelope, wheels, obs, speed)
             if speed_range is not None:   # the Green's function's size, before the table's minutes
                 variable_speed_grid(ReceptanceTable.plan(case.ground, case.track, envelope_), speed_range,
                                     dt, wheels, obs, memory)
-            t = ReceptanceTable.compute(case.ground, case.track, envelope_,
-                                        workers=workers, case_text=Path(case_path).read_text(),
-                                        progress=progress)
-            log(f"table: {t.kx.size} x {t.omega.size} nodes in {t.meta['seconds']:.1f} s")
+            t = case_table(case_path, envelope_, workers=workers, progress=progress, log=log)
         else:
             t = ReceptanceTable.load(table)
             if t.track.rails != case.track.rails:
