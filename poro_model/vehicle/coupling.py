@@ -286,6 +286,8 @@ def _summary(r, law, S, n_done, wall_total, wall, iterations, max_residual, dive
         "us_per_step": 1e6 * wall / max(n_coupled, 1),
         "diverged": diverged_at is not None,
     }
+    if n_settle:   # the rail under the static loads at the end of the settling (a preloaded FMU: from t = 0)
+        s["static_rail_displacement_m"] = r.rail[n_settle - 1].tolist()
     if r.rails == 2 and cf.size:
         nw = cf.shape[1] // 2
         diff = cf[:, :nw] - cf[:, nw:]

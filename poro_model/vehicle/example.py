@@ -136,7 +136,9 @@ def format_summary(s, title="") -> str:
         f"  dynamic factor     {s['dynamic_factor']:.4f}    loss of contact: {s['loss_of_contact_steps']} "
         "wheel-steps",
         f"  max |rail| {s['max_rail_displacement_m'] * 1e3:.4f} mm   max |soil| "
-        f"{s['max_soil_displacement_m'] * 1e6:.3f} um",
+        f"{s['max_soil_displacement_m'] * 1e6:.3f} um"
+        + (f"   static rail {max(s['static_rail_displacement_m']) * 1e3:.4f} mm"
+           if s.get("static_rail_displacement_m") else ""),
     ]
     if "max_left_right_force_difference_N" in s:
         lines.append(f"  left - right       max |F_L - F_R| {s['max_left_right_force_difference_N'] / 1e3:.3f} kN"

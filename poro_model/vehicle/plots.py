@@ -212,6 +212,8 @@ def write_speed_plots(result, out_dir, prefix="accelerating_") -> list:
     title = (f"{r.summary['roughness']}; speed {v[c].min():.0f} -> {v[c].max():.0f} m/s, "
              f"dt = {r.dt * 1e3:g} ms, {r.coupling} coupling")
     paths = []
+    if r.rails == 2:
+        return _two_rail_speed_plots(plt, r, out_dir, prefix, title)
     nc = r.forces.shape[1]
     fig, axes = plt.subplots(3, 1, figsize=(9, 9))
     axes[0].plot(r.t, v, lw=1.2)
@@ -229,5 +231,42 @@ def write_speed_plots(result, out_dir, prefix="accelerating_") -> list:
         ax.grid(alpha=0.3)
     _save(plt, fig, out_dir, f"{prefix}rail_displacement", title, paths)
     fig = _soil_panels(plt, r, v, "speed [m/s] (instantaneous; coupled phase)", passages=True, steps=c)
+    _save(plt, fig, out_dir, f"{prefix}soil_displacement", title, paths)
+    return paths
+
+
+def _two_rail_speed_plots(plt, r, out_dir, prefix, title) -> list:
+    """:func:`write_speed_plots` of a full vehicle on two rails: the speed history, the left and
+    right contact forces and rail displacements under each wheelset against the speed, and the
+    soil on both sides of the track against the speed."""
+    c = slice(r.n_settle, None)
+    v = r.speeds
+    nw = r.wheel_positions.size
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    title = "full vehicle on two rails; " + title
+    paths = []
+    fig, axes = plt.subplots(4, 1, figsize=(9, 11))
+    axes[0].plot(r.t, v, lw=1.2)
+    axes[0].set_xlabel("time t [s]")
+    axes[0].set_ylabel("speed [m/s]")
+    for i in range(nw):
+        col = colors[i % len(colors)]
+        axes[1].plot(v[c], r.forces[c, i] / 1e3, color=col, lw=0.7, label=f"wheelset {i + 1} left")
+        axes[1].plot(v[c], r.forces[c, nw + i] / 1e3, color=col, lw=0.6, ls="--", label=f"wheelset {i + 1} right")
+        axes[2].plot(v[c], (r.forces[c, i] - r.forces[c, nw + i]) / 1e3, color=col, lw=0.7,
+                     label=f"wheelset {i + 1}")
+        axes[3].plot(v[c], r.rail[c, i] * 1e3, color=col, lw=0.8, label=f"wheelset {i + 1} left")
+        axes[3].plot(v[c], r.rail[c, nw + i] * 1e3, color=col, lw=0.7, ls="--", label=f"wheelset {i + 1} right")
+    axes[1].set_ylabel("contact force [kN]")
+    axes[2].set_ylabel("left - right [kN]")
+    axes[3].set_ylabel("rail under the wheel [mm]\n(down +)")
+    for ax in axes[1:]:
+        ax.set_xlabel("speed [m/s] (instantaneous; coupled phase)")
+        ax.legend(fontsize=6, ncol=4)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _save(plt, fig, out_dir, f"{prefix}rail_displacement", title, paths)
+    fig = _soil_panels(plt, r, v, "speed [m/s] (instantaneous; coupled phase)", passages=True, steps=c)
+    fig.axes[0].set_title(fig.axes[0].get_title() + "  -  ground surface (down +), the whole vehicle", fontsize=8)
     _save(plt, fig, out_dir, f"{prefix}soil_displacement", title, paths)
     return paths
