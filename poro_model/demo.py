@@ -9,11 +9,16 @@ Two runs, each on an FMU built here (or reused from the cache in the output fold
    roughness cases: a random common profile plus an independent left/right difference
    (``random``), and the same profile on both rails (``equal``: left and right forces equal, the
    check); plots of the left and right contact forces, rail displacements and the soil;
-2. the accelerating run (``--speed-range MIN:MAX``, default 20:70 m/s): half the vehicle (one
-   rail's share) on the variable-speed FMU of the built-in single-rail case
-   (``poro_model.fmu.build.DEFAULT_CASE``), accelerating at a constant
-   rate from MIN to MAX over the coupled phase; plots of the rail deflection and the soil
-   response against the speed. ``--no-accelerating`` leaves it out.
+2. the accelerating run (``--speed-range MIN:MAX``, default 20:70 m/s): the same whole vehicle
+   on the two-rail variable-speed FMU of TWO_RAIL_CASE (same wheels and observers; ``speed`` an
+   input), accelerating at a constant rate from MIN to MAX over the coupled phase, on the
+   ``random`` rail profiles of run 1 (common + left/right difference), implicit coupling over the
+   8 x 8 compliance, static preloads; plots of the left and right contact forces and rail
+   deflections and of the soil against the speed. ``--no-accelerating`` leaves it out.
+
+Both FMUs are built from one receptance table of TWO_RAIL_CASE (``<out>/fmu/table_two_rail.npz``,
+cached like the FMUs), whose envelope covers run 1's speed and the speed range's MAX (also with
+``--no-accelerating``, so that the fixed-speed FMU's cache does not depend on it).
 
 Coupling: implicit by default (the contact law solved at the end of each step with the FMU's
 ``rail_free_displacement`` and ``rail_compliance`` outputs; stable at any step). ``--coupling
@@ -21,11 +26,12 @@ explicit`` adds the explicit scheme (forces from the previous step's rail displa
 purpose: with Hertz contact at dt = 1 ms it is unstable (stability number k_H (c_ii - d_ii) > 2),
 and the summary says so.
 
-Cache: ``<out>/fmu/<name>.fmu`` with ``<out>/fmu/<name>.fmu.json`` beside it, which holds a
-SHA-256 fingerprint of what the FMU depends on: the case file's bytes, the build arguments, the
-package version and the sources of every module that changes the kernels or the FMU (the whole
-package but the command line, the demo and the vehicle). An FMU is rebuilt when the
-fingerprint differs, when the FMU is missing or damaged, or with ``--rebuild``.
+Cache: ``<out>/fmu/<name>.fmu`` (and the table ``table_two_rail.npz``) with ``<name>.json``
+beside it, which holds a SHA-256 fingerprint of what it depends on: the case file's bytes, the
+build arguments (the table's envelope among them), the package version and the sources of
+every module that changes the kernels or the FMU (the whole package but the command line, the
+demo and the vehicle). An FMU (or the table) is rebuilt when the fingerprint differs, when it is
+missing or damaged, or with ``--rebuild``; the table is computed only if an FMU is built.
 """
 
 from __future__ import annotations
@@ -37,7 +43,8 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["main", "run", "add_arguments", "ensure_fmu", "fingerprint", "TWO_RAIL_CASE", "TWO_RAIL_OBSERVERS"]
+__all__ = ["main", "run", "add_arguments", "ensure_fmu", "ensure_table", "table_envelope", "fingerprint",
+           "TWO_RAIL_CASE", "TWO_RAIL_OBSERVERS"]
 
 PACKAGE = Path(__file__).resolve().parent
 #: package modules and folders that do not change the FMU (left out of the cache fingerprint)
@@ -45,16 +52,19 @@ _NOT_IN_FMU = {"cli", "demo.py", "vehicle", "__main__.py"}
 DEFAULT_OUT = "demo-output"
 DEFAULT_DURATION = 2.0
 FMU_NAME = "track_two_rail.fmu"
-SPEED_FMU_NAME = "track_speed.fmu"
+SPEED_FMU_NAME = "track_two_rail_speed.fmu"
+TABLE_NAME = "table_two_rail.npz"
 #: the built-in two-rail case (ships in the wheel; the track and ground of
 #: examples/cases/two_rail_default.toml)
 TWO_RAIL_CASE = PACKAGE / "data" / "default_two_rail_case.toml"
 #: observers (x, y) of the two-rail FMU [m], y from the track centre line (> 0: the left rail's
 #: side); one |y| (the table's soil cost grows with each distinct |y|)
 TWO_RAIL_OBSERVERS = ((30.0, 7.5), (30.0, -7.5), (50.0, 7.5))
-#: the accelerating run: default speed range [m/s] and the top of the demo's speed range
+#: the accelerating run: default speed range [m/s] and the top of the demo's speed range (the
+#: two-rail Green's function's working memory at 2 s, 1 ms, 8 contacts: 1.3 GiB for MAX = 70 m/s,
+#: 2.2 GiB for 120, above the 3 GiB cap beyond ~140)
 DEFAULT_SPEED_RANGE = (20.0, 70.0)
-MAX_RANGE_SPEED = 150.0
+MAX_RANGE_SPEED = 120.0
 #: the vehicle example holds the static loads for SETTLE s, then ramps the roughness in over RAMP s
 SETTLE, RAMP = 0.2, 0.1
 MIN_DURATION = SETTLE + RAMP
@@ -89,6 +99,16 @@ def _case_speed(case_path) -> float:
     return c if c > 0 else DEFAULT_SPEED
 
 
+def _check_speed_range(speed_range) -> None:
+    """ValueError unless 0 <= MIN < MAX <= MAX_RANGE_SPEED [m/s] (``speed_range`` (MIN, MAX));
+    checked with --no-accelerating too: MAX sets the shared table's envelope."""
+    lo, hi = speed_range
+    if not (0.0 <= lo < hi <= MAX_RANGE_SPEED):
+        raise ValueError(f"--speed-range {lo:g}:{hi:g} m/s must satisfy 0 <= MIN < MAX <= "
+                         f"{MAX_RANGE_SPEED:g} m/s (the table's and the two-rail Green's function's cost "
+                         "grow with MAX)")
+
+
 def check_options(duration: float, speed: float | None, speed_range=None) -> None:
     """ValueError unless MIN_DURATION < duration <= max_duration(speed, speed_range), speed <= 1000
     m/s and the speed range's MAX <= MAX_RANGE_SPEED (checked before any work); ``speed_range``
@@ -98,10 +118,7 @@ def check_options(duration: float, speed: float | None, speed_range=None) -> Non
     if not speed <= 1000.0:
         raise ValueError(f"--speed = {speed:g} m/s is above the demo's limit of 1000 m/s")
     if speed_range is not None:
-        lo, hi = speed_range
-        if not (0.0 <= lo < hi <= MAX_RANGE_SPEED):
-            raise ValueError(f"--speed-range {lo:g}:{hi:g} m/s must satisfy 0 <= MIN < MAX <= "
-                             f"{MAX_RANGE_SPEED:g} m/s (the demo's table cost grows with MAX)")
+        _check_speed_range(speed_range)
     top = max_duration(speed, speed_range)
     if not MIN_DURATION < duration <= top:
         where = f"at most {max_duration(speed):.4g} s at {speed:g} m/s"
@@ -184,7 +201,8 @@ def fingerprint(case_path, build_kwargs: dict) -> str:
 
 
 def _damage(fmu: Path) -> str | None:
-    """Why a cached FMU cannot be used (a zip that does not read back whole), or None."""
+    """Why a cached FMU (or table, an npz) cannot be used (a zip that does not read back whole),
+    or None."""
     import zipfile
     try:
         with zipfile.ZipFile(fmu) as z:
@@ -194,65 +212,106 @@ def _damage(fmu: Path) -> str | None:
         return f"{type(exc).__name__}: {exc}"
     if bad is not None:
         return f"member {bad} fails its CRC check"
-    if "modelDescription.xml" not in names:
-        return "no modelDescription.xml"
+    need = "meta.npy" if fmu.suffix == ".npz" else "modelDescription.xml"
+    if need not in names:
+        return f"no {need}"
     return None
 
 
-def ensure_fmu(out_dir, *, which="two_rail", speed=None, speed_range=None, rebuild=False, log=None,
-               progress=None) -> tuple[Path, bool, float]:
-    """One of the demo's FMUs in ``<out_dir>/fmu/``: (path, reused?, seconds spent).
+def table_envelope(speed=None, speed_range=None) -> dict:
+    """The shared table's envelope (dict for ``build_case_fmu``): DEFAULT_ENVELOPE with its
+    max_speed [m/s] raised to run 1's ``speed`` (None: the case's) and the speed range's MAX
+    (None: DEFAULT_SPEED_RANGE)."""
+    from .fmu.build import DEFAULT_ENVELOPE
+    lo, hi = speed_range or DEFAULT_SPEED_RANGE
+    c = _case_speed(TWO_RAIL_CASE) if speed is None else float(speed)
+    return dict(DEFAULT_ENVELOPE, max_speed=max(DEFAULT_ENVELOPE["max_speed"], c, float(hi)))
 
-    ``which`` = "two_rail": the fixed-speed FMU of TWO_RAIL_CASE at ``speed`` (observers
-    TWO_RAIL_OBSERVERS); "speed": the variable-speed FMU of the single-rail DEFAULT_CASE valid
-    in ``speed_range`` (observers DEFAULT_OBSERVERS). Both with the default 2 s memory (1 s
-    changes the soil at the observers by ~5 % of its maximum)."""
-    from .fmu import build as fmu_build
-    from .fmu.build import find_cc, find_zig
-    log = log or (lambda msg: None)
-    fmu_dir = Path(out_dir) / "fmu"
-    # the native FMU needs a C compiler at build time; without one the demo uses the python runtime
-    kwargs = {"wheels": fmu_build.DEFAULT_WHEELS, "runtime": "native" if (find_cc() or find_zig()) else "python"}
-    if which == "two_rail":
-        name, case = FMU_NAME, TWO_RAIL_CASE
-        kwargs["observers"] = TWO_RAIL_OBSERVERS
-        if speed is not None:
-            kwargs["speed"] = float(speed)
-    elif which == "speed":
-        name, case = SPEED_FMU_NAME, fmu_build.DEFAULT_CASE
-        kwargs.update(observers=fmu_build.DEFAULT_OBSERVERS, speed_range=tuple(float(v) for v in speed_range))
-    else:
-        raise ValueError(f"which = {which!r} must be 'two_rail' or 'speed'")
-    fmu = fmu_dir / name
-    meta = fmu_dir / (name + ".json")
+
+def _cached(path: Path, what: str, case, kwargs: dict, make, rebuild: bool, log) -> tuple[Path, bool, float]:
+    """``path`` if its ``<path>.json`` fingerprint (of ``case`` and ``kwargs``) matches and it is
+    sound, else made by ``make(part)`` beside it and renamed (never half-written): (path, reused?,
+    seconds)."""
+    meta = path.with_name(path.name + ".json")
     digest = fingerprint(case, kwargs)
     t0 = time.perf_counter()
-    if not rebuild and fmu.is_file() and meta.is_file():
+    if not rebuild and path.is_file() and meta.is_file():
         try:
             stored = json.loads(meta.read_text()).get("fingerprint")
         except (OSError, ValueError):
             stored = None
-        damage = _damage(fmu) if stored == digest else None
+        damage = _damage(path) if stored == digest else None
         if stored == digest and damage is None:
-            log(f"reusing the FMU {fmu} (fingerprint matches)")
-            return fmu, True, time.perf_counter() - t0
+            log(f"reusing the {what} {path} (fingerprint matches)")
+            return path, True, time.perf_counter() - t0
         if damage:
-            log(f"the cached FMU {fmu} is damaged ({damage}): rebuilding it")
+            log(f"the cached {what} {path} is damaged ({damage}): rebuilding it")
         else:
-            log(f"the case or the build changed: rebuilding {fmu}")
+            log(f"the case or the build changed: rebuilding {path}")
     else:
-        log(f"building the FMU of {case} -> {fmu}" + (" (--rebuild)" if rebuild and fmu.is_file() else ""))
-    fmu_dir.mkdir(parents=True, exist_ok=True)
+        log(f"building the {what} of {case} -> {path}" + (" (--rebuild)" if rebuild and path.is_file() else ""))
+    path.parent.mkdir(parents=True, exist_ok=True)
     meta.unlink(missing_ok=True)
-    part = fmu_dir / f".{name}.part.fmu"   # built aside, then renamed: never half-written
+    part = path.with_name(f".{path.stem}.part{path.suffix}")
     try:
-        built = Path(fmu_build.build_case_fmu(case, part, log=log, progress=progress, **kwargs))
-        built.replace(fmu)
+        Path(make(part)).replace(path)
     finally:
         part.unlink(missing_ok=True)
     meta.write_text(json.dumps({"fingerprint": digest, "case": str(case), "build_kwargs": kwargs},
                                indent=2, default=_jsonable))
-    return fmu, False, time.perf_counter() - t0
+    return path, False, time.perf_counter() - t0
+
+
+def ensure_table(out_dir, envelope: dict, *, rebuild=False, log=None, progress=None) -> tuple[Path, bool, float]:
+    """The shared receptance table of TWO_RAIL_CASE in ``<out_dir>/fmu/`` for ``envelope`` (see
+    :func:`table_envelope`; wheels DEFAULT_WHEELS, offsets of TWO_RAIL_OBSERVERS): (path, reused?,
+    seconds)."""
+    from .fmu import build as fmu_build
+    log = log or (lambda msg: None)
+    env = fmu_build.case_envelope(envelope, fmu_build.DEFAULT_WHEELS, TWO_RAIL_OBSERVERS, 0.0)
+
+    def make(part):
+        t = fmu_build.case_table(TWO_RAIL_CASE, env, progress=progress, log=log)
+        return t.save(part)
+
+    return _cached(Path(out_dir) / "fmu" / TABLE_NAME, "table", TWO_RAIL_CASE, {"envelope": env.as_dict()},
+                   make, rebuild, log)
+
+
+def ensure_fmu(out_dir, *, which="two_rail", speed=None, speed_range=None, rebuild=False, log=None,
+               progress=None, envelope=None, table=None) -> tuple[Path, bool, float]:
+    """One of the demo's FMUs of TWO_RAIL_CASE in ``<out_dir>/fmu/``: (path, reused?, seconds spent).
+
+    ``which`` = "two_rail": the fixed-speed FMU at ``speed``; "speed": the variable-speed FMU
+    valid in ``speed_range``; both with the wheels DEFAULT_WHEELS, the observers
+    TWO_RAIL_OBSERVERS and the default 2 s memory (1 s changes the soil at the observers by ~5 %
+    of its maximum), from a table of ``envelope`` (default :func:`table_envelope`): ``table()``,
+    called only if the FMU is built, gives the path of a shared one; None: the build computes it."""
+    from .fmu import build as fmu_build
+    from .fmu.build import find_cc, find_zig
+    log = log or (lambda msg: None)
+    # the native FMU needs a C compiler at build time; without one the demo uses the python runtime
+    kwargs = {"wheels": fmu_build.DEFAULT_WHEELS, "observers": TWO_RAIL_OBSERVERS,
+              "runtime": "native" if (find_cc() or find_zig()) else "python",
+              "envelope": dict(envelope or table_envelope(speed, speed_range))}
+    if which == "two_rail":
+        name = FMU_NAME
+        if speed is not None:
+            kwargs["speed"] = float(speed)
+    elif which == "speed":
+        name = SPEED_FMU_NAME
+        kwargs["speed_range"] = tuple(float(v) for v in speed_range)
+    else:
+        raise ValueError(f"which = {which!r} must be 'two_rail' or 'speed'")
+
+    def make(part):
+        kw = dict(kwargs)
+        if table is not None:     # the shared table (its envelope is kwargs' envelope)
+            kw.pop("envelope")
+            kw["table"] = table()
+        return fmu_build.build_case_fmu(TWO_RAIL_CASE, part, log=log, progress=progress, **kw)
+
+    return _cached(Path(out_dir) / "fmu" / name, "FMU", TWO_RAIL_CASE, kwargs, make, rebuild, log)
 
 
 def _check_out_dir(out: Path) -> None:
@@ -285,6 +344,7 @@ def run(args) -> str:
         raise ValueError(f"--speed must be >= 0, got {args.speed}")
     speed_range = _speed_range(args)
     check_options(args.duration, args.speed, speed_range)
+    _check_speed_range(tuple(getattr(args, "speed_range", None) or DEFAULT_SPEED_RANGE))
     out = Path(args.out)
     _check_out_dir(out)
     quiet = getattr(args, "quiet", False)
@@ -303,7 +363,20 @@ def run(args) -> str:
 
     couplings = {"implicit": ("implicit",), "explicit": ("explicit",),
                  "both": ("implicit", "explicit")}[getattr(args, "coupling", "implicit")]
-    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log, progress=bar())
+    # one table for both FMUs: its envelope covers run 1's speed and the speed range (also with
+    # --no-accelerating, so that the fixed-speed FMU's fingerprint does not depend on it)
+    table_range = tuple(getattr(args, "speed_range", None) or DEFAULT_SPEED_RANGE)
+    envelope = table_envelope(args.speed, table_range)
+    shared = {}
+
+    def table():
+        if "path" not in shared:
+            shared["path"], shared["reused"], shared["seconds"] = ensure_table(
+                out, envelope, rebuild=args.rebuild, log=log, progress=bar())
+        return shared["path"]
+
+    fmu, reused, t_build = ensure_fmu(out, speed=args.speed, rebuild=args.rebuild, log=log, progress=bar(),
+                                      envelope=envelope, table=table)
     log(f"running the full vehicle on two rails ({args.duration:g} s, {' and '.join(couplings)} coupling)")
     report = veh.run_example(fmu, out, duration=args.duration, couplings=couplings, settle=SETTLE, ramp=RAMP,
                              verbose=False)
@@ -311,24 +384,30 @@ def run(args) -> str:
              f"1. the whole vehicle on two rails: {fmu} ({'reused' if reused else 'built'} in {t_build:.1f} s)"]
     v = report.get("vehicle", {})
     if v:
+        loads = v["static_wheel_loads_N"]
         lines.append(
             f"  vehicle: car {v['car_mass_kg'] / 1e3:g} t, bogies {v['bogie_mass_kg'] / 1e3:g} t, wheelsets "
-            f"{v['wheelset_mass_kg'] / 1e3:g} t; static wheel load {v['static_wheel_loads_N'][0] / 1e3:.2f} kN")
+            f"{v['wheelset_mass_kg'] / 1e3:g} t; static wheel load {loads[0] / 1e3:.2f} kN "
+            f"({len(loads)} wheels, {sum(loads) / 1e3:.1f} kN in all)")
     for case, by_coupling in report["cases"].items():
         for coupling, s in by_coupling.items():
             lines.append(veh.format_summary(s, f"{case} rail profiles / {coupling} coupling"))
     files = list(report["files"])
     if speed_range is not None:
         sfmu, sreused, t_sbuild = ensure_fmu(out, which="speed", speed_range=speed_range, rebuild=args.rebuild,
-                                             log=log, progress=bar())
+                                             log=log, progress=bar(), envelope=envelope, table=table)
         lo, hi = speed_range
-        log(f"running half the vehicle accelerating {lo:g} -> {hi:g} m/s ({args.duration:g} s)")
+        log(f"running the full vehicle on two rails accelerating {lo:g} -> {hi:g} m/s ({args.duration:g} s)")
         acc = veh.run_accelerating(sfmu, out, v_start=lo, v_end=hi, duration=args.duration, settle=SETTLE,
                                    ramp=RAMP, verbose=False)
-        lines.append(f"2. half the vehicle (one rail) accelerating on the variable-speed FMU {sfmu} "
+        lines.append(f"2. the whole vehicle on two rails accelerating, on the variable-speed FMU {sfmu} "
                      f"({'reused' if sreused else 'built'} in {t_sbuild:.1f} s)")
-        lines.append(veh.format_summary(acc["summary"], f"accelerating {lo:g} -> {hi:g} m/s / implicit coupling"))
+        lines.append(veh.format_summary(acc["summary"], f"random rail profiles accelerating {lo:g} -> {hi:g} m/s "
+                                        "/ implicit coupling"))
         files += acc["files"]
+    if shared:
+        lines.append(f"table of both FMUs: {shared['path']} ({'reused' if shared['reused'] else 'computed'} in "
+                     f"{shared['seconds']:.1f} s; up to {envelope['max_speed']:g} m/s)")
     lines += [
         "what to look at:",
         "  dynamic factor   the largest wheel-rail contact force over the static wheel load: how much",
@@ -337,8 +416,9 @@ def run(args) -> str:
         "                   with equal profiles: the check)",
         "  max |rail|       the rail deflection under the wheels: the track's stiffness as the vehicle sees it",
         "  max |soil|       the ground vibration at the observers (7.5 m from the track): what neighbours feel",
-        "  the plots        forces, rail and soil displacements (two rails: both sides); accelerating_*:",
-        "                   the rail and the soil against the speed",
+        "  static rail      the rail deflection under the static wheel loads (the preloaded start)",
+        "  the plots        forces, rail and soil displacements on both sides; accelerating_*: the left",
+        "                   and right forces and rails and the soil against the speed",
     ]
     lines.append("files:")
     lines += [f"  {p}" for p in files]

@@ -138,6 +138,36 @@ def test_demo_rebuilds_a_damaged_cached_fmu(tmp_path, monkeypatch):
     assert sorted(p.name for p in (tmp_path / "fmu").iterdir()) == [demo.FMU_NAME, demo.FMU_NAME + ".json"]
 
 
+def test_demo_recomputes_a_damaged_or_changed_cached_table(tmp_path, monkeypatch):
+    """The demo's shared table (an npz) is cached like its FMUs: reused when sound and its
+    fingerprint (the envelope among it) matches; a truncated one or another envelope recomputes it."""
+    from poro_model import demo
+
+    made = []
+
+    class FakeTable:        # stands for the table's seconds: save() writes an npz with its meta
+        def save(self, path):
+            with open(path, "wb") as fh:
+                np.savez(fh, meta=np.array("{}"))
+            return str(path)
+
+    def fake_table(case, envelope, **kw):
+        made.append(envelope)
+        return FakeTable()
+
+    monkeypatch.setattr("poro_model.fmu.build.case_table", fake_table)
+    env = demo.table_envelope(30.0, (20.0, 70.0))
+    path, reused, _ = demo.ensure_table(tmp_path, env)
+    assert not reused and len(made) == 1 and made[0].max_speed == 70.0 and made[0].offsets == (7.5,)
+    assert demo.ensure_table(tmp_path, env)[1] is True
+    path.write_bytes(path.read_bytes()[:10])
+    messages = []
+    assert demo.ensure_table(tmp_path, env, log=messages.append)[1] is False and "damaged" in " ".join(messages)
+    assert demo.ensure_table(tmp_path, demo.table_envelope(30.0, (20.0, 100.0)))[1] is False
+    assert len(made) == 3 and made[-1].max_speed == 100.0
+    assert sorted(p.name for p in (tmp_path / "fmu").iterdir()) == [demo.TABLE_NAME, demo.TABLE_NAME + ".json"]
+
+
 # --------------------------------------------------------------------------- tables
 @pytest.fixture(scope="module")
 def table_file(small_table_path):

@@ -182,72 +182,97 @@ def test_script_runs_on_a_synthetic_track(tmp_path):
 
 # ------------------------------------------------------------------------------ poro-model demo
 def test_demo_builds_caches_and_rebuilds(tmp_path, monkeypatch, capsys):
-    """poro_model.demo with the case builds replaced by quick real FMUs: the two-rail FMU from
-    synthetic two-rail kernels, the variable-speed FMU from a small rigid-ground table of the
-    default track (no soil: no observers). The first run builds both, the second reuses the
-    two-rail FMU (no accelerating run), a changed case file rebuilds it, --rebuild rebuilds both."""
+    """poro_model.demo with the case's table replaced by a quick real one (the built-in two-rail
+    track on rigid ground: no soil, no observers) and both FMUs built from it (the fixed-speed
+    two-rail FMU and the two-rail variable-speed FMU, 0.2 s memory). The first run computes the
+    table once and builds both FMUs from it; the whole vehicle accelerates on two rails; the
+    rail under the static loads equals the fixed-speed FMU's at the same speed (run 1 at 20 m/s,
+    the range's MIN). The second run reuses the two-rail FMU (no accelerating run, no table), a
+    changed case file rebuilds it and its table, --rebuild rebuilds both from one new table."""
     from poro_model import demo
     from poro_model.case import load_case
     from poro_model.fmu import build as fmu_build
-    from poro_model.fmu.kernel_file import make_variable_speed_kernels, write_kernel_file
+    from poro_model.fmu.kernel_file import make_kernels, make_variable_speed_kernels, write_kernel_file
     from poro_model.ground.layers import Ground, Rigid
     from poro_model.receptance import Envelope, ReceptanceTable
 
-    two, one = tmp_path / "two.toml", tmp_path / "one.toml"
+    two = tmp_path / "two.toml"
     two.write_text("# stand-in two-rail case\n")
-    one.write_text("# stand-in single-rail case\n")
-    calls = []
-    track = load_case(fmu_build.DEFAULT_CASE).track
-    table = ReceptanceTable.compute(Ground((), Rigid()), track, Envelope(60.0, 70.0, 20.0, ()), workers=1)
+    track = load_case(demo.TWO_RAIL_CASE).track
+    calls, tables = [], []
+
+    def case_table(case_path, envelope, *, workers=None, progress=None, log=print):
+        tables.append((Path(case_path).name, envelope))
+        env = Envelope(60.0, envelope.max_speed, envelope.max_spacing, ())
+        return ReceptanceTable.compute(Ground((), Rigid()), track, env, workers=1)
 
     def build_case_fmu(case_path, out_fmu, *, wheels, observers, dt=1e-3, memory=2.0, speed=None,
-                       speed_range=None, table_path=None, runtime="native", log=None, progress=None):
-        calls.append((Path(case_path).name, speed, speed_range, memory))
+                       speed_range=None, table=None, envelope=None, runtime="native", log=None, progress=None):
+        assert table is not None and envelope is None        # the demo shares its table
+        calls.append((Path(case_path).name, speed, speed_range, memory, Path(table).name))
+        t = ReceptanceTable.load(table)
         k = tmp_path / f"k{len(calls)}.bin"
         if speed_range is None:
-            V.synthetic_track_kernels(k, dt=dt, memory=0.2, speed=speed or SPEED, wheel_positions=wheels,
-                                      observer_x=[o[0] for o in observers], observer_y=[o[1] for o in observers],
-                                      rails=2)
+            arrays, _ = make_kernels(t, speed or 30.0, dt, wheels, (), 0.2)
         else:
-            arrays, _ = make_variable_speed_kernels(table, speed_range, dt, wheels, (), 0.2)
-            write_kernel_file(k, arrays)
+            arrays, _ = make_variable_speed_kernels(t, speed_range, dt, wheels, (), 0.2)
+        write_kernel_file(k, arrays)
         return build_fmu(k, out_fmu, model_name="DemoTrack", runtime=runtime, platforms=["x86_64-linux"])
 
     monkeypatch.setattr(fmu_build, "build_case_fmu", build_case_fmu)
-    monkeypatch.setattr(fmu_build, "DEFAULT_CASE", one)
+    monkeypatch.setattr(fmu_build, "case_table", case_table)
     monkeypatch.setattr(demo, "TWO_RAIL_CASE", two)
     monkeypatch.setattr(fmu_build, "DEFAULT_WHEELS", [0.0, 2.5, 17.5, 20.0])
     out = tmp_path / "demo"
-    argv = ["--out", str(out), "--duration", "0.5"]
+    argv = ["--out", str(out), "--duration", "0.5", "--speed", "20"]
     assert demo.main(argv) == 0
     text = capsys.readouterr().out
     assert "two rails" in text and "built in" in text and "implicit coupling" in text and "us/step" in text
-    assert "left - right" in text and "accelerating 20 -> 70 m/s" in text
-    assert [c[0] for c in calls] == ["two.toml", "one.toml"] and calls[1][2] == (20.0, 70.0)
-    assert (out / "fmu" / demo.FMU_NAME).is_file() and (out / "fmu" / demo.SPEED_FMU_NAME).is_file()
+    assert "left - right" in text and "accelerating 20 -> 70 m/s" in text and "static rail" in text
+    assert "2. the whole vehicle on two rails accelerating" in text and "table of both FMUs" in text
+    assert [c[0] for c in calls] == ["two.toml", "two.toml"] and calls[0][1] == 20.0 and calls[1][2] == (20.0, 70.0)
+    assert {c[4] for c in calls} == {demo.TABLE_NAME} and len(tables) == 1    # one table for both
+    assert tables[0][1].max_speed == 70.0 and tables[0][1].max_spacing == 20.0
+    names = {p.name for p in (out / "fmu").iterdir()}
+    assert {demo.FMU_NAME, demo.SPEED_FMU_NAME, demo.TABLE_NAME} <= names
+    assert {n + ".json" for n in (demo.FMU_NAME, demo.SPEED_FMU_NAME, demo.TABLE_NAME)} <= names
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert pngs == sorted([f"{c}_{n}.png" for c in ("random", "equal")
                            for n in ("contact_forces", "rail_displacement", "soil_displacement")]
                           + ["accelerating_rail_displacement.png", "accelerating_soil_displacement.png"])
     summary = json.loads((out / "summary.json").read_text())
+    run1 = summary["cases"]["random"]["implicit"]
     assert summary["cases"]["equal"]["implicit"]["max_left_right_force_difference_N"] <= 1e-6
     acc = json.loads((out / "accelerating.json").read_text())["summary"]
-    assert acc["speed_range_m_per_s"][0] == 20.0 and acc["speed_range_m_per_s"][1] > 69.0
+    assert acc["rails"] == 2 and acc["speed_range_m_per_s"][0] == 20.0 and acc["speed_range_m_per_s"][1] > 69.0
     assert acc["max_train_position_error_m"] <= 1e-9
+    # the whole vehicle: 8 static loads adding up to its weight (the eighth each), as in run 1
+    veh = summary["vehicle"]
+    W = (veh["car_mass_kg"] + 2 * veh["bogie_mass_kg"] + 4 * veh["wheelset_mass_kg"]) * V.GRAVITY
+    assert len(veh["static_wheel_loads_N"]) == 8 and acc["static_wheel_load_N"] == pytest.approx(W / 8, rel=1e-12)
+    # the static rail of the variable-speed FMU = the fixed-speed FMU's at 20 m/s (the 0.5 % bound
+    # of tests/test_vehicle_two_rail_speed.py), both rails alike; the random profiles differ left/right
+    w_acc, w_fix = np.array(acc["static_rail_displacement_m"]), np.array(run1["static_rail_displacement_m"])
+    assert w_acc.size == 8 and np.abs(w_acc - w_fix).max() <= 5e-3 * np.abs(w_fix).max()
+    assert np.abs(w_acc[:4] - w_acc[4:]).max() <= 1e-9 * w_acc.max()
+    assert acc["max_left_right_force_difference_N"] > 1e-3 * acc["static_wheel_load_N"]
     quick = argv + ["--no-accelerating"]
     assert demo.main(quick) == 0
     text = capsys.readouterr().out
-    assert "reused" in text and "2. half the vehicle" not in text and len(calls) == 2
+    assert "reused" in text and "2. the whole vehicle" not in text and len(calls) == 2 and len(tables) == 1
     two.write_text("# stand-in two-rail case, changed\n")
     assert demo.main(quick) == 0
-    assert len(calls) == 3 and calls[-1][0] == "two.toml"
+    assert len(calls) == 3 and calls[-1][0] == "two.toml" and len(tables) == 2
     assert demo.main(argv + ["--rebuild", "--speed-range", "10:40"]) == 0    # both rebuilt, another range
-    assert len(calls) == 5 and calls[-1][2] == (10.0, 40.0)
+    assert len(calls) == 5 and calls[-1][2] == (10.0, 40.0) and len(tables) == 3
+    assert tables[-1][1].max_speed == 40.0       # DEFAULT_ENVELOPE's, covering 20 and 40 m/s
 
 
 def test_demo_refuses_bad_options(tmp_path, capsys):
     from poro_model import demo
-    for argv, what in ((["--speed-range", "20:500"], "--speed-range"), (["--duration", "25"], "--duration"),
+    for argv, what in ((["--speed-range", "20:500"], "--speed-range"), (["--speed-range", "20:130"], "120"),
+                       (["--speed-range", "20:500", "--no-accelerating"], "--speed-range"),  # the table's envelope
+                       (["--duration", "25"], "--duration"),
                        (["--duration", "0.2"], "--duration")):
         assert demo.main(["--out", str(tmp_path / "o")] + argv) == 2
         err = capsys.readouterr().err

@@ -95,9 +95,12 @@ def run_accelerating(fmu_path, out_dir, *, v_start=20.0, v_end=70.0, duration=4.
                      coupling="implicit", contact="hertz", settle=0.2, ramp=0.1, seed=1, plots=True,
                      verbose=True) -> dict:
     """The vehicle accelerating from ``v_start`` to ``v_end`` [m/s] at a constant rate over the
-    coupled phase (after ``settle`` s at v_start) on a variable-speed FMU; the wheels are at
-    wheel_position + train_position(t), the roughness (default: the random profile) is read at
-    those true positions. Plots of the rail and the soil against speed, ``accelerating.json``.
+    coupled phase (after ``settle`` s at v_start) on a variable-speed FMU (one rail: the half
+    vehicle; two rails: the whole vehicle, the FMU's 2 nw x 2 nw compliance); the wheels are at
+    wheel_position + train_position(t), the roughness (default: the random profile; two rails:
+    ``RailProfiles.random``, common + left/right difference) is read at those true positions.
+    Plots against speed (of the rail, the contact forces - two rails: left and right - and the
+    soil), ``accelerating.json``.
     Returns {"summary": ..., "files": [...], "result": SimResult}."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
