@@ -233,7 +233,7 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("demo", help="vehicle on the track-ground FMUs of the built-in cases",
                        description="Build (or reuse) the FMUs of the built-in cases and run the four-axle "
                                    "vehicle on them: the whole vehicle on two rails (left/right roughness) "
-                                   "and half the vehicle accelerating on a variable-speed FMU; prints a "
+                                   "and the same vehicle accelerating on the two-rail variable-speed FMU; prints a "
                                    "summary, writes plots.")
     from ..demo import add_arguments as demo_arguments
     demo_arguments(p)
