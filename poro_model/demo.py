@@ -1,4 +1,4 @@
-"""``poro-model demo``: the four-axle vehicle on the track-ground FMUs of the built-in cases.
+"""``poro-model demo``: the four-axle vehicle on the track-ground FMUs of the built-in two-rail case.
 
 Two runs, each on an FMU built here (or reused from the cache in the output folder):
 
