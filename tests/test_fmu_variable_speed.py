@@ -427,7 +427,8 @@ def test_soil_scatter_runtimes_and_reference(biot_fmus):
 def test_constant_speed_equals_fixed_speed_fmu_biot_ground(biot_fmus, tmp_path):
     """Default case (hysteretic soil loss 0.03) at a constant 25 m/s: rail, ballast and soil of
     the variable-speed FMU equal the fixed-speed FMU within 0.5 % of the largest response (the
-    issue's bound; measured 0.017 %, 0.049 %, 0.21 %). Both put the ground's part on a frequency
+    issue's bound; measured 0.017 %, 0.049 %, 0.31 %: the soil 0.98 % with the rebuilt soil rows
+    and the fixed-observer rule's former kx step dk/4). Both put the ground's part on a frequency
     period of at least MIN_PERIOD = 10 s (the hysteretic precursor's aliasing): rail and ballast
     are held to 0.1 %, which the fixed-speed kernels' former period of 2x the memory (0.6 s)
     missed (0.070 %, 0.41 %)."""

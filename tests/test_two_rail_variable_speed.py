@@ -45,8 +45,9 @@ WHEELS = [2.5, 0.0]
 OBS = [(8.0, 5.0), (8.0, -5.0)]  # y > 0: the left rail's side
 #: the variable-speed vs fixed-speed bound of the single-rail tests (tests/test_fmu_variable_speed.py:
 #: 0.5 % of the largest response, the issue's bound); measured here 2.7e-4 rail, 9.1e-4 ballast,
-#: 2.0e-3 soil, 5.1e-4 free displacement, 2.1e-4 compliance (the fixed-speed kernels' own xi grid
-#: and frequency period against the Green's function's)
+#: 2.8e-3 soil (0.78 % with the fixed-observer rule's former kx step dk/4), 5.1e-4 free
+#: displacement, 2.1e-4 compliance (the fixed-speed kernels' own xi grid and frequency period
+#: against the Green's function's)
 REL_FIXED = 5e-3
 FORCE = 1e5                    # [N]
 

@@ -286,7 +286,10 @@ def observer_kernels(table: ReceptanceTable, speed: float, dt: float, offset_ind
     dw = 2 * math.pi / (n_fold * dt)
     wmax = min(table.omega_max, math.pi / dt * 8)
     om = np.arange(0, wmax + dw / 2, dw)
-    h = min(table.dk / 4, 0.1)
+    # kx step dk/8: the soil rows rebuilt across the ground's edges (u_g rho) vary within a
+    # table cell; at dk/4 this rule missed the Green's function's soil by ~0.8-1 % (dk/8: 0.3 %,
+    # dk/16: 0.23 %, at a constant speed on the default ground)
+    h = min(table.dk / 8, 0.1)
     k = np.arange(-table.kx_max, table.kx_max + h / 2, h)
     E = np.exp(1j * np.outer(k, xi + speed * dt / 2)) * h
     q = int(offset_index)
