@@ -1012,7 +1012,9 @@ def _change(cur, prev, edges) -> float:
     of sinc(kx a) e^{i kx a} G has a non-oscillating part ~ 1/kx^2), a truncation term that
     shrinks with the tolerance (kmax ~ tol^-1/2) whether or not poles are near; a band of one
     truncation wavelength keeps it out of the test of the quadrature. (All points when the
-    band would leave none.)"""
+    band would leave none.) The change of the line's maximum counts wherever it lies
+    (:func:`_peak`: a sweep reports it, and near c_R it can be a sharp peak just inside an edge,
+    between the samples)."""
     x = np.asarray(cur.x, float)
     keep = np.ones(x.shape, bool)
     kmax = prev.info.get("kmax_x") if prev.info else None
@@ -1025,7 +1027,32 @@ def _change(cur, prev, edges) -> float:
     else:
         keep = slice(None)
     du = np.abs(np.asarray(cur.u) - np.asarray(prev.u))
-    return float(np.max(du[keep]) / max(np.max(np.abs(cur.u)), 1e-300))
+    dense = _peak_points(x, edges, math.pi / kmax if kmax else 0.0, np.abs(np.asarray(cur.u)))
+    top, top_prev = _peak(cur, dense), _peak(prev, dense)
+    return float(max(np.max(du[keep]), abs(top - top_prev)) / max(top, 1e-300))
+
+
+def _peak_points(x, edges, band, au, n: int = 81) -> np.ndarray:
+    """Points where the line's maximum can hide between its samples x: n points across one
+    sample spacing on each side of the largest sample, and across each load edge's band
+    (+- max(band, spacing))."""
+    if x.size < 2:
+        return np.zeros(0)
+    h = float(np.max(np.diff(np.sort(x))))
+    i = int(np.argmax(au))
+    parts = [np.linspace(x[i] - h, x[i] + h, n)]
+    w = max(band, h)
+    parts += [np.linspace(e - w, e + w, n) for e in edges]
+    return np.concatenate(parts)
+
+
+def _peak(res, dense) -> float:
+    """max |u| of a line result over its samples and the points ``dense`` (evaluated by its kx
+    sum; samples only for a result without one)."""
+    top = float(np.max(np.abs(res.u)))
+    if dense.size and res.nodes is not None and res.weights is not None:
+        top = max(top, float(np.max(np.abs(res.evaluate(dense)[0]))))
+    return top
 
 
 def _checked(solve, tol, edges=()):

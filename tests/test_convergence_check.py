@@ -69,14 +69,19 @@ def test_the_check_leaves_out_the_load_edges_where_the_truncation_converges_slow
     # one sample away): the change is measured outside |x -+ a| < pi / kmax
     a, kmax = 0.15, 500.0
     x = np.linspace(-1.0, 1.0, 201)                    # includes x = -0.15 and 0.15
-    prev = _line(np.ones(x.size), x, kmax)
+    base = np.where(x == 0.0, 2.0, 1.0)                # the maximum, 2, at x = 0
+    prev = _line(base, x, kmax)
     du = np.where(np.isclose(np.abs(x), a), 5e-3, 1e-5)
-    cur = _line(np.ones(x.size) + du, x)
-    assert T._change(cur, prev, ()) == pytest.approx(5e-3 / (1 + 5e-3))
-    assert T._change(cur, prev, (-a, a)) == pytest.approx(1e-5 / (1 + 5e-3))
+    cur = _line(base + du, x)
+    assert T._change(cur, prev, ()) == pytest.approx(5e-3 / (2 + 1e-5))
+    assert T._change(cur, prev, (-a, a)) == pytest.approx(1e-5 / (2 + 1e-5))
     # a point one band away counts again
     du_near = np.where(np.isclose(np.abs(x), a + 0.01), 5e-3, 1e-5)     # 0.01 m > pi/500
-    assert T._change(_line(1 + du_near, x), prev, (-a, a)) == pytest.approx(5e-3 / (1 + 5e-3))
+    assert T._change(_line(base + du_near, x), prev, (-a, a)) == pytest.approx(5e-3 / (2 + 1e-5))
+    # the maximum's change counts wherever it lies: an edge peak that grows
+    edge_peak = np.where(np.isclose(x, -a), 3.0, 1.0)
+    grown = np.where(np.isclose(x, -a), 3.03, 1.0)
+    assert T._change(_line(grown, x), _line(edge_peak, x, kmax), (-a, a)) == pytest.approx(0.03 / 3.03)
     # only edge points asked for: they are all that can be compared
     xe = np.array([-a, a])
     assert T._change(_line([1.0, 1.002], xe), _line([1.0, 1.0], xe, kmax), (-a, a)) == \
@@ -123,3 +128,23 @@ def test_check_catches_the_36_percent_of_the_viscoelastic_figure_curve():
     assert u_next / u_plain - 1 > 0.2                   # the jump the check sees
     assert res.info["tolerance_used"] <= 1e-5
     assert abs(float(np.max(np.abs(res.u))) / u_ref - 1) < 0.01
+
+
+def _bump_line(x, amplitude, x0=0.005, sigma=1e-3, kmax=None):
+    """A line 0.5 + amplitude exp(-(x - x0)^2 / 2 sigma^2) as a kx sum (nodes and weights, like
+    the line path's), sampled at x."""
+    k = np.linspace(-6.0 / sigma, 6.0 / sigma, 4001)
+    w = amplitude * sigma / math.sqrt(2 * math.pi) * np.exp(-0.5 * (k * sigma) ** 2 - 1j * k * x0) * (k[1] - k[0])
+    nodes, weights = np.append(k, 0.0), np.append(w, 0.5)[None, :]
+    res = LineResult(x, None, {"evaluations": 1, "kmax_x": kmax}, None, nodes, weights)
+    res.u = res.evaluate(x)[0]
+    return res
+
+
+def test_the_check_sees_a_peak_between_the_samples():
+    # a 1 mm wide peak between two samples 10 mm apart (like the edge peak of a load near c_R)
+    # grows by 5 %: the samples barely move, the line's maximum does
+    x = np.linspace(-1.0, 1.0, 201)
+    prev, cur = _bump_line(x, 1.0, kmax=500.0), _bump_line(x, 1.05)
+    assert np.max(np.abs(cur.u - prev.u)) < 1e-4                 # what the samples see
+    assert T._change(cur, prev, (-0.15, 0.15)) == pytest.approx(0.05 / 1.55, rel=1e-3)
