@@ -43,8 +43,8 @@ DEFAULT_OUT = HERE / "output"
 
 #: numerics of every figure run: u_max converged to ~0.1 %
 NUMERICS = {"tolerance": 1e-3}
-#: loss factor given to the paper's undamped viscoelastic soils (their 64 Hz curves are not
-#: converged near c_R at tolerance 1e-3; see README.md)
+#: loss factor given to the paper's undamped viscoelastic soils (near c_R at 64 Hz their curves
+#: need the convergence check's tighter solves; see README.md)
 VISCOELASTIC_LOSS = 1e-3
 #: a peak or minimum must stand out of the normalised curve by this much (1 % of u_max(0))
 PROMINENCE = 0.01

@@ -9,9 +9,10 @@ The paper gives the viscoelastic soils no damping; an undamped elastic layer on 
 has real mode poles on the integration path, on which the adaptive quadrature does not
 converge (c = 0 did not finish in 6 min). They get the tiny loss factor
 common.VISCOELASTIC_LOSS = 1e-3 (--loss to change it). Between about 0.92 and 1.0 v_S at
-64 Hz these lightly damped curves are NOT converged at tolerance 1e-3 (up to 36 % change at
-1e-4; 13 % with a loss factor of 0.01): see README.md. The Biot layers keep the paper's zero
-skeleton loss.
+64 Hz the per-panel estimate of these lightly damped curves is optimistic at tolerance 1e-3
+(the first run changed by up to 36 % at 1e-4): the line path's convergence check
+(poro_model.transforms.near_real_pole) re-solves them there, down to 1e-6; see README.md. The
+Biot layers keep the paper's zero skeleton loss.
 
 Writes fig4.png/.csv/.json into --out.
 """
