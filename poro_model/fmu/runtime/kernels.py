@@ -393,9 +393,7 @@ def decode_kernels(buf, path="kernels") -> dict:
                               f"{HEADER_SIZE}, or {HEADER_SIZE_RAILS} with the two-rail extension)")
     rails = 1
     if header_size == HEADER_SIZE_RAILS:
-        if len(buf) < HEADER_SIZE_RAILS:
-            raise KernelFileError(f"{path}: file shorter than its header")
-        rails, reserved = (int(v) for v in np.frombuffer(buf, "<u4", count=2, offset=HEADER_SIZE))
+        rails, reserved = _rails_extension(buf, path, HEADER_SIZE)
         if rails not in (1, 2) or reserved != 0:
             raise KernelFileError(f"{path}: rails = {rails} must be 1 or 2 (reserved field {reserved} must be 0)")
     nw, no, n_mem, n_track, n_xi, n_soil = (int(h[k]) for k in
@@ -470,6 +468,15 @@ _VS_RESIDUALS = ("residual_rail", "residual_ballast", "precursor_rail", "precurs
 SPEED_RANGE_RTOL = 1e-12
 
 
+def _rails_extension(buf, path, offset: int) -> tuple:
+    """(rails, reserved) of a header's two-rail extension: two uint32 at ``offset``, the end of
+    the one-rail header (the fixed-speed and the v3 format alike)."""
+    if len(buf) < offset + 8:
+        raise KernelFileError(f"{path}: file shorter than its header")
+    rails, reserved = np.frombuffer(buf, "<u4", count=2, offset=offset)
+    return int(rails), int(reserved)
+
+
 def decode_variable_kernels(buf, path="kernels") -> dict:
     """The in-memory arrays of a format-v3 file's bytes (track rows trimmed per lag: ``track_lo``,
     ``track_count`` and rail/ballast (P, n_track, max count); soil (no, P, n_xs, n_mem); two rails
@@ -485,9 +492,7 @@ def decode_variable_kernels(buf, path="kernels") -> dict:
                               f"{VS_HEADER_SIZE_RAILS} with the two-rail extension)")
     S = 1
     if header_size == VS_HEADER_SIZE_RAILS:
-        if len(buf) < VS_HEADER_SIZE_RAILS:
-            raise KernelFileError(f"{path}: file shorter than its header")
-        S, reserved = (int(v) for v in np.frombuffer(buf, "<u4", count=2, offset=VS_HEADER_SIZE))
+        S, reserved = _rails_extension(buf, path, VS_HEADER_SIZE)
         if S != 2 or reserved != 0:
             raise KernelFileError(f"{path}: rails = {S} must be 2 in the two-rail header (reserved field "
                                   f"{reserved} must be 0)")
