@@ -78,3 +78,16 @@ def host(tmp_path_factory):
     src = Path(__file__).resolve().parent / "fmu_host.c"
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-o", str(exe), str(src), "-ldl", "-lm"], check=True)
     return exe
+
+
+@pytest.fixture(scope="session")
+def sanitizers(tmp_path_factory):
+    """tests/sanitizers.py's :class:`Sanitizers`: the C host built with AddressSanitizer, and native
+    FMU binaries rebuilt from their own sources with AddressSanitizer and UBSan (skip where the
+    compiler has no sanitizer runtime)."""
+    from sanitizers import Sanitizers
+
+    s = Sanitizers.build(tmp_path_factory.mktemp("asan"))
+    if s is None:
+        pytest.skip("the C compiler has no AddressSanitizer runtime")
+    return s

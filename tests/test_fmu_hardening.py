@@ -23,6 +23,7 @@ from fmpy import extract
 from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from sanitizers import assert_clean
 from test_fmu_runtime import DT, NW, STATUS_DISCARD, Sim, make_kernels, random_forces, reference
 
 from poro_model.fmu.build import build_fmu
@@ -224,10 +225,12 @@ def _is_refusal(op, status, init_done):
     return False
 
 
-def _drive(fmu_path, sequences, valid):
+def _drive(fmu_path, sequences, valid, env=None):
     job = json.dumps({"valid": valid, "sequences": [[list(op) for op in ops] for ops in sequences]})
     r = subprocess.run([sys.executable, str(DRIVER), str(fmu_path)], input=job, capture_output=True,
-                       text=True, timeout=300)
+                       text=True, timeout=300, env=env)
+    if env is not None:
+        assert_clean(r)
     assert r.returncode == 0, f"the host process ended with {r.returncode}: {r.stderr[-2000:]}"
     return json.loads(r.stdout)
 
@@ -241,16 +244,36 @@ def _check(result, sequences):
         assert seq["valid"] == ref, f"the valid run after {ops} differs from a fresh run"
 
 
-def _fuzz(fmu_under_test, sequences):
+def _fuzz(fmu_under_test, sequences, env=None):
     fmu = fmu_under_test[0]
     valid = random_forces(30, seed=13).tolist()
-    _check(_drive(fmu, sequences, valid), sequences)
+    _check(_drive(fmu, sequences, valid, env), sequences)
+
+
+@pytest.fixture(scope="module")
+def sanitized_native(sanitizers, tmp_path_factory):
+    """(FMU, env) of the native runtime rebuilt under AddressSanitizer and UBSan
+    (tests/sanitizers.py), and the environment that preloads the sanitizer into fmpy's process."""
+    d = tmp_path_factory.mktemp("fmu_asan")
+    make_kernels(d / "k.npz")
+    fmu = build_fmu(d / "k.npz", d / "track.fmu", model_name="Hardening", runtime="native",
+                    platforms=["x86_64-linux"])
+    return sanitizers.repack(Path(fmu), d / "asan.fmu"), sanitizers.python_env(dict(os.environ))
 
 
 @settings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 @given(sequences=_SEQUENCES)
 def test_fuzz_call_sequences_never_crash_the_host(fmu_under_test, sequences):
     _fuzz(fmu_under_test, sequences)
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+@given(sequences=_SEQUENCES)
+def test_fuzz_native_under_sanitizers(sanitized_native, sequences):
+    """The native runtime's refusals, resets and state machine under random call sequences with
+    AddressSanitizer and UBSan in fmpy's process: no report, and the runs' contract as above."""
+    fmu, env = sanitized_native
+    _fuzz((fmu,), sequences, env)
 
 
 @pytest.mark.slow

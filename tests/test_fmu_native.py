@@ -20,6 +20,7 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
+from sanitizers import assert_clean
 
 from poro_model.fmu.build import build_fmu, find_zig
 from poro_model.fmu.kernel_file import (
@@ -276,6 +277,41 @@ def test_c_host_without_python_matches_pythonfmu(host, fmus, tmp_path):
     assert native.shape == (n, 3 * NW + NO)
     assert_same_outputs(step_fmpy(fmus["python", 2], forces(n)), native)
 
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_c_host_under_sanitizers(sanitizers, host, fmus, tmp_path, fmi):
+    """The refusals, state round trips, sub-steps and a passage with the runtime rebuilt from the
+    FMU's own sources under AddressSanitizer and UBSan: no out-of-bounds access, use after free,
+    leak or undefined behaviour, and the outputs of the optimised build (the same IEEE
+    operations: 1e-12 is the native-vs-python bound, the builds should agree bit for bit)."""
+    so = sanitizers.unpack(fmus["native", fmi], tmp_path / "san")
+    args = (so, tmp_path / "san" / "resources", read_model_description(fmus["native", fmi]).guid, NW, NO)
+    assert_clean(sanitizers.run_host(fmi, *args, "checks"))
+    r = sanitizers.run_host(fmi, *args, "run", 400)
+    assert_clean(r)
+    plain = run_host(host, fmi, fmus["native", fmi], tmp_path / "plain", "run", "400")
+    assert plain.returncode == 0, plain.stderr
+    rows = [np.array([[float(x) for x in line.split()] for line in out.splitlines()])
+            for out in (r.stdout, plain.stdout)]
+    assert_same_outputs(*rows)
+
+
+def test_sanitized_build_reports_a_planted_overflow(sanitizers, fmus, tmp_path):
+    """The sanitizer test above can fail: a one-byte heap overflow planted in doStep's sources ends
+    the sanitized run with AddressSanitizer's report."""
+    def plant(src):
+        c = src / "poro_fmu.c"
+        text = c.read_text()
+        line = "    s->time = t + h;\n    return ST_OK;"
+        assert text.count(line) == 1
+        bug = "    { volatile char *q = mem_alloc(c, 8); q[8] = 1; mem_free(c, (void *)q); }\n"
+        c.write_text(text.replace(line, bug + line))
+
+    so = sanitizers.unpack(fmus["native", 2], tmp_path / "bad", patch=plant)
+    r = sanitizers.run_host(2, so, tmp_path / "bad" / "resources", read_model_description(fmus["native", 2]).guid,
+                            NW, NO, "run", 3)
+    assert r.returncode != 0 and "heap-buffer-overflow" in r.stderr, r.stderr[-2000:]
 
 def test_c_runtime_refuses_a_bad_kernel_file(host, fmus, tmp_path):
     so, res, token = unpack(fmus["native", 2], tmp_path)

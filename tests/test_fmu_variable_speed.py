@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from sanitizers import assert_clean
 from test_fmu_native import TOOLS, _require_tool
 from test_variable_speed import DT, FORCE, SOFT, T_HOLD, T_RAMP, _history, assert_time_domain
 
@@ -290,6 +291,17 @@ def test_c_host_variable_speed(host, vs_fmus, tmp_path):
         err = np.max(np.abs(native[:, k] - py[key])) / np.max(np.abs(py[key]))
         assert err <= REL_NATIVE, (key, err)
 
+
+
+@pytest.mark.parametrize("key, nw", [("native", 2), ("one_native", 1)])
+def test_c_host_variable_speed_under_sanitizers(sanitizers, vs_fmus, tmp_path, key, nw):
+    """The C host's checks and a run with the variable-speed runtime rebuilt from the FMU's
+    sources under AddressSanitizer and UBSan (tests/sanitizers.py): nothing reported."""
+    so = sanitizers.unpack(vs_fmus[key], tmp_path / "san")
+    env = {"FMU_HOST_SPEED": f"{RANGE[0]:g}:{RANGE[1]:g}", "FMU_HOST_DT": f"{DT:g}"}
+    args = (so, tmp_path / "san" / "resources", read_model_description(vs_fmus[key]).guid, nw, 0)
+    for mode in (("checks",), ("run", 300)):
+        assert_clean(sanitizers.run_host(2, *args, *mode, env=env))
 
 def test_fmucheck_and_fmusim(vs_fmus, tmp_path):
     exe = TOOLS / "fmuCheck.linux64"

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from sanitizers import assert_clean
 from test_fmu_native import TOOLS, _require_tool
 from test_fmu_variable_speed import REL_FLOAT32, REL_NATIVE
 
@@ -265,6 +266,25 @@ def test_c_host(host, vs, tmp_path):
                                                                                           "train_position")):
         assert _rel(native[:, k], py[key]) <= REL_NATIVE, key
 
+
+
+@pytest.mark.parametrize("kind", ["variable", "fixed"])
+def test_c_host_under_sanitizers(sanitizers, table, vs, tmp_path, kind):
+    """The C host's checks and a run with the two-rail runtime (variable speed, and a fixed-speed
+    build of the same table) rebuilt from the FMU's sources under AddressSanitizer and UBSan
+    (tests/sanitizers.py): nothing reported."""
+    env = {"FMU_HOST_DT": f"{DT:g}", "FMU_HOST_FORCE_NAME": "wheel_force_left_1"}
+    if kind == "variable":
+        fmu = vs["native"]
+        env["FMU_HOST_SPEED"] = f"{RANGE[0]:g}:{RANGE[1]:g}"
+    else:
+        arrays, _ = make_kernels(table, 20.0, DT, WHEELS, OBS, MEMORY)
+        fmu = build_fmu(write_kernel_file(tmp_path / "fixed.bin", arrays), tmp_path / "fixed.fmu",
+                        runtime="native", platforms=["x86_64-linux"])
+    so = sanitizers.unpack(fmu, tmp_path / "san")
+    args = (so, tmp_path / "san" / "resources", read_model_description(fmu).guid, 4, 2)
+    for mode in (("checks",), ("run", 300)):
+        assert_clean(sanitizers.run_host(2, *args, *mode, env=env))
 
 def test_c_runtime_refuses_a_bad_two_rail_file(host, vs, tmp_path):
     """The native runtime refuses a two-rail file with rails != 2, a wrong contact layout (a right
