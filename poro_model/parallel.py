@@ -19,13 +19,14 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing as mp
 import os
 import signal
 import sys
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
-__all__ = ["parallel_map", "default_workers"]
+__all__ = ["parallel_map", "default_workers", "process_pool"]
 
 
 def default_workers(n_jobs: int) -> int:
@@ -82,13 +83,26 @@ def parallel_map(func: Callable[[Any], Any], jobs: Sequence[Any], workers: int |
                 r = func(job)
             yield i, r
         return
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx,
-                                  initializer=_worker_init)
-    try:
+    with process_pool(min(workers, len(jobs))) as pool:
         futures = {pool.submit(func, job): i for i, job in enumerate(jobs)}
         for fut in cf.as_completed(futures):
             yield futures[fut], fut.result()
+
+
+@contextlib.contextmanager
+def process_pool(workers: int) -> Iterator[cf.ProcessPoolExecutor]:
+    """A ``concurrent.futures.ProcessPoolExecutor`` of ``workers`` processes with the
+    guarantees of :func:`parallel_map` (forked workers on one BLAS thread that die with their
+    parent and ignore SIGINT; on any exception in the ``with`` body the pending jobs are
+    cancelled and the workers terminated). For callers that submit jobs as earlier ones finish
+    (examples/paper/schedule.py); ``workers`` >= 1."""
+    if int(workers) < 1:
+        raise ValueError(f"workers = {workers!r} must be >= 1")
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    pool = cf.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx,
+                                  initializer=_worker_init)
+    try:
+        yield pool
     except BaseException:
         _terminate(pool)
         raise
