@@ -22,6 +22,7 @@ import csv
 import json
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -37,6 +38,7 @@ from poro_model.ground.waves import media_waves  # noqa: E402
 from poro_model.parallel import ordered  # noqa: E402
 from poro_model.parallel import parallel_map as pool_map  # noqa: E402
 from poro_model.response import moving_load_response  # noqa: E402
+from poro_model.transforms import ResolutionWarning, near_real_pole  # noqa: E402
 
 CASES = REPO / "examples" / "cases"
 DEFAULT_OUT = HERE / "output"
@@ -87,7 +89,7 @@ def rayleigh_speed(ground, frequency: float) -> float:
 
 
 # ----------------------------------------------------------------------------------------
-# parallel evaluation with a memo
+# the jobs: one u_max(c) or one line, with the accuracy record of the line path
 # ----------------------------------------------------------------------------------------
 _MEMO: dict = {}
 
@@ -96,18 +98,42 @@ def _key(ground, load, track, c):
     return (repr(ground), repr(replace(load, speed=float(c))), repr(track), repr(NUMERICS))
 
 
+def _accuracy(grid: dict, caught) -> dict:
+    """The record of one solve: G evaluations, whether the convergence check ran
+    (transforms._checked), the tolerance it ended at and its error estimate (None without a
+    check), and the ResolutionWarnings raised (their messages)."""
+    checked = "check" in grid
+    return {"evaluations": int(grid.get("evaluations", 0)), "checked": checked,
+            "tolerance_used": float(grid["tolerance_used"]) if checked else None,
+            "error_estimate": float(grid["error_estimate"]) if checked else None,
+            "check": [[float(t), float(u)] for t, u in grid["check"]] if checked else None,
+            "resolution_warnings": [str(w.message) for w in caught
+                                    if issubclass(w.category, ResolutionWarning)]}
+
+
+def _solve(ground, load, track, c, x=None):
+    """moving_load_response at speed c, its ResolutionWarnings caught (others re-issued)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = moving_load_response(ground, replace(load, speed=float(c)), numerics=NUMERICS,
+                                   track=track, x=x)
+    for w in caught:
+        if not issubclass(w.category, ResolutionWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return res, _accuracy(res.grid, caught)
+
+
 def _u_max_job(args):
-    ground, load, track, c = args
-    res = moving_load_response(ground, replace(load, speed=float(c)), numerics=NUMERICS,
-                               track=track)
-    return res.u_max
+    """Worker: {'u_max' [m], and the accuracy record (:func:`_accuracy`)} at one speed."""
+    res, acc = _solve(*args)
+    return {"u_max": float(res.u_max), **acc}
 
 
 def _line_job(args):
+    """Worker: {'u_z' (complex [m] at the given x), and the accuracy record}."""
     ground, load, track, c, x = args
-    res = moving_load_response(ground, replace(load, speed=float(c)), numerics=NUMERICS,
-                               track=track, x=x)
-    return np.asarray(res.u_z)
+    res, acc = _solve(ground, load, track, c, x)
+    return {"u_z": np.asarray(res.u_z), **acc}
 
 
 def cpu_seconds() -> float:
@@ -123,21 +149,18 @@ def parallel_map(func, jobs):
     return ordered(pool_map(func, jobs), len(jobs))
 
 
-def evaluate(jobs):
-    """u_max [m] for each (ground, load, track, c); memoised, the new ones on all cores.
+#: cost model of one u_max job, in units of an unchecked point at c = 0 (see README.md,
+#: scheduling): the convergence check solves at least twice, at 1e-3 and 1e-4, and the
+#: tighter solve costs several times the first
+CHECKED_COST = 12.0
 
-    The jobs are sent fastest-last (descending speed: the high speeds cost the most), so the
-    two cores finish together.
-    """
-    todo = {}
-    for g, ld, tr, c in jobs:
-        k = _key(g, ld, tr, c)
-        if k not in _MEMO and k not in todo:
-            todo[k] = (g, ld, tr, float(c))
-    items = sorted(todo.items(), key=lambda kv: -kv[1][3])
-    for (k, _), u in zip(items, parallel_map(_u_max_job, [v for _, v in items])):
-        _MEMO[k] = u
-    return [_MEMO[_key(g, ld, tr, c)] for g, ld, tr, c in jobs]
+
+def job_cost(ground, load, track, c, v_s) -> float:
+    """Estimated relative cost of u_max at speed c [m/s]: grows with c / v_S (the moving
+    load's kx range widens), CHECKED_COST times more where the convergence check runs
+    (poro_model.transforms.near_real_pole)."""
+    checked = near_real_pole(ground, replace(load, speed=float(c)))
+    return (1.0 + c / v_s) * (CHECKED_COST if checked else 1.0)
 
 
 # ----------------------------------------------------------------------------------------
@@ -149,7 +172,9 @@ class Curve:
 
     label: legend text; panel: panel key (e.g. 'a'); ground, load, track: the model; v_s: the
     normalising shear speed [m/s]; c_r: the Rayleigh speed of the top medium at the load
-    frequency [m/s] (poro_model.ground.waves); info: extra JSON-ready parameters.
+    frequency [m/s] (poro_model.ground.waves); info: extra JSON-ready parameters. Filled by
+    the run: speeds [m/s], u_max [m], records (speed -> the job's accuracy record and cpu_s),
+    passes (one dict per refinement pass: level, speeds, computed, cpu_s, done_s).
     """
 
     label: str
@@ -162,6 +187,8 @@ class Curve:
     info: dict = field(default_factory=dict)
     speeds: np.ndarray = field(default_factory=lambda: np.zeros(0))
     u_max: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    records: dict = field(default_factory=dict)
+    passes: list = field(default_factory=list)
 
     def __post_init__(self):
         if not self.v_s:
@@ -183,6 +210,10 @@ class Curve:
 
     def jobs(self, speeds):
         return [(self.ground, self.load, self.track, c) for c in speeds]
+
+    def point_records(self) -> list:
+        """The accuracy record of each speed, in the order of ``speeds``."""
+        return [self.records[c] for c in self.speeds.tolist()]
 
 
 def find_extrema(speeds, values, prominence=PROMINENCE):
@@ -210,33 +241,120 @@ def _bisection_points(speeds, idx):
     return sorted(new)
 
 
+class _CurveRun:
+    """Drives one curve through its passes on a Scheduler: queues a pass's speeds, and when
+    the last of them is back merges them into the curve, finds the extrema and queues the next
+    pass (so one curve's refinement never waits for another curve)."""
+
+    def __init__(self, sched, cv: Curve, ratios, refine, log, tag):
+        self.sched, self.cv, self.refine, self.log, self.tag = sched, cv, refine, log, tag
+        self.level = 0
+        self.base = sorted({0.0} | {float(r) * cv.v_s for r in ratios})
+        # the work a pass unlocks: each later pass costs about the curve's dearest point
+        self.unlock = max(job_cost(*j, cv.v_s) for j in cv.jobs(self.base))
+        self._queue(self.base)
+
+    def _queue(self, speeds):
+        cv = self.cv
+        self.pending = {c: None for c in speeds}
+        self.fresh = 0
+        tail = (self.refine - self.level) * self.unlock
+        for job in cv.jobs(speeds):
+            key = _key(*job)
+            if key not in self.sched.memo and key not in self.sched._waiting:
+                self.fresh += 1
+            self.sched.submit(key, _u_max_job, job, job_cost(*job, cv.v_s) + tail,
+                              then=lambda r, c=job[3]: self._got(c, r))
+
+    def _got(self, c, rec):
+        if rec["resolution_warnings"]:
+            self.log(f"{self.tag}ResolutionWarning: {self.cv.label} ({self.cv.panel}) at "
+                     f"c = {c:.3f} m/s: {rec['resolution_warnings'][0]}")
+        self.pending[c] = rec
+        if any(v is None for v in self.pending.values()):
+            return
+        self._merge()
+        if self.level == self.refine:
+            return
+        pk, mn = find_extrema(self.cv.speeds, self.cv.u_norm)
+        new = [c for c in _bisection_points(self.cv.speeds, np.concatenate([pk, mn]))
+               if c not in self.cv.records]
+        if new:
+            self.level += 1
+            self._queue(new)
+
+    def _merge(self):
+        cv, sched = self.cv, self.sched
+        for c, rec in self.pending.items():
+            cv.records[c] = {**rec, "pass": self.level}
+        s = sorted(cv.records)
+        cv.speeds = np.array(s)
+        cv.u_max = np.array([cv.records[c]["u_max"] for c in s])
+        done = time.monotonic() - sched.t_start
+        p = {"level": self.level, "speeds": len(self.pending), "computed": self.fresh,
+             "checked": sum(r["checked"] for r in self.pending.values()),
+             "cpu_s": round(sum(cv.records[c]["cpu_s"] for c in self.pending), 2),
+             "max_cpu_s": round(max(cv.records[c]["cpu_s"] for c in self.pending), 2),
+             "done_s": round(done, 1)}
+        cv.passes.append(p)
+        self.log(f"{self.tag}{cv.label} ({cv.panel}) pass {self.level}: {p['speeds']} speeds "
+                 f"({p['computed']} computed, {p['checked']} checked), {p['cpu_s']:.1f} CPU-s "
+                 f"(dearest {p['max_cpu_s']:.1f}), done at {done:.1f} s")
+
+
+@dataclass
+class FigureRun:
+    """The work of one figure script: its curves (on the grid ``ratios`` with ``refine``
+    passes) and line jobs (args of :func:`_line_job`, cost estimates), and ``write(run)``, the
+    script's output step, called when all of it is done. Filled by the run: lines (the line
+    jobs' results), done_s (when its last job finished, s from the start)."""
+
+    name: str
+    curves: list = field(default_factory=list)
+    ratios: tuple = BASE_RATIOS
+    refine: int = REFINE_LEVELS
+    line_jobs: list = field(default_factory=list)
+    line_costs: list = field(default_factory=list)
+    write: object = None
+    tag: str = ""
+    lines: list = field(default_factory=list)
+    done_s: float = 0.0
+
+
+def run_figures(runs, log=print, workers=None):
+    """Compute every curve and line of the figure runs together on one Scheduler (memo
+    _MEMO), then call each run's write. Returns the Scheduler (its stats() and records)."""
+    from schedule import Scheduler
+
+    sched = Scheduler(workers, memo=_MEMO)
+    sched.t_start = time.monotonic()
+    for run in runs:
+        for cv in run.curves:
+            _CurveRun(sched, cv, run.ratios, run.refine, log, run.tag)
+        run.lines = [None] * len(run.line_jobs)
+        for i, (job, cost) in enumerate(zip(run.line_jobs, run.line_costs)):
+            g, ld, tr, c, x = job
+            key = ("line",) + _key(g, ld, tr, c) + (repr(np.asarray(x).tolist()),)
+            sched.submit(key, _line_job, job, cost,
+                         then=lambda r, i=i, run=run: run.lines.__setitem__(i, r))
+    sched.run()
+    for run in runs:
+        ends = [p["done_s"] for cv in run.curves for p in cv.passes]
+        line_keys = {("line",) + _key(*j[:4]) + (repr(np.asarray(j[4]).tolist()),)
+                     for j in run.line_jobs}
+        ends += [r["end"] - sched.t_start for r in sched.records if r["key"] in line_keys]
+        run.done_s = round(max(ends, default=0.0), 1)
+        if run.write is not None:
+            run.write(run)
+    log(f"scheduler: {sched.stats()}")
+    return sched
+
+
 def compute_curves(curves, ratios=BASE_RATIOS, refine=REFINE_LEVELS, log=print, tag=""):
-    """Fill curve.speeds and curve.u_max: the base grid ratios * v_S (and c = 0), then
-    ``refine`` bisection passes around each extremum the peak finder reports. All the curves'
-    speeds of a pass are evaluated together on all cores."""
-    pts = {id(cv): sorted({0.0} | {float(r) * cv.v_s for r in ratios}) for cv in curves}
-    for level in range(refine + 1):
-        t0 = time.perf_counter()
-        jobs, owners = [], []
-        for cv in curves:
-            new = [c for c in pts[id(cv)] if c not in set(cv.speeds.tolist())]
-            jobs += cv.jobs(new)
-            owners += [(cv, c) for c in new]
-        fresh = len({_key(*j) for j in jobs} - set(_MEMO))
-        vals = evaluate(jobs)
-        for cv in curves:
-            got = {c: u for (o, c), u in zip(owners, vals) if o is cv}
-            s = np.array(sorted(set(cv.speeds.tolist()) | set(got)))
-            old = dict(zip(cv.speeds.tolist(), cv.u_max.tolist()))
-            old.update(got)
-            cv.speeds, cv.u_max = s, np.array([old[c] for c in s])
-        log(f"{tag}pass {level}: {len(jobs)} speeds over {len(curves)} curves ({fresh} computed, "
-            f"the others shared with an earlier figure) in {time.perf_counter() - t0:.1f} s")
-        if level == refine:
-            break
-        for cv in curves:
-            pk, mn = find_extrema(cv.speeds, cv.u_norm)
-            pts[id(cv)] = _bisection_points(cv.speeds, np.concatenate([pk, mn]))
+    """Fill curve.speeds, .u_max, .records and .passes: the base grid ratios * v_S (and
+    c = 0), then ``refine`` bisection passes around each extremum the peak finder reports,
+    each curve's next pass queued as soon as its previous one is done (:func:`run_figures`)."""
+    run_figures([FigureRun("curves", curves, ratios, refine, tag=tag)], log=log)
     return curves
 
 
@@ -259,27 +377,66 @@ def extrema_summary(cv: Curve, prominence=PROMINENCE):
 # ----------------------------------------------------------------------------------------
 # output
 # ----------------------------------------------------------------------------------------
+#: the per-point accuracy columns of the CSV and the "points" of the JSON (README.md)
+ACCURACY_FIELDS = ("evaluations", "checked", "tolerance_used", "error_estimate", "resolution_warning",
+                   "cpu_s", "pass")
+
+
+def _fmt(v):
+    """CSV text of an accuracy value: '' for None (no check ran), 0/1 for bools."""
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return str(int(v))
+    return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+
+def point_accuracy(rec: dict) -> dict:
+    """The JSON-ready accuracy of one point (ACCURACY_FIELDS; None where no check ran)."""
+    return {"evaluations": rec["evaluations"], "checked": rec["checked"],
+            "tolerance_used": rec["tolerance_used"],
+            "error_estimate": None if rec["error_estimate"] is None
+            else float(f"{rec['error_estimate']:.3g}"),
+            "resolution_warning": bool(rec["resolution_warnings"]),
+            "cpu_s": rec.get("cpu_s"), "pass": rec.get("pass")}
+
+
 def write_curves_csv(path: Path, curves):
-    """Long-format CSV: one row per (curve, speed)."""
+    """Long-format CSV: one row per (curve, speed), with the point's accuracy record."""
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["panel", "curve", "frequency_Hz", "v_S_m_s", "speed_m_s", "c_over_vS",
-                    "u_max_m", "u_max_normalized"])
+                    "u_max_m", "u_max_normalized", *ACCURACY_FIELDS])
         for cv in curves:
-            for c, u, un in zip(cv.speeds, cv.u_max, cv.u_norm):
+            for c, u, un, rec in zip(cv.speeds, cv.u_max, cv.u_norm, cv.point_records()):
+                acc = point_accuracy(rec)
                 w.writerow([cv.panel, cv.label, f"{cv.load.frequency:g}", f"{cv.v_s:.4f}",
-                            f"{c:.4f}", f"{c / cv.v_s:.5f}", f"{u:.6e}", f"{un:.6f}"])
+                            f"{c:.4f}", f"{c / cv.v_s:.5f}", f"{u:.6e}", f"{un:.6f}",
+                            *(_fmt(acc[k]) for k in ACCURACY_FIELDS)])
+
+
+def accuracy_totals(recs) -> dict:
+    """G evaluations, checked points and ResolutionWarnings summed over accuracy records."""
+    recs = list(recs)
+    return {"points": len(recs), "evaluations": int(sum(r["evaluations"] for r in recs)),
+            "checked_points": int(sum(r["checked"] for r in recs)),
+            "resolution_warnings": int(sum(len(r["resolution_warnings"]) for r in recs)),
+            "cpu_s": round(sum(r.get("cpu_s") or 0.0 for r in recs), 1)}
 
 
 def curves_summary(curves):
     out = []
     for cv in curves:
         peaks, minima = extrema_summary(cv)
+        recs = cv.point_records()
         out.append({"panel": cv.panel, "curve": cv.label, "frequency": cv.load.frequency,
                     "v_S": round(cv.v_s, 3), "c_R": round(cv.c_r, 3),
                     "u_max_at_zero_speed": float(f"{cv.u0:.5e}"),
                     "n_speeds": int(cv.speeds.size), "peaks": peaks, "minima": minima,
-                    **cv.info})
+                    **cv.info, "accuracy": accuracy_totals(recs), "passes": cv.passes,
+                    "points": [{"speed": round(float(c), 4), "u_max": float(f"{u:.6e}"),
+                                **point_accuracy(r)}
+                               for c, u, r in zip(cv.speeds, cv.u_max, recs)]})
     return out
 
 
@@ -356,12 +513,14 @@ def grid_options(args):
     return ratios, refine
 
 
-def finish(out: Path, stem: str, curves, panel_titles, title, t0, extra=None):
-    """Write STEM.csv, STEM.json and STEM.png for a set of curves and print the summary."""
+def finish(out: Path, stem: str, curves, panel_titles, title, run, extra=None):
+    """Write STEM.csv, STEM.json and STEM.png for a set of curves and print the summary
+    (``run``: the FigureRun, for the time its last job finished)."""
     out.mkdir(parents=True, exist_ok=True)
     write_curves_csv(out / f"{stem}.csv", curves)
     summary = {"figure": stem, "numerics": NUMERICS, "method": "line",
-               "seconds": round(time.perf_counter() - t0, 1), "curves": curves_summary(curves)}
+               "seconds": run.done_s, "curves": curves_summary(curves)}
+    summary["accuracy"] = accuracy_totals(r for cv in curves for r in cv.point_records())
     if extra:
         summary.update(extra)
     write_json(out / f"{stem}.json", summary)

@@ -38,7 +38,8 @@ def curves_for(case_name, frequencies, porosities):
     return out
 
 
-def main(argv=None):
+def setup(argv=None) -> C.FigureRun:
+    """The figures' curves and their output step (common.run_figures runs them)."""
     p = C.parser(__doc__.splitlines()[0])
     p.add_argument("--frequencies", type=lambda s: tuple(float(v) for v in s.split(",")),
                    default=FREQUENCIES, help="load frequencies [Hz] (default 64,1)")
@@ -46,17 +47,24 @@ def main(argv=None):
                    default=POROSITIES, help="porosities (default 0.2,0.4)")
     args = p.parse_args(argv)
     ratios, refine = C.grid_options(args)
-    t0 = time.perf_counter()
     figs = {stem: curves_for(name, args.frequencies, args.porosities)
             for stem, (name, _) in PERMEABILITIES.items()}
-    C.compute_curves([cv for cs in figs.values() for cv in cs], ratios, refine, tag="fig2/3 ")
-    for stem, curves in figs.items():
-        k = PERMEABILITIES[stem][1]
-        titles = {PANEL.get(f, f"{f:g} Hz"): f"({PANEL.get(f, '')}) f = {f:g} Hz"
-                  for f in args.frequencies}
-        C.finish(args.out, stem, curves, titles,
-                 f"Seed paper fig. {stem[-1]}: porosity, K = {k} m^3 s/kg, 0.3 x 0.3 m load, "
-                 f"18 m Biot layer (tolerance {C.NUMERICS['tolerance']:g})", t0)
+
+    def write(run):
+        for stem, curves in figs.items():
+            k = PERMEABILITIES[stem][1]
+            titles = {PANEL.get(f, f"{f:g} Hz"): f"({PANEL.get(f, '')}) f = {f:g} Hz"
+                      for f in args.frequencies}
+            C.finish(args.out, stem, curves, titles,
+                     f"Seed paper fig. {stem[-1]}: porosity, K = {k} m^3 s/kg, 0.3 x 0.3 m load, "
+                     f"18 m Biot layer (tolerance {C.NUMERICS['tolerance']:g})", run)
+    return C.FigureRun("fig2_3_porosity", [cv for cs in figs.values() for cv in cs], ratios,
+                       refine, write=write, tag="fig2/3 ")
+
+
+def main(argv=None):
+    t0 = time.perf_counter()
+    C.run_figures([setup(argv)])
     print(f"fig2_3_porosity: {time.perf_counter() - t0:.1f} s")
 
 

@@ -47,7 +47,8 @@ def curves_for(frequencies, loss=C.VISCOELASTIC_LOSS):
     return out
 
 
-def main(argv=None):
+def setup(argv=None) -> C.FigureRun:
+    """The figure's curves and its output step (common.run_figures runs them)."""
     p = C.parser(__doc__.splitlines()[0])
     p.add_argument("--frequencies", type=lambda s: tuple(float(v) for v in s.split(",")),
                    default=FREQUENCIES, help="load frequencies [Hz] (default 64,1)")
@@ -55,15 +56,21 @@ def main(argv=None):
                    help=f"loss factor of the viscoelastic soils (default {C.VISCOELASTIC_LOSS:g})")
     args = p.parse_args(argv)
     ratios, refine = C.grid_options(args)
+    curves = curves_for(args.frequencies, args.loss)
+
+    def write(run):
+        titles = {PANEL.get(f, f"{f:g} Hz"): f"({PANEL.get(f, '')}) f = {f:g} Hz"
+                  for f in args.frequencies}
+        C.finish(args.out, "fig4", curves, titles,
+                 "Seed paper fig. 4: permeability, Biot vs viscoelastic (loss factor "
+                 f"{args.loss:g}), 0.3 x 0.3 m load (tolerance {C.NUMERICS['tolerance']:g})", run,
+                 extra={"viscoelastic_loss_factor": args.loss})
+    return C.FigureRun("fig4_permeability", curves, ratios, refine, write=write, tag="fig4 ")
+
+
+def main(argv=None):
     t0 = time.perf_counter()
-    curves = C.compute_curves(curves_for(args.frequencies, args.loss), ratios, refine,
-                              tag="fig4 ")
-    titles = {PANEL.get(f, f"{f:g} Hz"): f"({PANEL.get(f, '')}) f = {f:g} Hz"
-              for f in args.frequencies}
-    C.finish(args.out, "fig4", curves, titles,
-             "Seed paper fig. 4: permeability, Biot vs viscoelastic (loss factor "
-             f"{args.loss:g}), 0.3 x 0.3 m load (tolerance {C.NUMERICS['tolerance']:g})", t0,
-             extra={"viscoelastic_loss_factor": args.loss})
+    C.run_figures([setup(argv)])
     print(f"fig4_permeability: {time.perf_counter() - t0:.1f} s")
 
 

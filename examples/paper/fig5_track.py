@@ -31,15 +31,23 @@ def curves_for(frequency=64.0):
     return out
 
 
-def main(argv=None):
+def setup(argv=None) -> C.FigureRun:
+    """The figure's curves and its output step (common.run_figures runs them)."""
     p = C.parser(__doc__.splitlines()[0])
     args = p.parse_args(argv)
     ratios, refine = C.grid_options(args)
+    curves = curves_for()
+
+    def write(run):
+        C.finish(args.out, "fig5", curves, {"a": "f = 64 Hz"},
+                 "Seed paper fig. 5: with / without track, 0.3 x 1.6 m load, 18 m Biot layer "
+                 f"(tolerance {C.NUMERICS['tolerance']:g})", run)
+    return C.FigureRun("fig5_track", curves, ratios, refine, write=write, tag="fig5 ")
+
+
+def main(argv=None):
     t0 = time.perf_counter()
-    curves = C.compute_curves(curves_for(), ratios, refine, tag="fig5 ")
-    C.finish(args.out, "fig5", curves, {"a": "f = 64 Hz"},
-             "Seed paper fig. 5: with / without track, 0.3 x 1.6 m load, 18 m Biot layer "
-             f"(tolerance {C.NUMERICS['tolerance']:g})", t0)
+    C.run_figures([setup(argv)])
     print(f"fig5_track: {time.perf_counter() - t0:.1f} s")
 
 

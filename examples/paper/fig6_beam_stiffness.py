@@ -24,23 +24,37 @@ MACH = (0.5, 1.5)
 X_RANGE = 20.0
 
 
-def main(argv=None):
+def setup(argv=None) -> C.FigureRun:
+    """The figure's six line jobs and its output step (common.run_figures runs them)."""
     p = C.parser(__doc__.splitlines()[0])
     p.add_argument("--ei-factors", type=lambda s: tuple(float(v) for v in s.split(",")),
                    default=EI_FACTORS, help="multipliers of the rail EI (default 0.1,1,10)")
     p.add_argument("--nx", type=int, default=None, help="points along x (default 401, quick 81)")
     args = p.parse_args(argv)
     nx = args.nx or (81 if args.quick else 401)
-    t0 = time.perf_counter()
     cs = C.case(CASE)
     load = C.replace(cs.load, frequency=64.0)
     c_r = C.rayleigh_speed(cs.ground, load.frequency)
+    v_s = C.shear_speed(cs.ground)
     x = np.linspace(-X_RANGE, X_RANGE, nx)
     runs = [(m, fac) for m in MACH for fac in args.ei_factors]
     jobs = [(cs.ground, load, C.replace(cs.track, I=cs.track.I * fac), m * c_r, x)
             for m, fac in runs]
-    lines = C.parallel_map(C._line_job, jobs)
-    print(f"fig6: {len(jobs)} responses in {time.perf_counter() - t0:.1f} s")
+    costs = [C.job_cost(g, ld, tr, c, v_s) for g, ld, tr, c, _ in jobs]
+    return C.FigureRun("fig6_beam_stiffness", line_jobs=jobs, line_costs=costs,
+                       write=lambda run: write(args, cs, c_r, x, runs, run), tag="fig6 ")
+
+
+def main(argv=None):
+    t0 = time.perf_counter()
+    C.run_figures([setup(argv)])
+    print(f"fig6_beam_stiffness: {time.perf_counter() - t0:.1f} s")
+
+
+def write(args, cs, c_r, x, runs, run):
+    """fig6.csv/.json/.png from the finished run (run.lines: the line jobs' records)."""
+    lines = [r["u_z"] for r in run.lines]
+    print(f"fig6: {len(lines)} responses, the last done at {run.done_s:.1f} s")
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -52,7 +66,7 @@ def main(argv=None):
     from scipy.signal import find_peaks
 
     summary = []
-    for (m, fac), u in zip(runs, lines):
+    for (m, fac), u, rec in zip(runs, lines, run.lines):
         a = np.abs(u)
         pk, _ = find_peaks(a, prominence=0.05 * a.max())
         summary.append({"M_R": m, "speed": round(m * c_r, 3), "EI_factor": fac,
@@ -60,11 +74,11 @@ def main(argv=None):
                         "x_at_max": round(float(x[np.argmax(a)]), 3),
                         "u_at_x0": float(f"{a[np.argmin(np.abs(x))]:.5e}"),
                         "peaks": [{"x": round(float(x[i]), 3), "u": float(f"{a[i]:.5e}")}
-                                  for i in pk]})
+                                  for i in pk], **C.point_accuracy(rec)})
     C.write_json(out / "fig6.json", {"figure": "fig6", "numerics": C.NUMERICS, "case": CASE,
                                      "frequency": 64.0, "c_R": round(c_r, 3),
-                                     "seconds": round(time.perf_counter() - t0, 1),
-                                     "curves": summary})
+                                     "seconds": run.done_s, "curves": summary,
+                                     "accuracy": C.accuracy_totals(run.lines)})
 
     import matplotlib
     matplotlib.use("Agg")
@@ -91,7 +105,6 @@ def main(argv=None):
         pk = ", ".join(f"{q['x']:.2f}" for q in s["peaks"]) or "-"
         print(f"  M_R = {s['M_R']:g}, EI x {s['EI_factor']:<4g} u_max = {s['u_max']:.4e} m at "
               f"x = {s['x_at_max']:.2f} m; peaks at x = {pk}")
-    print(f"fig6_beam_stiffness: {time.perf_counter() - t0:.1f} s")
 
 
 if __name__ == "__main__":
