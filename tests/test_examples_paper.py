@@ -7,11 +7,13 @@ set with --quick (coarse grids) through run_all.py.
 from __future__ import annotations
 
 import csv
+import importlib
 import json
 import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -51,15 +53,109 @@ def _check_curves(out: Path, stem: str, n_curves: int):
     assert len(zero) == n_curves and all(float(r["u_max_normalized"]) == 1.0 for r in zero)
 
 
+def _paper_module(name):
+    sys.path.insert(0, str(PAPER))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(PAPER))
+
+
+def _check_accuracy(out: Path, stem: str):
+    """The per-point accuracy record: in the CSV and the JSON, the same; checked exactly where
+    transforms.near_real_pole says the line path checks itself; a checked point ends at a
+    tolerance below the asked 1e-3 with an error estimate within the check's acceptance
+    (CHECK_FACTOR x tol) unless it raised a ResolutionWarning; an unchecked one has no
+    tolerance_used / error_estimate. Returns the JSON points."""
+    from poro_model.transforms import CHECK_FACTOR, CHECK_TOL_MIN
+
+    rows = list(csv.DictReader(open(out / f"{stem}.csv")))
+    summary = json.loads((out / f"{stem}.json").read_text())
+    points = [pt for cv in summary["curves"] for pt in cv["points"]]
+    assert len(points) == len(rows)
+    tol = summary["numerics"]["tolerance"]
+    for r, pt in zip(rows, points):
+        assert float(r["speed_m_s"]) == pytest.approx(pt["speed"], abs=1e-3)
+        assert int(r["evaluations"]) == pt["evaluations"] > 0
+        assert bool(int(r["checked"])) == pt["checked"]
+        assert pt["cpu_s"] > 0 and pt["pass"] == 0
+        if pt["checked"]:
+            assert CHECK_TOL_MIN * 0.99 <= pt["tolerance_used"] <= tol / 10 * 1.01
+            assert float(r["tolerance_used"]) == pytest.approx(pt["tolerance_used"])
+            assert pt["error_estimate"] >= 0 and float(r["error_estimate"]) == pytest.approx(
+                pt["error_estimate"], rel=1e-2)
+            assert pt["resolution_warning"] or pt["error_estimate"] <= CHECK_FACTOR * tol
+        else:
+            assert pt["tolerance_used"] is None and pt["error_estimate"] is None
+            assert r["tolerance_used"] == r["error_estimate"] == ""
+            assert not pt["resolution_warning"]
+    acc = summary["accuracy"]
+    assert acc["points"] == len(points)
+    assert acc["evaluations"] == sum(pt["evaluations"] for pt in points)
+    assert acc["checked_points"] == sum(pt["checked"] for pt in points)
+    return summary, points
+
+
 def test_paper_script_smoke(tmp_path):
-    """fig2_3_porosity.py on a 3-speed grid, one frequency, one porosity (about 15 s)."""
+    """fig2_3_porosity.py on a 3-speed grid, one frequency, one porosity (about 30 s): the
+    curves, and the accuracy record of each point (0.9 v_S at 1 Hz, K = 1e-9 is checked)."""
+    from dataclasses import replace
+
+    from poro_model.transforms import near_real_pole
+
     stdout = _run("fig2_3_porosity.py", "--ratios", "0,0.5,0.9", "--frequencies", "1",
                   "--porosities", "0.4", "--out", tmp_path)
     assert "u_max(c=0)" in stdout
+    fig = _paper_module("fig2_3_porosity")
+    checked = 0
     for stem in ("fig2", "fig3"):
         _check_curves(tmp_path, stem, 1)
         rows = list(csv.DictReader(open(tmp_path / f"{stem}.csv")))
         assert sorted(round(float(r["c_over_vS"]), 3) for r in rows) == [0.0, 0.5, 0.9]
+        summary, points = _check_accuracy(tmp_path, stem)
+        cv, = fig.curves_for(fig.PERMEABILITIES[stem][0], (1.0,), (0.4,))
+        for pt in points:   # the record says checked where the line path's rule says so
+            assert pt["checked"] == near_real_pole(cv.ground, replace(cv.load, speed=pt["speed"]))
+        checked += sum(pt["checked"] for pt in points)
+    assert checked >= 1   # the grid reaches a checked point (else the test shows nothing)
+
+
+def test_scheduler_priority_memo_and_chaining():
+    """schedule.Scheduler: highest priority first, a key asked twice runs once (also a
+    queued one asked again with a higher priority), callbacks queue more work, memo kept."""
+    S = _paper_module("schedule")
+    ran = []
+
+    def job(x):
+        ran.append(x)
+        return {"x": x}
+
+    s = S.Scheduler(1)
+    got = []
+    s.submit("a", job, 1, 1.0, then=lambda r: s.submit("c", job, 3, 0.0,
+                                                        then=lambda r: got.append(r["x"])))
+    s.submit("b", job, 2, 5.0, then=lambda r: got.append(r["x"]))
+    s.submit("a", job, 1, 9.0, then=lambda r: got.append(r["x"]))   # raises a's priority
+    s.run()
+    assert ran == [1, 2, 3] and got == [1, 2, 3]
+    assert set(s.memo) == {"a", "b", "c"} and all("cpu_s" in v for v in s.memo.values())
+    s.submit("b", job, 2, 1.0, then=lambda r: got.append(-r["x"]))   # memo hit: at once
+    assert got[-1] == -2 and ran == [1, 2, 3]
+    st = s.stats()
+    assert st["jobs"] == 3 and st["idle_core_seconds"] >= 0
+
+
+def test_scheduler_pool_keeps_workers_busy():
+    """Two workers: two independent sleeps of 0.3 s overlap (wall < 0.5 s) and the idle-core
+    time is what the pool start-up and hand-over cost (< 0.4 s of 2 x wall)."""
+    S = _paper_module("schedule")
+    s = S.Scheduler(2)
+    for i in range(2):
+        s.submit(i, time.sleep, 0.3, 1.0)
+    s.run()
+    st = s.stats()
+    assert st["jobs"] == 2 and st["job_wall_seconds"] >= 0.59
+    assert st["seconds"] < 0.5 and st["idle_core_seconds"] < 0.4
 
 
 def test_find_extrema_and_bisection():
@@ -91,4 +187,17 @@ def test_run_all_quick(tmp_path):
     assert all(math.isfinite(float(v)) for r in rows[1:] for v in r)
     fig6 = json.loads((tmp_path / "fig6.json").read_text())
     assert len(fig6["curves"]) == 6 and all(cv["u_max"] > 0 for cv in fig6["curves"])
-    assert json.loads((tmp_path / "run_all.json").read_text())["seconds"] > 0
+    fig6 = json.loads((tmp_path / "fig6.json").read_text())
+    assert all(cv["evaluations"] > 0 for cv in fig6["curves"])
+    n_points = n_checked = 0
+    for stem in ("fig2", "fig3", "fig4", "fig5"):
+        _, points = _check_accuracy(tmp_path, stem)
+        n_points += len(points)
+        n_checked += sum(pt["checked"] for pt in points)
+    run = json.loads((tmp_path / "run_all.json").read_text())
+    assert run["seconds"] > 0
+    # the shared curves (figs. 2/3 and 4: 4 curves x 5 speeds) are one set of jobs
+    assert run["jobs"] == n_points - 20 + 6
+    assert 0 < run["checked_points"] <= n_checked and run["evaluations"] > 0
+    assert run["resolution_warnings"] >= 0
+    assert run["scheduler"]["jobs"] == run["jobs"] and run["scheduler"]["idle_core_seconds"] >= 0
