@@ -1,18 +1,21 @@
 """Shared helpers of the seed-paper figure scripts (examples/paper/).
 
 What is here: loading the example cases and deriving the paper's variants from them (porosity,
-frequency, loss factor, rail stiffness); evaluating u_max(c) for many curves at once on all
-cores, with a memo so that a curve two figures share is computed once per process; building
-the speed grids (a fixed base grid in c/v_S, refined by bisection around every peak and minimum
-that the peak finder reports); the peak finder itself (scipy.signal.find_peaks on the
+frequency, loss factor, rail stiffness); the jobs (u_max(c) or a line, each with the line path's
+accuracy record: G evaluations, the convergence check's tolerance_used / error_estimate,
+ResolutionWarnings); running the curves of all figures at once on one scheduler
+(schedule.py: dearest jobs first, each curve's next refinement pass queued as soon as its
+previous one is done, a memo so that a curve two figures share is computed once per process);
+the speed grids (a fixed base grid in c/v_S, refined by bisection around every peak and
+minimum that the peak finder reports); the peak finder itself (scipy.signal.find_peaks on the
 normalised curve); and the CSV / JSON / PNG writers.
 
 Numerics used by every script: the package's adaptive line path (method 'line') with
 ``tolerance = 1e-3``, i.e. u_max converged to about 0.1 % (poro_model.transforms).
 
 Why not poro_model.response.sweep: a sweep recomputes c = 0 on every call and parallelises
-within one curve; here the speeds of all the curves of a figure (and of every refinement
-pass) go to one process pool, and c = 0 is computed once per curve.
+within one curve; here the speeds of all the curves of all the figures (and their refinement
+passes) go to one process pool, and c = 0 is computed once per curve.
 """
 
 from __future__ import annotations
@@ -35,8 +38,6 @@ if str(REPO) not in sys.path:  # run from a checkout without installing the pack
 
 from poro_model.case import load_case  # noqa: E402
 from poro_model.ground.waves import media_waves  # noqa: E402
-from poro_model.parallel import ordered  # noqa: E402
-from poro_model.parallel import parallel_map as pool_map  # noqa: E402
 from poro_model.response import moving_load_response  # noqa: E402
 from poro_model.transforms import ResolutionWarning, near_real_pole  # noqa: E402
 
@@ -144,11 +145,6 @@ def cpu_seconds() -> float:
                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
-def parallel_map(func, jobs):
-    """[func(job) for job in jobs] on all cores (in this process on a single core)."""
-    return ordered(pool_map(func, jobs), len(jobs))
-
-
 #: cost model of one u_max job, in units of an unchecked point at c = 0 (see README.md,
 #: scheduling): the convergence check solves at least twice, at 1e-3 and 1e-4, and the
 #: tighter solve costs several times the first
@@ -211,6 +207,14 @@ class Curve:
     def jobs(self, speeds):
         return [(self.ground, self.load, self.track, c) for c in speeds]
 
+    @property
+    def name(self) -> str:
+        """The curve in a log line: label, panel, frequency, and the case or permeability
+        (figures 2 and 3 share labels)."""
+        what = self.info.get("case") or (f"K = {self.info['permeability']:g}"
+                                         if "permeability" in self.info else "")
+        return f"{self.label} ({self.panel}, {self.load.frequency:g} Hz{', ' + what if what else ''})"
+
     def point_records(self) -> list:
         """The accuracy record of each speed, in the order of ``speeds``."""
         return [self.records[c] for c in self.speeds.tolist()]
@@ -268,7 +272,7 @@ class _CurveRun:
 
     def _got(self, c, rec):
         if rec["resolution_warnings"]:
-            self.log(f"{self.tag}ResolutionWarning: {self.cv.label} ({self.cv.panel}) at "
+            self.log(f"{self.tag}ResolutionWarning: {self.cv.name} at "
                      f"c = {c:.3f} m/s: {rec['resolution_warnings'][0]}")
         self.pending[c] = rec
         if any(v is None for v in self.pending.values()):
@@ -297,7 +301,7 @@ class _CurveRun:
              "max_cpu_s": round(max(cv.records[c]["cpu_s"] for c in self.pending), 2),
              "done_s": round(done, 1)}
         cv.passes.append(p)
-        self.log(f"{self.tag}{cv.label} ({cv.panel}) pass {self.level}: {p['speeds']} speeds "
+        self.log(f"{self.tag}{cv.name} pass {self.level}: {p['speeds']} speeds "
                  f"({p['computed']} computed, {p['checked']} checked), {p['cpu_s']:.1f} CPU-s "
                  f"(dearest {p['max_cpu_s']:.1f}), done at {done:.1f} s")
 
@@ -393,8 +397,9 @@ def _fmt(v):
 
 def point_accuracy(rec: dict) -> dict:
     """The JSON-ready accuracy of one point (ACCURACY_FIELDS; None where no check ran)."""
+    tol = rec["tolerance_used"]   # 1e-3 / 10**k: keep the decade, not the division's last bit
     return {"evaluations": rec["evaluations"], "checked": rec["checked"],
-            "tolerance_used": rec["tolerance_used"],
+            "tolerance_used": None if tol is None else float(f"{tol:.3g}"),
             "error_estimate": None if rec["error_estimate"] is None
             else float(f"{rec['error_estimate']:.3g}"),
             "resolution_warning": bool(rec["resolution_warnings"]),
