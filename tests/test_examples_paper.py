@@ -201,3 +201,42 @@ def test_run_all_quick(tmp_path):
     assert 0 < run["checked_points"] <= n_checked and run["evaluations"] > 0
     assert run["resolution_warnings"] >= 0
     assert run["scheduler"]["jobs"] == run["jobs"] and run["scheduler"]["idle_core_seconds"] >= 0
+
+
+def _fake_u_max_job(args):
+    """A stand-in for common._u_max_job: a peaked u_max(c) (one peak at 0.93 v_S = 241 m/s,
+    so the refinement has work), no solve."""
+    _, _, _, c = args
+    return {"u_max": 1.0 + np.exp(-((c - 241.0) / 20.0) ** 2), "evaluations": 1,
+            "checked": False, "tolerance_used": None, "error_estimate": None, "check": None,
+            "resolution_warnings": []}
+
+
+def test_refinement_pass_starts_before_other_curves_finish(monkeypatch):
+    """Per-curve pipelining: a curve whose jobs unlock refinement (Biot K = 1e-9, 64 Hz: checked
+    near c_R) runs its bisection passes before an unchecked curve (K = 1e-7, 64 Hz) has done
+    its base grid; both curves end with the same grid as a pass-by-pass run would give."""
+    C = _paper_module("common")
+    fig = _paper_module("fig2_3_porosity")
+    monkeypatch.setattr(C, "_u_max_job", _fake_u_max_job)
+    monkeypatch.setattr(C, "_MEMO", {})
+    a, = fig.curves_for("seed_4_1_K1e-9", (64.0,), (0.4,))
+    b, = fig.curves_for("seed_4_1_K1e-7", (64.0,), (0.4,))
+    ratios = (0.0, 0.6, 0.9, 0.95, 1.0, 1.3)
+    sched = C.run_figures([C.FigureRun("t", [a, b], ratios, 2)], log=lambda *_: None, workers=1)
+    order = [r["key"] for r in sorted(sched.records, key=lambda r: r["start"])]
+    keys_b0 = {C._key(b.ground, b.load, b.track, r * b.v_s) for r in ratios}
+    keys_a2 = {C._key(a.ground, a.load, a.track, c) for c, rec in a.records.items()
+               if rec["pass"] == 2}
+    assert keys_a2, "the peak should give curve a a second bisection pass"
+    last_b0 = max(order.index(k) for k in keys_b0)
+    assert max(order.index(k) for k in keys_a2) < last_b0
+    # the grid of a pass-by-pass run (the scripts' former loop): base, then 2 bisections
+    for cv in (a, b):
+        c = np.array(sorted({0.0} | {r * cv.v_s for r in ratios}))
+        for _ in range(2):
+            u = np.array([_fake_u_max_job((None, None, None, v))["u_max"] for v in c])
+            pk, mn = C.find_extrema(c, u / u[0])
+            c = np.array(sorted(set(c.tolist()) | set(C._bisection_points(c, np.r_[pk, mn]))))
+        assert cv.speeds.tolist() == c.tolist()
+        assert cv.speeds.size > len(ratios) + 2 and [p["level"] for p in cv.passes] == [0, 1, 2]

@@ -265,8 +265,7 @@ class _CurveRun:
         tail = (self.refine - self.level) * self.unlock
         for job in cv.jobs(speeds):
             key = _key(*job)
-            if key not in self.sched.memo and key not in self.sched._waiting:
-                self.fresh += 1
+            self.fresh += not self.sched.known(key)
             self.sched.submit(key, _u_max_job, job, job_cost(*job, cv.v_s) + tail,
                               then=lambda r, c=job[3]: self._got(c, r))
 

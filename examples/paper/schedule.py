@@ -80,6 +80,10 @@ class Scheduler:
         self._jobs[key] = (func, args)
         heapq.heappush(self._heap, (-float(priority), next(self._seq), key))
 
+    def known(self, key) -> bool:
+        """True when ``key`` is done, queued or running (asking for it again costs nothing)."""
+        return key in self.memo or key in self._waiting
+
     def _pop(self):
         while self._heap:
             p, _, key = heapq.heappop(self._heap)
