@@ -63,6 +63,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .direct_sum import direct_sum
 from .ground.layers import Ground, Rigid
 from .ground.stiffness import surface_flexibility
 
@@ -735,12 +736,7 @@ class LineResult:
         """Every output (n_out, len(x)) at any points x [m] of the line, by the same direct
         kx sum as ``u`` (no new G evaluation; the accuracy of the quadrature holds on the
         window [-info['window'], info['window']])."""
-        xs = np.atleast_1d(np.asarray(x, float))
-        out = np.zeros((self.weights.shape[0], xs.size), complex)
-        step = max(1, min(256, int(2e6 // max(self.nodes.size, 1))))   # <= 2e6 phases (32 MB) a block
-        for s in range(0, xs.size, step):
-            out[:, s:s + step] = (np.exp(1j * np.outer(xs[s:s + step], self.nodes)) @ self.weights.T).T
-        return out
+        return direct_sum(self.nodes, self.weights, x)
 
 
 def _doppler_points(ground, load):
