@@ -65,6 +65,7 @@ import numpy as np
 
 from .ground.layers import Ground, Rigid
 from .ground.stiffness import surface_flexibility
+from .line_singularities import LineSingularities, graded_breakpoints, line_singularities
 
 __all__ = [
     "ResolutionWarning",
@@ -758,6 +759,45 @@ def _doppler_points(ground, load):
     return np.array(pts)
 
 
+#: breakpoints at the line's singular points: 'graded' (geometric towards each), 'points'
+#: (at Re kx* only) or 'off'
+SINGULAR_BREAKPOINTS = "points"
+#: the singular-point scan goes on geometrically out to FAR_SCAN x kx_max (modes met beyond)
+FAR_SCAN = 16.0
+
+
+def _singular_breakpoints(sing, h, tol):
+    if SINGULAR_BREAKPOINTS == "off":
+        return np.zeros(0)
+    if SINGULAR_BREAKPOINTS == "points":
+        return sing.kx[np.isfinite(sing.kx)]
+    return graded_breakpoints(sing, h, h * tol ** 2)
+
+
+def _singular_points(ground, load, k_lo, k_hi, flexibility, k_far) -> tuple[LineSingularities, bool]:
+    """The kx integrand's singular points on (k_lo, k_hi) (:mod:`poro_model.line_singularities`)
+    and whether they were computed now (else: cached per ground, load, range and G function;
+    the check's re-solves plan the same line). A counter's function is used (its count is the
+    solve's; the scan's is reported apart); a store's G (fixed Omega) is not the line's."""
+    from .ground.flexibility_store import FlexibilityStore
+
+    func = flexibility.func if isinstance(flexibility, CountingFlexibility) else flexibility
+    if func is None or isinstance(func, FlexibilityStore):
+        func = surface_flexibility
+    key = (ground, load.omega, load.speed, float(k_lo), float(k_hi), float(k_far), id(func))
+    hit = _SINGULAR_CACHE.get(key)
+    if hit is not None and hit[0] is func:
+        return hit[1], False
+    sing = line_singularities(ground, load, k_lo, k_hi, func, k_far=k_far)
+    if len(_SINGULAR_CACHE) >= 16:
+        _SINGULAR_CACHE.pop(next(iter(_SINGULAR_CACHE)))
+    _SINGULAR_CACHE[key] = (func, sing)
+    return sing, True
+
+
+_SINGULAR_CACHE: dict = {}
+
+
 def _half_pi_truncation(N, size):
     """kmax = (n + 1/2) pi / size >= N / size: the leading term of the sinc tail,
     ~ cos(kmax size) / (kmax size)^2, vanishes there (the error is then O((kmax size)^-3))."""
@@ -782,6 +822,8 @@ class _LinePlan:
     oscx: float
     mirror: str | None
     xcheck: np.ndarray
+    sing: LineSingularities
+    plan_evaluations: int
 
     @property
     def signs(self):
@@ -796,7 +838,7 @@ class _LinePlan:
         return S
 
 
-def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePlan:
+def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility=None) -> _LinePlan:
     """The kx panels: the dynamic range |kx| < KA (Doppler points, the dynamic kr range at
     omega, 2/X) split at the Doppler points into panels of width <= min(6/X, KA/8, pi/2a)
     (6/X keeps G7-K15 exact on exp(i kx x) over the window), and geometric coarse panels
@@ -820,10 +862,10 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePla
     KA = min(KA, kx_max)
     hx = min(6.0 / X, KA / 8.0, math.pi / (2 * a))
     mirror = "even" if c == 0 else ("conj" if omega == 0 else None)
-    if mirror:
-        bp = np.concatenate([[0.0, KA], dop[(dop > 0) & (dop < KA)]])
-    else:
-        bp = np.concatenate([[-KA, KA], dop[np.abs(dop) < KA]])
+    k_lo = 0.0 if mirror else -KA
+    sing, fresh = _singular_points(ground, load, k_lo, KA, flexibility, FAR_SCAN * kx_max)
+    bp = np.concatenate([[k_lo, KA], dop[(dop > k_lo) & (dop < KA)], _singular_breakpoints(sing, hx, tolerance)])
+    bp = bp[(bp >= k_lo) & (bp <= KA)]
     lo, hi = _panels_between(np.unique(bp), hx)
     if KA < kx_max:
         e = _geometric_edges(KA, kx_max)
@@ -831,7 +873,8 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx) -> _LinePla
     else:
         cmid = chalf = np.zeros(0)
     return _LinePlan(xs, X, kx_max, ky_lim, KA, np.array(lo), np.array(hi), cmid, chalf,
-                     min(6.0 / X, math.pi / (2 * a)), mirror, np.linspace(-X, X, 9))
+                     min(6.0 / X, math.pi / (2 * a)), mirror, np.linspace(-X, X, 9), sing,
+                     sing.evaluations if fresh else 0)
 
 
 def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
@@ -875,14 +918,22 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     """
     from .ground.flexibility_store import FlexibilityStore
 
-    if check is None:
-        check = near_real_pole(ground, load)
-    if check:
-        return _checked(lambda t: line_response(
-            ground, load, x, y, flexibility=flexibility, kmax=kmax, tolerance=t, window=window, nx=nx,
-            ky_max=ky_max, integrand=integrand, n_out=n_out, needs_y0=needs_y0, names=names,
-            store=store, check=False), tolerance, edges=(-load.half_length, load.half_length))
-    p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx)
+    if check is None or check:
+        def solve(t, km=kmax, kym=ky_max):
+            return line_response(ground, load, x, y, flexibility=flexibility, kmax=km, tolerance=t,
+                                 window=window, nx=nx, ky_max=kym, integrand=integrand, n_out=n_out,
+                                 needs_y0=needs_y0, names=names, store=store, check=False, aux=aux)
+
+        first = solve(tolerance)
+        mode = check_mode(first.info) if check is None else (check if isinstance(check, str) else "tolerance")
+        first.info["check_reason"] = first.info.get("check_reason") if check is None else f"asked ({mode})"
+        if mode is None:
+            return first
+        edges = (-load.half_length, load.half_length)
+        if mode == "truncation":
+            return _checked_truncation(solve, first, tolerance, edges)
+        return _checked(solve, tolerance, edges=edges, first=first)
+    p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility)
     if store is None:
         store = load.speed == 0 and not isinstance(flexibility, FlexibilityStore)
     if store is True:
@@ -909,6 +960,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
     fine_k, fine_w = np.zeros(0), np.zeros((n_out, 0), complex)
     n_tail_lines = 0
+    decay = None
     if p.cmid.size:
         cnodes = p.cmid[:, None] + p.chalf[:, None] * _XC[None, :]
         ck = np.concatenate([s * cnodes.ravel() for s in p.signs])
@@ -930,6 +982,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         fine_X = None if X is None else np.concatenate(fX, axis=1)
         fine_w = np.concatenate(fw)[None] * call(fine_k, np.concatenate(fJ), np.concatenate(fJ0), fine_X)
         n_tail_lines = ck.size
+        decay = _tail_decay(cnodes, np.abs(J))
 
     # --- dynamic kx range: adaptive G7-K15 on u at check points ---------------------------
     # check values: every output at the check points; errors relative to each output's
@@ -962,47 +1015,110 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     res = LineResult(xs, None, {}, None, kn, wI)
     u = res.evaluate(xs)
     solved = flexibility.evaluations if isinstance(flexibility, FlexibilityStore) else flex.count
-    info = {"evaluations": solved, "lookups": flex.count if solved != flex.count else 0,
+    info = {"evaluations": solved + p.plan_evaluations, "plan_evaluations": p.plan_evaluations,
+            "kx_singularities": int(p.sing.kx.size), "lookups": flex.count if solved != flex.count else 0,
             "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
             "kx_nodes": int(kn.size), "kx_lines_evaluated": int(n_lines[0] + n_tail_lines),
             "kx_dynamic": p.KA, "window": p.X, "tolerance": tol, "kx_levels": r.levels - 1,
-            "kx_mirror": p.mirror or "none",
+            "kx_mirror": p.mirror or "none", "kx_tail_decay": decay, "half_length": load.half_length,
+            "kx_singular_reach": _reach(p.sing), "kx_axis_singularities": _on_axis(p),
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
     names = tuple(names) if names is not None else tuple(f"out{i}" for i in range(1, n_out))
     return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)}, kn, wI)
 
 
 # ----------------------------------------------------------------------------------------
-# convergence check near nearly real poles
+# convergence check: when it runs (from the line's singular points) and how
 # ----------------------------------------------------------------------------------------
-#: a ground is "lightly damped" when its slowest waves lose less than this per wavelength
-#: (Im k / Re k of the S wave of every medium)
-LIGHT_DAMPING = 0.01
+#: the sinc-tail truncation rule (:func:`_truncation_number`) holds where |J| decays like 1/kx
+#: or faster beyond kx_max (G ~ 1/kr there); a slower measured decay means the tail is still in
+#: a singular regime (a mode crossing beyond, or a Mach-cone tail) and the truncation is checked
+TAIL_DECAY_MIN = 0.9
+#: reach of a singular point: |kx*| + REACH_WIDTHS x its distance d from the axis (its bump)
+REACH_WIDTHS = 2.0
+#: a singular point is on the axis for the planner when d < AXIS_FRACTION x the scan step: its
+#: breakpoint (golden section to 0.618^40 ~ 1e-8 of the step, then the quadratic's Re kx*) is
+#: then not known to within d, so the panels next to it need not straddle it
+AXIS_FRACTION = 1e-6
 #: the load speed is "near" a feature speed v (S, Rayleigh) within this fraction of v
 NEAR_SPEED = 0.15
-#: the check accepts when two tolerances a decade apart agree within CHECK_FACTOR x tol
+#: the check accepts when two solves a step apart agree within CHECK_FACTOR x tol
 CHECK_FACTOR = 10.0
-#: the check refines the tolerance down to this, then warns
+#: the tolerance check refines the tolerance down to this, then warns
 CHECK_TOL_MIN = 1e-6
+#: the truncation check raises kx_max by sqrt(10) per step, at most this many steps, then warns
+CHECK_KMAX_STEPS = 4
 
 
-def near_real_pole(ground: Ground, load) -> bool:
-    """True when the kx integrand has nearly real poles next to the Doppler points, where the
-    per-panel |K15 - G7| can accept panels that are not converged: a lightly damped ground
-    (every medium's S wave with |Im k| / Re k < LIGHT_DAMPING at omega) under a load moving
-    within NEAR_SPEED of a feature speed (S or Rayleigh), where omega/(c - v) runs off to
-    large kx and the Doppler-shifted poles of G crowd the kx axis."""
-    if load.speed <= 0 or load.omega <= 0:
+def _tail_decay(cnodes, aJ):
+    """Decay exponents p = -d ln|J| / d ln kx (one per sign) over the last two coarse panels of
+    the smooth kx range (nodes cnodes (P, _NC) ascending, |J| (signs, P, _NC)); None with one."""
+    if cnodes.shape[0] < 2:
+        return None
+    k1, k0 = cnodes[-1, -1], cnodes[-2, -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = -np.log(aJ[:, -1, -1] / aJ[:, -2, -1]) / math.log(k1 / k0)
+    return [float(v) for v in p]
+
+
+def _reach(sing) -> float:
+    """max |kx*| + REACH_WIDTHS d over the singular points [rad/m] (d unknown: 2 |kx*|); 0 if none."""
+    if sing.kx.size == 0:
+        return 0.0
+    d = np.where(np.isfinite(sing.distance), sing.distance, np.abs(sing.kx))
+    return float(np.max(np.abs(sing.kx) + REACH_WIDTHS * d))
+
+
+def _on_axis(p) -> int:
+    """Singular points of the dynamic kx range closer to the axis than AXIS_FRACTION x the
+    scan step (their breakpoints cannot be trusted to straddle them)."""
+    inside = np.abs(p.sing.kx) < p.KA
+    d = np.nan_to_num(p.sing.distance, nan=np.inf)
+    return int(np.sum(inside & (d < AXIS_FRACTION * p.sing.step)))
+
+
+def check_mode(info) -> str | None:
+    """Which convergence check a plain line solve needs (from its ``info``), or None.
+
+    * 'tolerance' -- a singular point of the kx integrand J lies on the real kx axis as far as
+      the planner can tell (``kx_axis_singularities`` > 0: distance d below AXIS_FRACTION of the
+      scan step, e.g. an undamped ground): the per-panel |K15 - G7| of the panels around it is not
+      to be trusted, so solve a decade tighter until two tolerances agree (:func:`_checked`).
+    * 'truncation' -- the premise of the kx truncation fails: a singular point reaches beyond
+      kx_max (``kx_singular_reach`` = max |kx*| + 2 d > kx_max: the line meets a mode beyond
+      the truncation, e.g. the Biot medium's high-frequency Rayleigh wave at c ~ 1.08 v_S), or
+      |J| decays slower than kx^-TAIL_DECAY_MIN over the last coarse panels before kx_max
+      (``kx_tail_decay``: the sinc-tail rule assumes ~1/kx; slower where the load moves faster
+      than a surface wave, whose Mach-cone tail is lightly damped). Then the solve is repeated
+      with kx_max raised by sqrt(10) until two agree (:func:`_checked_truncation`).
+
+    Measured (benchmarks/line_singularities.py): at the points where the damping-threshold
+    trigger ran or failed, the error of the coarse solve was the kx truncation (the same
+    tolerance with the tight solve's kx_max agrees with it to <= 3e-5), not the quadrature.
+    """
+    if info.get("kx_axis_singularities", 0):
+        info["check_reason"] = "singular point on the axis"
+        return "tolerance"
+    if info.get("kx_singular_reach", 0.0) > info["kmax_x"]:
+        info["check_reason"] = "singular point beyond kx_max"
+        return "truncation"
+    decay = info.get("kx_tail_decay")
+    if decay is not None and min(decay) < TAIL_DECAY_MIN:
+        info["check_reason"] = "slow tail decay"
+        return "truncation"
+    info["check_reason"] = None
+    return None
+
+
+def near_real_pole(ground: Ground, load, tolerance: float = DEFAULT_TOLERANCE) -> bool:
+    """The a-priori part of :func:`check_mode` (no solve, only the plan's singular-point scan,
+    a few thousand G evaluations): True when a singular point of the kx integrand is on the axis
+    or reaches beyond kx_max. (The tail-decay part needs the solve's J samples.) Used to
+    schedule the slow speeds of a sweep first."""
+    if load.speed <= 0 or load.omega <= 0 or not _media(ground):
         return False
-    media = _media(ground)
-    if not media:
-        return False
-    for med in media:
-        kS = complex(np.asarray(med.body_wavenumbers(np.array([load.omega]))["S"]).ravel()[0])
-        if abs(kS.imag) >= LIGHT_DAMPING * abs(kS.real):
-            return False
-    v = _feature_speeds(ground, load.omega)
-    return bool(np.any(np.abs(load.speed - v) < NEAR_SPEED * v))
+    p = _line_plan(ground, load, None, tolerance, None, None, None, 9)
+    return bool(_on_axis(p) or _reach(p.sing) > p.kx_max)
 
 
 def _change(cur, prev, edges) -> float:
@@ -1055,17 +1171,17 @@ def _peak(res, dense) -> float:
     return top
 
 
-def _checked(solve, tol, edges=()):
+def _checked(solve, tol, edges=(), first=None):
     """The convergence check in tolerance: solve at tol and tol/10; while the two differ by
     more than CHECK_FACTOR x tol (relative to max |u|, away from the load's ``edges``: see
     :func:`_change`), the per-panel estimate was optimistic:
     go a decade further (down to CHECK_TOL_MIN, then a ResolutionWarning). Returns the
     tightest result, with info['error_estimate'] = the last change (an estimate of the error of
     the returned result's coarser neighbour, so an upper estimate of its own), and the
-    history ``check`` [(tol, u_max), ...]."""
+    history ``check`` [(tol, u_max), ...]. ``first``: the solve at tol, if done already."""
     import warnings
 
-    prev = solve(tol)
+    prev = solve(tol) if first is None else first
     hist = [(tol, float(np.max(np.abs(prev.u))))]
     t = tol
     evals = prev.info["evaluations"]
@@ -1084,4 +1200,42 @@ def _checked(solve, tol, edges=()):
                       stacklevel=3)
     cur.info.update({"evaluations": evals, "error_estimate": change, "check": hist,
                      "tolerance_used": t, "tolerance": tol})
+    return cur
+
+
+def _checked_truncation(solve, first, tol, edges):
+    """The convergence check in the kx truncation: solve(tol, kmax, ky_max) with kx_max raised
+    by sqrt(10) a step (rounded to (n + 1/2) pi / a; ky_max kept) until two solves differ by no
+    more than CHECK_FACTOR x tol (:func:`_change`), at most CHECK_KMAX_STEPS steps, then a
+    ResolutionWarning. At fixed tolerance the quadrature does not change, so each step costs
+    about one solve plus the new tail (far less than a decade of tolerance). Returns the last
+    result with info 'error_estimate' (the last change), 'check' [(tol, u_max), ...],
+    'check_kmax' [kx_max, ...], 'kmax_used', 'tolerance_used' (= tol) and the total
+    'evaluations'."""
+    import warnings
+
+    a = first.info.get("half_length") or None
+    kym = first.info["kmax_y"]
+    km0 = first.info["kmax_x"]
+    prev, evals = first, first.info["evaluations"]
+    hist, kms = [(tol, float(np.max(np.abs(first.u))))], [km0]
+    for j in range(1, CHECK_KMAX_STEPS + 1):
+        km = km0 * 10.0 ** (0.5 * j)
+        if a:
+            km = _half_pi_truncation(km * a, a)
+        cur = solve(tol, km, kym)
+        evals += cur.info["evaluations"]
+        hist.append((tol, float(np.max(np.abs(cur.u)))))
+        kms.append(cur.info["kmax_x"])
+        change = _change(cur, prev, edges)
+        if change <= CHECK_FACTOR * tol:
+            break
+        prev = cur
+    else:
+        warnings.warn(f"line path truncation not converged: u changes by {change:.2g} between kx_max "
+                      f"{kms[-2]:.4g} and {kms[-1]:.4g} 1/m (tolerance {tol:g})", ResolutionWarning,
+                      stacklevel=3)
+    cur.info.update({"evaluations": evals, "error_estimate": change, "check": hist, "check_kmax": kms,
+                     "kmax_used": kms[-1], "tolerance_used": tol, "tolerance": tol,
+                     "check_reason": first.info.get("check_reason")})
     return cur

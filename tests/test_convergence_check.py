@@ -1,9 +1,10 @@
-"""The line path's convergence check near nearly real poles (poro_model.transforms._checked).
+"""The line path's convergence checks (poro_model.transforms._checked, _checked_truncation).
 
-Next to nearly real poles the per-panel |K15 - G7| estimate can accept panels that are not
-converged: the seed's section 4.1 viscoelastic curves (an undamped elastic layer) near c_R
-changed by 36 % between tolerances 1e-3 and 1e-4 while each claimed ~1e-3. The check solves a
-decade tighter and goes on while the answers differ by more than 10 x tol.
+The seed's section 4.1 viscoelastic curves near c_R changed by 36 % between tolerances 1e-3 and
+1e-4 while each claimed ~1e-3. The cause, measured since: the kx truncation (the Doppler line
+meets a surface-wave mode beyond kx_max), not the per-panel estimate. The checks solve a step
+further (a decade in tolerance, or sqrt(10) in kx_max) while the answers differ by more than
+10 x tol; when they run is transforms.check_mode (tests/test_line_singularities.py).
 """
 
 import math
@@ -22,11 +23,17 @@ VISCO = load_case("examples/cases/seed_4_1_viscoelastic1.toml")
 V_S = math.sqrt(1.0e8 / 1816.0)   # 234.7 m/s, the layer's shear speed
 
 
-def test_near_real_pole_flags_only_lightly_damped_grounds_near_a_wave_speed():
+def test_near_real_pole_flags_singular_points_on_the_axis_or_beyond_the_truncation():
+    # undamped: the modes are real, so the line's singular points lie on the kx axis at any
+    # moving speed (the tolerance check); with loss 1e-3 only where the Doppler line meets a
+    # mode beyond kx_max (0.96 v_S: the Rayleigh crossing reaches 182 > 178 1/m)
     assert T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.96 * V_S))
-    assert T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.92 * V_S))
-    assert not T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.5 * V_S))
+    assert T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.5 * V_S))
     assert not T.near_real_pole(VISCO.ground, replace(VISCO.load, speed=0.0))
+    top = VISCO.ground.layers[0]
+    lossy = replace(VISCO.ground, layers=(replace(top, medium=replace(top.medium, loss_factor=1e-3)),))
+    assert T.near_real_pole(lossy, replace(VISCO.load, speed=0.96 * V_S), 1e-3)
+    assert not T.near_real_pole(lossy, replace(VISCO.load, speed=0.5 * V_S), 1e-3)
     damped = load_case(DEFAULT_CASE)   # soil loss 0.03: Im k_S / Re k_S = 0.015
     assert not T.near_real_pole(damped.ground, replace(damped.load, speed=0.96 * 100.0, frequency=30.0))
 
@@ -123,10 +130,14 @@ def test_check_catches_the_36_percent_of_the_viscoelastic_figure_curve():
                           window=window, check=False)
     u_ref = float(np.max(np.abs(ref.u)))
     (t0, u_plain), (t1, u_next) = res.info["check"][:2]
-    assert (t0, t1) == pytest.approx((1e-3, 1e-4))
+    # the cause is the kx truncation (the same tolerance with kx_max = 1644 1/m is within 3e-5
+    # of the tight solve): the Doppler line meets the layer's Rayleigh wave far beyond kx_max
+    # (near c_R, at ~ -390 1/m), so the check raises kx_max, at tolerance 1e-3
+    assert res.info["check_reason"] == "singular point beyond kx_max"
+    assert (t0, t1) == pytest.approx((1e-3, 1e-3))
+    assert res.info["kmax_used"] > 3 * res.info["check_kmax"][0]
     assert u_plain / u_ref - 1 < -0.2                   # the unchecked tolerance-1e-3 answer
     assert u_next / u_plain - 1 > 0.2                   # the jump the check sees
-    assert res.info["tolerance_used"] <= 1e-5
     assert abs(float(np.max(np.abs(res.u))) / u_ref - 1) < 0.01
 
 
@@ -148,3 +159,21 @@ def test_the_check_sees_a_peak_between_the_samples():
     prev, cur = _bump_line(x, 1.0, kmax=500.0), _bump_line(x, 1.05)
     assert np.max(np.abs(cur.u - prev.u)) < 1e-4                 # what the samples see
     assert T._change(cur, prev, (-0.15, 0.15)) == pytest.approx(0.05 / 1.55, rel=1e-3)
+
+
+def test_truncation_check_raises_kmax_until_two_solves_agree():
+    # a fake solve whose answer misses 1 by 3 / kmax (the edge term of a slowly decaying tail):
+    # at tol 1e-3 the check goes on while two kx_max a factor sqrt(10) apart differ by > 1 %
+    def solve(tol, km=None, kym=None):
+        km = 178.0 if km is None else km
+        return LineResult(np.zeros(1), np.array([1.0 - 3.0 / km]), {"evaluations": 1, "kmax_x": km,
+                                                                   "kmax_y": 178.0, "half_length": 0.15})
+    first = solve(1e-3)
+    res = T._checked_truncation(solve, first, 1e-3, ())
+    kms = res.info["check_kmax"]
+    assert kms[0] == 178.0 and all(b > 3.0 * a for a, b in zip(kms[:-1], kms[1:]))
+    # changes 3/178 - 3/kms[1] = 1.2 % (> 1 %), then 0.4 %: two steps
+    assert len(kms) == 3
+    assert res.info["error_estimate"] <= 10 * 1e-3
+    assert res.info["evaluations"] == 3
+    assert abs(res.u[0] - 1.0) <= 3.0 / kms[-1] + 1e-12
