@@ -54,6 +54,15 @@ Convergence criterion (stated once, used by the automatic choice): every adaptiv
 meets |K15 - G7| <= tol * scale (scale = the largest panel-sum magnitude of that integral
 level), and the truncation of the k-range at kmax = N/a (N/b across) keeps the neglected
 sinc tail below tol; with the default tol = 1e-4 u_max is converged to about 0.1 %.
+
+Where that criterion is not to be trusted is read from the kx integrand's singular points
+(:mod:`poro_model.line_singularities`: where the Doppler line Omega = omega - c kx meets a
+surface-wave mode of the layered ground, J ~ (k_n^2 - kx^2)^(-1/2)). The planner puts kx
+breakpoints at them; :func:`check_mode` then runs a convergence check where a point lies on the
+real axis (tolerance check) or reaches beyond kx_max, or |J| decays slower than 1/kx there
+(truncation check: the sinc-tail rule assumes G ~ 1/kr beyond kx_max). Measured
+(benchmarks/line_singularities.py): where the old damping-threshold trigger ran or was missed,
+the coarse solve's error was the kx truncation, not the quadrature.
 """
 
 from __future__ import annotations
@@ -906,15 +915,19 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     store : FlexibilityStore, bool or None
         Take G from a :class:`poro_model.ground.flexibility_store.FlexibilityStore` (True: a
         new one); None (default): when Omega is the same on every kx line (c = 0).
-    check : bool or None
-        The convergence check in tolerance (:func:`_checked`); None (default): only where
-        the per-panel estimate is not to be trusted, near nearly real poles
-        (:func:`near_real_pole`).
+    check : bool, str or None
+        None (default): a plain solve, then the check that its diagnosis asks for
+        (:func:`check_mode`: from the line's singular points and the tail of J), if any;
+        True or 'tolerance': the check in tolerance (:func:`_checked`); 'truncation': the
+        check in kx_max (:func:`_checked_truncation`); False: none.
 
     Returns
     -------
-    LineResult(x, u, info, lines) with info keys ``evaluations``, ``kmax_x``, ``kmax_y``,
-    ``kx_nodes``, ``window``, ``tolerance``, ...
+    LineResult(x, u, info, lines) with info keys ``evaluations`` (G points, the singular-point
+    scan's ``plan_evaluations`` included), ``kmax_x``, ``kmax_y``, ``kx_nodes``, ``window``,
+    ``tolerance``, ``kx_singularities`` (located points), ``kx_singular_reach``,
+    ``kx_axis_singularities``, ``kx_tail_decay``, ``check_reason``; after a check also
+    ``check``, ``error_estimate``, ``tolerance_used`` (and ``check_kmax``, ``kmax_used``).
     """
     from .ground.flexibility_store import FlexibilityStore
 
@@ -927,12 +940,17 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         first = solve(tolerance)
         mode = check_mode(first.info) if check is None else (check if isinstance(check, str) else "tolerance")
         first.info["check_reason"] = first.info.get("check_reason") if check is None else f"asked ({mode})"
+        if mode == "truncation" and kmax is not None and check is None:
+            first.info["check_reason"] += " (kmax given: not checked)"
+            mode = None
         if mode is None:
             return first
         edges = (-load.half_length, load.half_length)
         if mode == "truncation":
             return _checked_truncation(solve, first, tolerance, edges)
-        return _checked(solve, tolerance, edges=edges, first=first)
+        res = _checked(solve, tolerance, edges=edges, first=first)
+        res.info["check_reason"] = first.info["check_reason"]
+        return res
     p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility)
     if store is None:
         store = load.speed == 0 and not isinstance(flexibility, FlexibilityStore)
@@ -1195,7 +1213,7 @@ def _checked(solve, tol, edges=(), first=None):
             break
         prev = cur
     if change > CHECK_FACTOR * tol:
-        warnings.warn(f"line path not converged near a nearly real pole: u changes by {change:.2g} "
+        warnings.warn(f"line path not converged in tolerance: u changes by {change:.2g} "
                       f"between tolerances {10 * t:g} and {t:g} (asked {tol:g})", ResolutionWarning,
                       stacklevel=3)
     cur.info.update({"evaluations": evals, "error_estimate": change, "check": hist,
