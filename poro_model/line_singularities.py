@@ -67,10 +67,11 @@ class LineSingularities:
 def _h(flex, ground, load, kx):
     """(ln|h|, h / |h|) of h = 1/G(|kx|, omega - c kx) at real kx (array)."""
     kx = np.asarray(kx, float)
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"):   # G = 0 (a rigid ground) or G = inf (kr = 0, static)
         h = 1.0 / flex(ground, np.abs(kx), load.omega - load.speed * kx)
-    a = np.abs(h)
-    return np.log(np.maximum(a, 1e-300)), np.where(a > 0, h / np.where(a > 0, a, 1.0), 1.0)
+        a = np.abs(h)
+        good = (a > 0) & np.isfinite(a)
+        return np.log(np.maximum(a, 1e-300)), np.where(good, h / np.where(good, a, 1.0), 1.0)
 
 
 def scan_size(ground, k_lo: float, k_hi: float) -> int:

@@ -790,6 +790,8 @@ def _singular_points(ground, load, k_lo, k_hi, flexibility, k_far) -> tuple[Line
     solve's; the scan's is reported apart); a store's G (fixed Omega) is not the line's."""
     from .ground.flexibility_store import FlexibilityStore
 
+    if not _media(ground):   # a rigid ground: G = 0, no modes
+        return LineSingularities(np.zeros(0), np.zeros(0), 0), False
     func = flexibility.func if isinstance(flexibility, CountingFlexibility) else flexibility
     if func is None or isinstance(func, FlexibilityStore):
         func = surface_flexibility

@@ -123,7 +123,7 @@ def test_check_catches_the_36_percent_of_the_viscoelastic_figure_curve():
     top = case.ground.layers[0]
     ground = replace(case.ground, layers=(replace(top, medium=replace(top.medium, loss_factor=1e-3)),))
     load = replace(case.load, speed=241.2)
-    assert T.near_real_pole(ground, load)
+    assert T.near_real_pole(ground, load, 1e-3)     # its kx_max: the crossing reaches 480 > 178 1/m
     res = T.line_response(ground, load, tolerance=1e-3)
     window = 1.5 * res.info["window"]
     ref = T.line_response(ground, load, x=np.linspace(-window, window, 1201), tolerance=1e-5,
