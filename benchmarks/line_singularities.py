@@ -14,7 +14,9 @@ the same 801 points; stored in/read from ``--ref-file`` (JSON) so that it is com
 with the engine before the change (independent of the new planner).
 
 Usage: python benchmarks/line_singularities.py [--points K7a,V1] [--reference] [--ref-file F]
-Ends with one JSON line per point.
+Prints one JSON line per point. The stored reference (benchmarks/data/
+line_singularities_reference.json) was made with the engine before the singular points
+(commit a8c36ac); the before/after table is in examples/paper/README.md (accuracy).
 """
 
 from __future__ import annotations

@@ -25,9 +25,19 @@ O(max(delta, d)^3) and, where 1/G varies on the scale of d (a pole next to a zer
 a factor of a few. Body-wave branch points are not zeros of h; they are the planner's Doppler
 points already.
 
+Far points: beyond the uniform range the scan goes on geometrically (FAR_DENSITY points per
+factor e) out to k_far; there the zeros are typically broad (d ~ |kx|), e.g. Biot K = 1e-7 at
+64 Hz, 1.075 v_S: kx* ~ -120 1/m, d ~ 140 1/m, beyond the line path's kx_max = 178 1/m once its
+reach |kx*| + 2 d is counted; that is where the truncation, not the quadrature, fails.
+
 Cost: the scan (32 points per pi / H over the range, H the depth of the layers, 400 to
-MAX_SCAN) plus 2 x GOLDEN_STEPS + 6 evaluations per dip, all at ky = 0: a few thousand G
-evaluations, against 1e5 - 1e7 of a line solve.
+MAX_SCAN, plus the far points) and GOLDEN_STEPS + 2 plus 3 - 12 evaluations per dip, all at
+ky = 0: measured 9 000 - 23 000 G evaluations on the seed's 18 m layer (KA = 17 - 103 1/m, far
+scan to 16 kx_max), against 3e5 - 4e6 of a line solve (0.6 - 4 %).
+
+Not found: a mode that makes no dip of |1/G| on the line (its pole cancelled by a zero of G,
+or a dip shallower than PROMINENCE); conversely a dip whose mode barely reaches the surface can
+be located without a peak of |J| (one needless breakpoint; tests/test_line_singularities.py).
 """
 
 from __future__ import annotations
