@@ -97,19 +97,26 @@ def test_the_check_leaves_out_the_load_edges_where_the_truncation_converges_slow
 
 @pytest.mark.slow
 def test_viscoelastic_near_c_r_is_converged_with_the_check():
-    # the seed's 4.1 viscoelastic 1 case, 64 Hz, c = 0.96 v_S (just above its c_R): at tolerance
-    # 1e-3 without the check the line path's answer is far from the converged one; with the
-    # check the answer agrees with an independent tight solution (tol 1e-5, no check) within
-    # the reported error estimate (and within 2 %)
+    # the seed's 4.1 viscoelastic 1 case with the figures' loss factor 1e-3 (the case file's
+    # layer is lossless: its trapped modes are real poles, the moving harmonic load has no
+    # answer without a loss, and the API refuses it; a tolerance-1e-3 solve of it took > 2
+    # CPU-min), 64 Hz, c = 0.96 v_S (just above its c_R): the checked answer agrees with an
+    # independent tight solution (tol 1e-5, a 1.5x wider window, so other kx nodes; no check)
+    # within the reported error estimate (and within 1 %, the check's acceptance 10 x tol)
+    top = VISCO.ground.layers[0]
+    ground = replace(VISCO.ground, layers=(replace(top, medium=replace(top.medium, loss_factor=1e-3)),))
     load = replace(VISCO.load, speed=0.96 * V_S)
     xs = np.linspace(-3, 3, 61)
-    old = T.line_response(VISCO.ground, load, x=xs, tolerance=1e-3, check=False)
-    new = T.line_response(VISCO.ground, load, x=xs, tolerance=1e-3)
-    ref = T.line_response(VISCO.ground, load, x=xs, tolerance=1e-5, check=False)
-    u_old, u_new, u_ref = (float(np.max(np.abs(r.u))) for r in (old, new, ref))
-    assert abs(u_old / u_ref - 1) > 0.05                         # what the old estimator returned
+    new = T.line_response(ground, load, x=xs, tolerance=1e-3)
+    assert new.info.get("error_estimate") is not None            # the check ran
+    window = 1.5 * new.info["window"]
+    ref = T.line_response(ground, load, x=xs, tolerance=1e-5, window=window, check=False)
+    plain = T.line_response(ground, load, x=xs, tolerance=1e-3, check=False)
+    u_plain, u_new, u_ref = (float(np.max(np.abs(r.u))) for r in (plain, new, ref))
     assert abs(u_new / u_ref - 1) <= max(new.info["error_estimate"], 1e-3)
-    assert abs(u_new / u_ref - 1) < 0.02
+    assert abs(u_new / u_ref - 1) < 0.01
+    # and the check mattered: measured +1.28 % unchecked (the kx truncation), -0.049 % checked
+    assert abs(u_plain / u_ref - 1) > 5 * abs(u_new / u_ref - 1)
 
 
 @pytest.mark.slow
