@@ -549,9 +549,12 @@ def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility
         workers = min(os.cpu_count() or 1, len(todo))
     if flexibility is not None:   # a user's flexibility function: evaluated in this process
         workers = 1
-    # the costliest speeds first (longest job first keeps the workers busy to the end): those
-    # the convergence check re-solves, then the fastest (more kx panels near the Doppler points)
-    todo_run = sorted(todo, key=lambda c: (not T.near_real_pole(ground, replace(load, speed=c)), -c))
+    # the costliest speeds first (longest job first keeps the workers busy to the end): the
+    # fastest (more kx panels near the Doppler points, and where the check re-solves: near and
+    # above c_R). Not by the check's a-priori trigger: its singular-point scan costs ~0.1 s a
+    # speed in this process before any worker starts (5 s of a 47 s sweep), more than the order
+    # gains now that a checked speed costs 3-5x an unchecked one
+    todo_run = sorted(todo, key=lambda c: -c)
     jobs = [(ground, load, c, method, numerics, track, rails, flexibility) for c in todo_run]
     results = {}
     for done, (i, res) in enumerate(parallel_map(_sweep_one, jobs, workers), 1):
