@@ -62,8 +62,7 @@ def _paper_module(name):
 
 
 def _check_accuracy(out: Path, stem: str):
-    """The per-point accuracy record: in the CSV and the JSON, the same; checked exactly where
-    transforms.near_real_pole says the line path checks itself; a checked point ends at a
+    """The per-point accuracy record: in the CSV and the JSON, the same; a checked point ends at a
     tolerance below the asked 1e-3 with an error estimate within the check's acceptance
     (CHECK_FACTOR x tol) unless it raised a ResolutionWarning; an unchecked one has no
     tolerance_used / error_estimate. Returns the JSON points."""
@@ -114,8 +113,13 @@ def test_paper_script_smoke(tmp_path):
         assert sorted(round(float(r["c_over_vS"]), 3) for r in rows) == [0.0, 0.5, 0.9]
         summary, points = _check_accuracy(tmp_path, stem)
         cv, = fig.curves_for(fig.PERMEABILITIES[stem][0], (1.0,), (0.4,))
-        for pt in points:   # the record says checked where the line path's rule says so
-            assert pt["checked"] == near_real_pole(cv.ground, replace(cv.load, speed=pt["speed"]))
+        for pt in points:
+            # the check's a-priori trigger (a singular point on the axis or beyond kx_max) always
+            # checks; the line path may also check after its solve (|J| decaying slower than
+            # kx^-0.9: transforms.check_mode), so a checked point need not be flagged a priori
+            # (its record is checked by _check_accuracy)
+            if near_real_pole(cv.ground, replace(cv.load, speed=pt["speed"]), tolerance=1e-3):
+                assert pt["checked"]
         checked += sum(pt["checked"] for pt in points)
     assert checked >= 1   # the grid reaches a checked point (else the test shows nothing)
 
@@ -213,15 +217,16 @@ def _fake_u_max_job(args):
 
 
 def test_refinement_pass_starts_before_other_curves_finish(monkeypatch):
-    """Per-curve pipelining: a curve whose jobs unlock refinement (Biot K = 1e-9, 64 Hz: checked
-    near c_R) runs its bisection passes before an unchecked curve (K = 1e-7, 64 Hz) has done
-    its base grid; both curves end with the same grid as a pass-by-pass run would give."""
+    """Per-curve pipelining: a curve whose jobs unlock refinement (Biot K = 1e-9 at 1 Hz: the
+    check's a-priori trigger flags 0.6, 0.9, 1.0 and 1.3 v_S, so its jobs rank first) runs its
+    bisection passes before an unflagged curve (K = 1e-9 at 64 Hz) has done its base grid;
+    both curves end with the same grid as a pass-by-pass run would give."""
     C = _paper_module("common")
     fig = _paper_module("fig2_3_porosity")
     monkeypatch.setattr(C, "_u_max_job", _fake_u_max_job)
     monkeypatch.setattr(C, "_MEMO", {})
-    a, = fig.curves_for("seed_4_1_K1e-9", (64.0,), (0.4,))
-    b, = fig.curves_for("seed_4_1_K1e-7", (64.0,), (0.4,))
+    a, = fig.curves_for("seed_4_1_K1e-9", (1.0,), (0.4,))
+    b, = fig.curves_for("seed_4_1_K1e-9", (64.0,), (0.4,))
     ratios = (0.0, 0.6, 0.9, 0.95, 1.0, 1.3)
     sched = C.run_figures([C.FigureRun("t", [a, b], ratios, 2)], log=lambda *_: None, workers=1)
     order = [r["key"] for r in sorted(sched.records, key=lambda r: r["start"])]

@@ -35,6 +35,8 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 if str(REPO) not in sys.path:  # run from a checkout without installing the package
     sys.path.insert(0, str(REPO))
+if str(HERE) not in sys.path:  # schedule.py beside this file, however common is imported
+    sys.path.insert(0, str(HERE))
 
 from poro_model.case import load_case  # noqa: E402
 from poro_model.ground.waves import media_waves  # noqa: E402
