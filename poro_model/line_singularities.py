@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ground.dispersion import _golden_min
+from .ground.dispersion import _golden_min, quadratic_root
 from .ground.stiffness import surface_flexibility
 
 __all__ = ["LineSingularities", "line_singularities"]
@@ -98,14 +98,7 @@ def _complex_zero(hfun, k0, delta):
     where the root lies farther than 4 delta from k0 (the dip is not a simple zero of h there)."""
     pts = k0[:, None] + delta[:, None] * np.array([-1.0, 0.0, 1.0])[None, :]
     la, ph = hfun(pts)
-    v = ph * np.exp(la - np.max(la, axis=1, keepdims=True))
-    alpha = v[:, 1]
-    beta = (v[:, 2] - v[:, 0]) / (2 * delta)
-    gamma = (v[:, 2] - 2 * v[:, 1] + v[:, 0]) / (2 * delta ** 2)
-    sq = np.sqrt(beta * beta - 4 * alpha * gamma + 0j)
-    den = np.where(np.abs(beta + sq) >= np.abs(beta - sq), beta + sq, beta - sq)
-    with np.errstate(all="ignore"):
-        t = -2 * alpha / den
+    t = quadratic_root(ph * np.exp(la - np.max(la, axis=1, keepdims=True)), delta)
     ok = np.isfinite(t) & (np.abs(t) <= 4.0 * delta)
     return np.where(ok, k0 + t, np.nan)
 

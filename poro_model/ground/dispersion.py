@@ -248,6 +248,20 @@ def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None
                             c_range=np.stack([lo, hi], axis=1))
 
 
+def quadratic_root(v, delta):
+    """The root t nearest 0 of the quadratic through (-delta, v0), (0, v1), (delta, v2), per row
+    of v (n, 3) [same unit as delta]: v1 + b t + g t^2 = 0 with b = (v2 - v0) / 2 delta,
+    g = (v2 - 2 v1 + v0) / 2 delta^2, as t = -2 v1 / (b +- sqrt(b^2 - 4 v1 g)) with the larger
+    denominator (no cancellation); complex; inf/NaN where the quadratic has no root."""
+    alpha = v[:, 1]
+    beta = (v[:, 2] - v[:, 0]) / (2 * delta)
+    gamma = (v[:, 2] - 2 * v[:, 1] + v[:, 0]) / (2 * delta ** 2)
+    sq = np.sqrt(beta * beta - 4 * alpha * gamma + 0j)
+    den = np.where(np.abs(beta + sq) >= np.abs(beta - sq), beta + sq, beta - sq)
+    with np.errstate(all="ignore"):
+        return -2 * alpha / den
+
+
 def _complex_zero(ground, k0, omega):
     """The complex zero of h = 1/G near the real minima k0, from a quadratic through 3 real samples.
 
@@ -262,14 +276,7 @@ def _complex_zero(ground, k0, omega):
     for _ in range(2):
         pts = centre[:, None] + delta[:, None] * np.array([-1.0, 0.0, 1.0])[None, :]
         la, ph = _secular(ground, pts, omega[:, None], False)
-        d = ph * np.exp(la - np.max(la, axis=1, keepdims=True))
-        alpha = d[:, 1]
-        beta = (d[:, 2] - d[:, 0]) / (2 * delta)
-        gamma = (d[:, 2] - 2 * d[:, 1] + d[:, 0]) / (2 * delta ** 2)
-        sq = np.sqrt(beta * beta - 4 * alpha * gamma + 0j)
-        den = np.where(np.abs(beta + sq) >= np.abs(beta - sq), beta + sq, beta - sq)
-        with np.errstate(all="ignore"):
-            tt = -2 * alpha / den
+        tt = quadratic_root(ph * np.exp(la - np.max(la, axis=1, keepdims=True)), delta)
         ok = np.isfinite(tt) & (np.abs(tt) < 0.5 * k0)   # else keep the real minimum
         root = centre + np.where(ok, tt, 0.0)
         centre = root.real
