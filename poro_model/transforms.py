@@ -1187,30 +1187,42 @@ def _peak(res, dense) -> float:
     return top
 
 
+def _refined(first, steps, tol, edges):
+    """The loop both checks share: re-solve with ``steps`` (pairs (tolerance of the solve,
+    () -> LineResult), each a step finer than the last) until two successive results differ by no more than
+    CHECK_FACTOR x tol (:func:`_change`, relative to max |u|, away from the load's ``edges``)
+    or the steps run out. Returns (last result, last change, whether it converged, the history
+    [(tolerance of the solve, u_max), ...] from ``first`` (solved at tol) on, the summed G
+    evaluations)."""
+    prev, evals = first, first.info["evaluations"]
+    hist = [(tol, float(np.max(np.abs(first.u))))]
+    for t, step in steps:
+        cur = step()
+        evals += cur.info["evaluations"]
+        hist.append((t, float(np.max(np.abs(cur.u)))))
+        change = _change(cur, prev, edges)
+        if change <= CHECK_FACTOR * tol:
+            return cur, change, True, hist, evals
+        prev = cur
+    return cur, change, False, hist, evals
+
+
 def _checked(solve, tol, edges=(), first=None):
     """The convergence check in tolerance: solve at tol and tol/10; while the two differ by
-    more than CHECK_FACTOR x tol (relative to max |u|, away from the load's ``edges``: see
-    :func:`_change`), the per-panel estimate was optimistic:
+    more than CHECK_FACTOR x tol (:func:`_refined`), the per-panel estimate was optimistic:
     go a decade further (down to CHECK_TOL_MIN, then a ResolutionWarning). Returns the
     tightest result, with info['error_estimate'] = the last change (an estimate of the error of
     the returned result's coarser neighbour, so an upper estimate of its own), and the
     history ``check`` [(tol, u_max), ...]. ``first``: the solve at tol, if done already."""
     import warnings
 
-    prev = solve(tol) if first is None else first
-    hist = [(tol, float(np.max(np.abs(prev.u))))]
-    t = tol
-    evals = prev.info["evaluations"]
-    while True:
-        t /= 10.0
-        cur = solve(t)
-        evals += cur.info["evaluations"]
-        hist.append((t, float(np.max(np.abs(cur.u)))))
-        change = _change(cur, prev, edges)
-        if change <= CHECK_FACTOR * tol or t <= CHECK_TOL_MIN * (1 + 1e-9):
-            break
-        prev = cur
-    if change > CHECK_FACTOR * tol:
+    first = solve(tol) if first is None else first
+    tols = [tol / 10.0]                    # decades down to CHECK_TOL_MIN (at least one)
+    while tols[-1] > CHECK_TOL_MIN * (1 + 1e-9):
+        tols.append(tols[-1] / 10.0)
+    cur, change, ok, hist, evals = _refined(first, [(t, lambda t=t: solve(t)) for t in tols], tol, edges)
+    t = hist[-1][0]
+    if not ok:
         warnings.warn(f"line path not converged in tolerance: u changes by {change:.2g} "
                       f"between tolerances {10 * t:g} and {t:g} (asked {tol:g})", ResolutionWarning,
                       stacklevel=3)
@@ -1222,7 +1234,7 @@ def _checked(solve, tol, edges=(), first=None):
 def _checked_truncation(solve, first, tol, edges):
     """The convergence check in the kx truncation: solve(tol, kmax, ky_max) with kx_max raised
     by sqrt(10) a step (rounded to (n + 1/2) pi / a; ky_max kept) until two solves differ by no
-    more than CHECK_FACTOR x tol (:func:`_change`), at most CHECK_KMAX_STEPS steps, then a
+    more than CHECK_FACTOR x tol (:func:`_refined`), at most CHECK_KMAX_STEPS steps, then a
     ResolutionWarning. At fixed tolerance the quadrature does not change, so each step costs
     about one solve plus the new tail (far less than a decade of tolerance). Returns the last
     result with info 'error_estimate' (the last change), 'check' [(tol, u_max), ...],
@@ -1233,25 +1245,17 @@ def _checked_truncation(solve, first, tol, edges):
     a = first.info.get("half_length") or None
     kym = first.info["kmax_y"]
     km0 = first.info["kmax_x"]
-    prev, evals = first, first.info["evaluations"]
-    hist, kms = [(tol, float(np.max(np.abs(first.u))))], [km0]
-    for j in range(1, CHECK_KMAX_STEPS + 1):
-        km = km0 * 10.0 ** (0.5 * j)
-        if a:
-            km = _half_pi_truncation(km * a, a)
-        cur = solve(tol, km, kym)
-        evals += cur.info["evaluations"]
-        hist.append((tol, float(np.max(np.abs(cur.u)))))
-        kms.append(cur.info["kmax_x"])
-        change = _change(cur, prev, edges)
-        if change <= CHECK_FACTOR * tol:
-            break
-        prev = cur
-    else:
+    kms = [km0 * 10.0 ** (0.5 * j) for j in range(1, CHECK_KMAX_STEPS + 1)]
+    if a:
+        kms = [_half_pi_truncation(km * a, a) for km in kms]
+    cur, change, ok, hist, evals = _refined(first, [(tol, lambda km=km: solve(tol, km, kym)) for km in kms],
+                                            tol, edges)
+    used = [km0] + kms[:len(hist) - 1]      # the kx_max of each solve (a given kmax is kept exactly)
+    if not ok:
         warnings.warn(f"line path truncation not converged: u changes by {change:.2g} between kx_max "
-                      f"{kms[-2]:.4g} and {kms[-1]:.4g} 1/m (tolerance {tol:g})", ResolutionWarning,
+                      f"{used[-2]:.4g} and {used[-1]:.4g} 1/m (tolerance {tol:g})", ResolutionWarning,
                       stacklevel=3)
-    cur.info.update({"evaluations": evals, "error_estimate": change, "check": hist, "check_kmax": kms,
-                     "kmax_used": kms[-1], "tolerance_used": tol, "tolerance": tol,
+    cur.info.update({"evaluations": evals, "error_estimate": change, "check": hist, "check_kmax": used,
+                     "kmax_used": used[-1], "tolerance_used": tol, "tolerance": tol,
                      "check_reason": first.info.get("check_reason")})
     return cur
