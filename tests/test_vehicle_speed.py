@@ -73,10 +73,16 @@ def test_implicit_contact_holds_on_the_fmu_outputs_at_changing_speed(fmus):
     compliance read after setting the step's speed: the iterated coupling (doStep with rollback
     until the contact law holds on the FMU's actual outputs) needs no correction - its residual
     after the first doStep is at round-off, and the forces equal the implicit ones."""
-    kw = dict(duration=0.4, roughness=V.SineRoughness(0.2e-3, 0.8), settle=0.1, ramp=0.05,
-              speed=V.ramp_speed(20.0, 70.0, 0.1, 0.4))
-    imp = V.simulate(fmus["variable"], coupling="implicit", **kw)
-    it = V.simulate(fmus["variable"], coupling="iterated", **kw)
+    assert_iterated_equals_implicit(fmus["variable"], duration=0.4, roughness=V.SineRoughness(0.2e-3, 0.8),
+                                    settle=0.1, ramp=0.05, speed=V.ramp_speed(20.0, 70.0, 0.1, 0.4))
+
+
+def assert_iterated_equals_implicit(fmu, **kw):
+    """The iterated coupling's residual after its first doStep is at round-off (1e-10 of the
+    largest static load) and its forces equal the implicit coupling's (1e-9), on a run with a
+    real dynamic load (> 5 % of the static one); ``kw``: V.simulate's options."""
+    imp = V.simulate(fmu, coupling="implicit", **kw)
+    it = V.simulate(fmu, coupling="iterated", **kw)
     F0 = imp.static_loads.max()
     assert it.summary["max_contact_residual_N"] <= 1e-10 * F0
     np.testing.assert_allclose(it.forces, imp.forces, rtol=0, atol=1e-9 * F0)
@@ -87,16 +93,25 @@ def test_constant_speed_input_equals_the_fixed_speed_fmu(fmus):
     """40 m/s held on the variable-speed FMU vs the fixed-speed FMU of the same table: the
     vehicle's contact forces within 0.5 % of their dynamic amplitude and the rail within 0.5 %
     of its maximum (the variable-speed FMU's own accuracy against the fixed-speed kernels)."""
-    kw = dict(duration=0.5, roughness=V.SineRoughness(0.2e-3, 0.8), settle=0.1, ramp=0.05)
-    var = V.simulate(fmus["variable"], speed=40.0, **kw)
-    fix = V.simulate(fmus["fixed"], **kw)
+    err_F, err_w = constant_speed_errors(fmus["variable"], fmus["fixed"], 40.0, duration=0.5,
+                                         roughness=V.SineRoughness(0.2e-3, 0.8), settle=0.1, ramp=0.05)
+    print(f"constant 40 m/s: forces {err_F:.2e} of the dynamic amplitude, rail {err_w:.2e} of max")
+    assert err_F < 5e-3 and err_w < 5e-3
+
+
+def constant_speed_errors(variable, fixed, speed, **kw):
+    """The vehicle on a variable-speed FMU held at ``speed`` [m/s] against the fixed-speed FMU
+    of that speed, after settling: (largest force difference / the fixed run's dynamic force
+    amplitude, largest rail difference / its largest rail); the run must carry a real dynamic
+    load (> 5 % of the static one). ``kw``: V.simulate's options."""
+    var = V.simulate(variable, speed=speed, **kw)
+    fix = V.simulate(fixed, **kw)
     c = slice(var.n_settle, None)
     amp = np.abs(fix.forces[c] - fix.static_loads).max()
     assert amp > 0.05 * fix.static_loads.max()
     err_F = np.abs(var.forces[c] - fix.forces[c]).max() / amp
     err_w = np.abs(var.rail[c] - fix.rail[c]).max() / np.abs(fix.rail[c]).max()
-    print(f"constant 40 m/s: forces {err_F:.2e} of the dynamic amplitude, rail {err_w:.2e} of max")
-    assert err_F < 5e-3 and err_w < 5e-3
+    return err_F, err_w
 
 
 def test_speed_outside_the_range_is_refused(fmus):

@@ -17,6 +17,7 @@ import json
 
 import numpy as np
 import pytest
+from test_vehicle_speed import assert_iterated_equals_implicit, constant_speed_errors
 
 from poro_model import vehicle as V
 from poro_model.case import load_case
@@ -127,14 +128,8 @@ def test_constant_speed_input_equals_the_fixed_speed_fmu(fmus):
     """40 m/s held on the two-rail variable-speed FMU vs the two-rail fixed-speed FMU of the same
     table, different rail profiles: the 8 contact forces within 0.5 % of their dynamic amplitude
     and the rail within 0.5 % of its maximum."""
-    kw = dict(duration=0.5, roughness=V.RailProfiles.random(2), settle=0.1, ramp=0.05)
-    var = V.simulate(fmus["variable"], speed=40.0, **kw)
-    fix = V.simulate(fmus[40.0], **kw)
-    c = slice(var.n_settle, None)
-    amp = np.abs(fix.forces[c] - fix.static_loads).max()
-    assert amp > 0.05 * fix.static_loads.max()
-    err_F = np.abs(var.forces[c] - fix.forces[c]).max() / amp
-    err_w = np.abs(var.rail[c] - fix.rail[c]).max() / np.abs(fix.rail[c]).max()
+    err_F, err_w = constant_speed_errors(fmus["variable"], fmus[40.0], 40.0, duration=0.5,
+                                         roughness=V.RailProfiles.random(2), settle=0.1, ramp=0.05)
     print(f"two rails, constant 40 m/s: forces {err_F:.2e} of the dynamic amplitude, rail {err_w:.2e} of max")
     assert err_F < REL_FIXED and err_w < REL_FIXED
 
@@ -143,10 +138,5 @@ def test_implicit_coupling_holds_on_the_outputs_at_changing_speed(fmus):
     """Free displacement and the 8 x 8 compliance read after setting the step's speed predict the
     FMU's end-of-step rail: the iterated coupling's residual after its first doStep is at
     round-off and its forces equal the implicit ones."""
-    kw = dict(duration=0.3, roughness=V.RailProfiles.random(3), settle=0.1, ramp=0.05,
-              speed=V.ramp_speed(20.0, 70.0, 0.1, 0.3))
-    imp = V.simulate(fmus["variable"], coupling="implicit", **kw)
-    it = V.simulate(fmus["variable"], coupling="iterated", **kw)
-    F0 = imp.static_loads.max()
-    assert it.summary["max_contact_residual_N"] <= 1e-10 * F0
-    np.testing.assert_allclose(it.forces, imp.forces, rtol=0, atol=1e-9 * F0)
+    assert_iterated_equals_implicit(fmus["variable"], duration=0.3, roughness=V.RailProfiles.random(3),
+                                    settle=0.1, ramp=0.05, speed=V.ramp_speed(20.0, 70.0, 0.1, 0.3))
