@@ -831,6 +831,8 @@ class _LinePlan:
     xcheck: np.ndarray
     sing: LineSingularities
     plan_evaluations: int
+    k_lo: float = 0.0
+    reused_panels: int = 0
 
     @property
     def signs(self):
@@ -845,12 +847,17 @@ class _LinePlan:
         return S
 
 
-def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility=None) -> _LinePlan:
+def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility=None, inner=None) -> _LinePlan:
     """The kx panels: the dynamic range |kx| < KA (Doppler points, the dynamic kr range at
     omega, 2/X) split at the Doppler points into panels of width <= min(6/X, KA/8, pi/2a)
     (6/X keeps G7-K15 exact on exp(i kx x) over the window), and geometric coarse panels
     from KA to kx_max. Symmetry: with Omega independent of kx (c = 0) I(-kx) = I(kx); with
-    omega = 0 (real input) I(-kx) = conj(I(kx)); then only kx > 0 is planned."""
+    omega = 0 (real input) I(-kx) = conj(I(kx)); then only kx > 0 is planned.
+
+    ``inner``: the plan of the previous solve of a truncation check (same tolerance and
+    ky_max, smaller kx_max); its first dynamic panels are kept as they were on its range
+    [inner.k_lo, inner.KA] (:func:`_nested_panels`), so that the re-solve meets the same kx
+    lines again there."""
     a, b = load.half_length, load.half_width
     omega, c = load.omega, load.speed
     N = _truncation_number(tolerance)
@@ -872,8 +879,11 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility
     k_lo = 0.0 if mirror else -KA
     sing, fresh = _singular_points(ground, load, k_lo, KA, flexibility, FAR_SCAN * kx_max)
     bp = np.concatenate([[k_lo, KA], dop[(dop > k_lo) & (dop < KA)], _singular_breakpoints(sing, hx, tolerance)])
-    bp = bp[(bp >= k_lo) & (bp <= KA)]
-    lo, hi = _panels_between(np.unique(bp), hx)
+    bp = np.unique(bp[(bp >= k_lo) & (bp <= KA)])
+    lo, hi = _panels_between(bp, hx)
+    reused = 0
+    if inner is not None and inner.mirror == mirror and k_lo <= inner.k_lo and inner.KA <= KA:
+        lo, hi, reused = _nested_panels(inner, bp, k_lo, KA, hx)
     if KA < kx_max:
         e = _geometric_edges(KA, kx_max)
         cmid, chalf = 0.5 * (e[:-1] + e[1:]), 0.5 * (e[1:] - e[:-1])
@@ -881,13 +891,76 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility
         cmid = chalf = np.zeros(0)
     return _LinePlan(xs, X, kx_max, ky_lim, KA, np.array(lo), np.array(hi), cmid, chalf,
                      min(6.0 / X, math.pi / (2 * a)), mirror, np.linspace(-X, X, 9), sing,
-                     sing.evaluations if fresh else 0)
+                     sing.evaluations if fresh else 0, k_lo, reused)
+
+
+def _nested_panels(inner, bp, k_lo, KA, hx):
+    """First dynamic panels of a re-solve whose dynamic range [k_lo, KA] contains the previous
+    plan's [inner.k_lo, inner.KA]: the previous panels there, unchanged, and new panels (width
+    <= hx, split at the new breakpoints ``bp``) on the parts outside. Returns (lo, hi, the
+    number of panels kept)."""
+    left = np.unique(np.concatenate([[k_lo, inner.k_lo], bp[bp < inner.k_lo]]))
+    right = np.unique(np.concatenate([[inner.KA, KA], bp[bp > inner.KA]]))
+    lo_l, hi_l = _panels_between(left, hx)
+    lo_r, hi_r = _panels_between(right, hx)
+    lo = np.concatenate([lo_l, inner.lo, lo_r])
+    hi = np.concatenate([hi_l, inner.hi, hi_r])
+    return lo, hi, int(inner.lo.size)
+
+
+class _LineMemo:
+    """The kx lines' quantities (J on y0, J0 on y = 0, the coupling's aux) by exact kx, kept
+    over the solves of one truncation check, with the last solve's plan.
+
+    The check re-solves with a larger kx_max at the same tolerance and ky_max, so J(kx) --
+    each line's own adaptive ky integral, independent of the other lines of a batch -- is the
+    same function; with the previous dynamic panels kept (:func:`_nested_panels`) the
+    re-solve meets most of its kx nodes again and solves only the new ones. ``key``: (tol,
+    ky_max, y0, needs_y0) of the solves it serves (another key clears the lines; the plan's
+    panels are a valid start at any tolerance)."""
+
+    def __init__(self):
+        self.plan = None
+        self.key = None
+        self.k = np.zeros(0)
+        self.v = None
+        self.hits = 0
+
+    def values(self, key, kxs, compute):
+        """compute(kxs) -> (n_q, L) complex, from the memo where kx was met before."""
+        if key != self.key:
+            self.key, self.k, self.v = key, np.zeros(0), None
+        kxs = np.asarray(kxs, float)
+        if self.v is None or kxs.size == 0:
+            out = compute(kxs)
+            self._add(kxs, out)
+            return out
+        i = np.minimum(np.searchsorted(self.k, kxs), self.k.size - 1)
+        hit = self.k[i] == kxs
+        miss = np.flatnonzero(~hit)
+        out = np.empty((self.v.shape[0], kxs.size), complex)
+        out[:, hit] = self.v[:, i[hit]]
+        if miss.size:
+            new = compute(kxs[miss])
+            out[:, miss] = new
+            self._add(kxs[miss], new)
+        self.hits += int(hit.sum())
+        return out
+
+    def _add(self, k, v):
+        if k.size == 0:
+            return
+        k_all = np.concatenate([self.k, k])
+        v_all = v if self.v is None else np.concatenate([self.v, v], axis=1)
+        self.k, first = np.unique(k_all, return_index=True)
+        self.v = v_all[:, first]
 
 
 def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax=None,
                   tolerance: float = DEFAULT_TOLERANCE, window: float | None = None,
                   nx: int = 801, ky_max=None, integrand=None, n_out: int = 1,
-                  needs_y0: bool = False, names=None, store=None, check=None, aux=None) -> LineResult:
+                  needs_y0: bool = False, names=None, store=None, check=None, aux=None,
+                  memo: _LineMemo | None = None) -> LineResult:
     """u_z(x, y0) along a line y = y0 by ky quadrature and a direct kx sum (see module doc).
 
     By default the kx integrand is the soil's, I(kx) = J(kx) sinc(kx a). A coupling (the
@@ -918,6 +991,9 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         (:func:`check_mode`: from the line's singular points and the tail of J), if any;
         True or 'tolerance': the check in tolerance (:func:`_checked`); 'truncation': the
         check in kx_max (:func:`_checked_truncation`); False: none.
+    memo : _LineMemo or None
+        Internal to the truncation check: the kx lines' ky integrals and the plan of the
+        previous solve, reused by the next (see :class:`_LineMemo`).
 
     Returns
     -------
@@ -930,12 +1006,15 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     from .ground.flexibility_store import FlexibilityStore
 
     if check is None or check:
-        def solve(t, km=kmax, kym=ky_max):
+        memo = _LineMemo()
+
+        def solve(t, km=kmax, kym=ky_max, memo=None):
             return line_response(ground, load, x, y, flexibility=flexibility, kmax=km, tolerance=t,
                                  window=window, nx=nx, ky_max=kym, integrand=integrand, n_out=n_out,
-                                 needs_y0=needs_y0, names=names, store=store, check=False, aux=aux)
+                                 needs_y0=needs_y0, names=names, store=store, check=False, aux=aux,
+                                 memo=memo)
 
-        first = solve(tolerance)
+        first = solve(tolerance, memo=memo)
         mode = check_mode(first.info) if check is None else (check if isinstance(check, str) else "tolerance")
         first.info["check_reason"] = first.info.get("check_reason") if check is None else f"asked ({mode})"
         if mode == "truncation" and kmax is not None and check is None:
@@ -945,11 +1024,15 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
             return first
         edges = (-load.half_length, load.half_length)
         if mode == "truncation":
-            return _checked_truncation(solve, first, tolerance, edges)
+            return _checked_truncation(lambda t, km, kym: solve(t, km, kym, memo=memo), first, tolerance, edges)
         res = _checked(solve, tolerance, edges=edges, first=first)
         res.info["check_reason"] = first.info["check_reason"]
         return res
-    p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility)
+    p = _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility,
+                   inner=memo.plan if memo is not None else None)
+    hits0 = 0
+    if memo is not None:
+        memo.plan, hits0 = p, memo.hits
     if store is None:
         store = load.speed == 0 and not isinstance(flexibility, FlexibilityStore)
     if store is True:
@@ -967,11 +1050,21 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     def call(kx, J, J0, X):
         return integrand(kx, J, J0) if aux is None else integrand(kx, J, J0, X)
 
-    def kx_integrand(kxs):
-        """The kx-integrands (n_out, L) at kx nodes: the ky integral(s), then ``integrand``."""
+    def solved_lines(kxs):
+        """(n_q, L): J on y0, J0 on y = 0 and aux's rows at kx lines (the ky integrals)."""
         J = _ky_integrals(flex, ground, load, kxs, y, tol, p.ky_lim, stats)
         J0 = J if (not needs_y0 or y == 0.0) else _ky_integrals(flex, ground, load, kxs, 0.0, tol, p.ky_lim, stats)
-        return call(kxs, J, J0, None if aux is None else aux(kxs))
+        rows = [J[None], J0[None]] + ([] if aux is None else [np.asarray(aux(kxs), complex).reshape(-1, kxs.size)])
+        return np.concatenate(rows)
+
+    def lines(kxs):
+        """(J, J0, X) at kx lines, from the memo where a truncation check's re-solve meets a line again."""
+        V = solved_lines(kxs) if memo is None else memo.values((tol, p.ky_lim, y, needs_y0), kxs, solved_lines)
+        return V[0], V[1], (None if aux is None else V[2:])
+
+    def kx_integrand(kxs):
+        """The kx-integrands (n_out, L) at kx nodes: the ky integral(s), then ``integrand``."""
+        return call(kxs, *lines(kxs))
 
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
     fine_k, fine_w = np.zeros(0), np.zeros((n_out, 0), complex)
@@ -980,9 +1073,8 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     if p.cmid.size:
         cnodes = p.cmid[:, None] + p.chalf[:, None] * _XC[None, :]
         ck = np.concatenate([s * cnodes.ravel() for s in p.signs])
-        J = _ky_integrals(flex, ground, load, ck, y, tol, p.ky_lim, stats)
-        J0 = J if (not needs_y0 or y == 0.0) else _ky_integrals(flex, ground, load, ck, 0.0, tol, p.ky_lim, stats)
-        X = None if aux is None else np.asarray(aux(ck)).reshape(-1, len(p.signs), p.cmid.size, _NC)
+        J, J0, X = lines(ck)
+        X = None if X is None else X.reshape(-1, len(p.signs), p.cmid.size, _NC)
         J = J.reshape(len(p.signs), p.cmid.size, _NC)
         J0 = J0.reshape(len(p.signs), p.cmid.size, _NC)
         fk, fJ, fJ0, fX, fw = [], [], [], [], []
@@ -1036,6 +1128,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
             "kmax_x": p.kx_max, "kmax_y": p.ky_lim,
             "kx_nodes": int(kn.size), "kx_lines_evaluated": int(n_lines[0] + n_tail_lines),
             "kx_dynamic": p.KA, "window": p.X, "tolerance": tol, "kx_levels": r.levels - 1,
+            "kx_lines_reused": 0 if memo is None else memo.hits - hits0, "kx_panels_kept": p.reused_panels,
             "kx_mirror": p.mirror or "none", "kx_tail_decay": decay, "half_length": load.half_length,
             "kx_singular_reach": _reach(p.sing), "kx_axis_singularities": _on_axis(p),
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}

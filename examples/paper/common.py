@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import sys
 import time
@@ -157,8 +158,15 @@ def job_cost(ground, load, track, c, v_s) -> float:
     """Estimated relative cost of u_max at speed c [m/s]: grows with c / v_S (the moving
     load's kx range widens), CHECKED_COST times more where the convergence check runs
     (poro_model.transforms.near_real_pole)."""
-    checked = near_real_pole(ground, replace(load, speed=float(c)))
-    return (1.0 + c / v_s) * (CHECKED_COST if checked else 1.0)
+    return (1.0 + c / v_s) * (CHECKED_COST if _checked_prior(ground, load, float(c)) else 1.0)
+
+
+@functools.lru_cache(maxsize=4096)
+def _checked_prior(ground, load, c) -> bool:
+    """near_real_pole at speed c, once per (ground, load, c): its singular-point scan (~0.1 s)
+    runs in the main process before the jobs are queued, and a curve asks twice (its first
+    pass's costs, and the work that pass unlocks)."""
+    return near_real_pole(ground, replace(load, speed=c))
 
 
 # ----------------------------------------------------------------------------------------
