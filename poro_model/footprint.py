@@ -53,8 +53,9 @@ _J1_PEAK = 0.43611742   # max of j1(z) (at z = 2.0816)
 
 
 def spherical_j1(z) -> np.ndarray:
-    """j1(z) = (sin z - z cos z)/z^2 (series below |z| = 1e-2)."""
-    z = np.asarray(z, float)
+    """j1(z) = (sin z - z cos z)/z^2 (series below |z| = 1e-2); real or complex z (entire)."""
+    z = np.asarray(z)
+    z = z if np.iscomplexobj(z) else z.astype(float)
     small = np.abs(z) < 1e-2
     zs = np.where(small, 1.0, z)
     big = (np.sin(zs) - zs * np.cos(zs)) / zs ** 2
@@ -72,6 +73,7 @@ class _Weight:
 
     omega = 0.0
     speed = 0.0
+    complex_ky = True   # the weights are entire functions of ky (the ky arc may be taken)
 
     def __init__(self, func, half_width: float, scale: float):
         self.func = func
@@ -81,7 +83,8 @@ class _Weight:
     def spectrum(self, kx, ky) -> np.ndarray:
         if np.ndim(ky) == 0:
             return self.scale
-        return self.func(np.asarray(ky, float))
+        ky = np.asarray(ky)
+        return self.func(ky if np.iscomplexobj(ky) else ky.astype(float))
 
 
 def _ky_max(half_width: float, tolerance: float) -> float:

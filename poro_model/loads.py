@@ -59,13 +59,19 @@ class RectangularLoad:
         """Uniform pressure Q0/(4ab) [Pa]."""
         return self.amplitude / (4.0 * self.half_length * self.half_width)
 
+    #: spectrum(0, ky) is an entire function of ky, given for complex ky too (the line path's
+    #: ky arc through the complex plane may be taken with this load)
+    complex_ky = True
+
     def spectrum(self, kx, ky) -> np.ndarray:
         """q^(kx, ky) = Q0/(4 pi^2) sinc(kx a) sinc(ky b), sinc(u) = sin(u)/u, sinc(0) = 1.
 
-        [Pa m^2 per (rad/m)^2 = N m^2]; broadcasts over kx and ky [rad/m].
+        [Pa m^2 per (rad/m)^2 = N m^2]; broadcasts over kx and ky [rad/m]. A complex ky (a
+        ky integration contour off the real axis) gives the entire function's continuation.
         """
         kx = np.asarray(kx, dtype=float)
-        ky = np.asarray(ky, dtype=float)
+        ky = np.asarray(ky)
+        ky = ky if np.iscomplexobj(ky) else ky.astype(float)
         return (self.amplitude / (4.0 * math.pi ** 2)
                 * np.sinc(kx * self.half_length / math.pi)
                 * np.sinc(ky * self.half_width / math.pi))

@@ -17,9 +17,15 @@ Two paths:
   u_z(x, y0) = int dkx e^{i kx x} I(kx),  I(kx) = 2 int_0^inf G q^ cos(ky y0) dky.
   The ky integral is done per kx line with adaptive, vectorised Gauss-Kronrod (G7-K15)
   panels on the "dynamic" range kr < K_dyn(Omega) (body-wave branch points and nearly real
-  mode poles; breakpoints at sqrt(k_f^2 - kx^2)), and beyond K_dyn, where G is smooth, by
-  sampling kr*G on coarse geometric panels and interpolating it onto fine panels that
-  resolve the oscillation of sinc(ky b) cos(ky y0) (no extra G evaluations). The kx
+  mode poles), and beyond K_dyn, where G is smooth, by sampling kr*G on coarse geometric
+  panels and interpolating it onto fine panels that resolve the oscillation of
+  sinc(ky b) cos(ky y0) (no extra G evaluations). The dynamic range is integrated along an
+  arc into the complex ky plane (:func:`_contour`, on the side where a passive ground has no
+  singularity), which keeps the quadrature a distance ~ 0.3 K_dyn away from the nearly real
+  mode poles: measured on the seed's 18 m Biot layer (K = 1e-9, 64 Hz, 165 lines), 2.6x
+  fewer G evaluations at tolerance 1e-4 and an error 5e-8 instead of 6e-5 (of max |J|).
+  Lines whose G cannot be continued (a user's or a store's G, Omega = 0) stay on the axis
+  (panels with breakpoints at sqrt(k_f^2 - kx^2) and the one-pole fit). The kx
   integral is the same construction one level up: adaptive G7-K15 panels on the dynamic kx
   range (error measured on u(x) at check points of the x window), coarse sampling of the
   smooth J(kx) = I(kx)/sinc(kx a) plus interpolation beyond it, then a direct sum at the
@@ -74,7 +80,7 @@ import numpy as np
 
 from .direct_sum import direct_sum
 from .ground.layers import Ground, Rigid
-from .ground.stiffness import surface_flexibility
+from .ground.stiffness import complex_surface_flexibility, surface_flexibility
 from .line_singularities import LineSingularities, graded_breakpoints, line_singularities
 
 __all__ = [
@@ -516,6 +522,11 @@ def _sub_rule(m):
 _SUB_RULES = {}
 _KY_DIV = 12.0  # first ky panels of the dynamic range: width <= min(osc, kd / _KY_DIV)
 _KY_TOL = 0.25  # ky panels: abs tolerance tol * scale * _KY_TOL
+#: the smooth ky range's geometric panels: ratio of their edges. Measured (seed 4.1 case,
+#: K = 1e-9, 64 Hz, 0.5 v_S, 165 lines to kx = -300, ky_max = 534, against tolerance 1e-9): the
+#: error of J at tolerance 1e-4 stays 5.4e-8 of max |J| for ratios 1.6 to 3 (7e-8 at 4), with
+#: 21.6e3 G evaluations at 1.6, 14.7e3 at 2.5
+_KY_TAIL_RATIO = 2.5
 
 
 def _ragged(counts):
@@ -582,6 +593,7 @@ class _KyPlan:
     lo: np.ndarray
     hi: np.ndarray
     line: np.ndarray
+    kcore: np.ndarray
 
 
 def _ky_plan(ground, load, kx, Om, y0, ky_max) -> _KyPlan:
@@ -605,7 +617,7 @@ def _ky_plan(ground, load, kx, Om, y0, ky_max) -> _KyPlan:
     e1 = s1 + np.maximum.reduce([0.5 * s1, 0.5 * kxa[tl], 0.05 * kd[tl], np.full(tl.size, 1e-9)])
     one = e1 >= ky_max
     with np.errstate(divide="ignore", invalid="ignore"):
-        mg = np.where(one, 0, np.maximum(1, np.ceil(np.log(ky_max / e1) / math.log(1.6)))).astype(int)
+        mg = np.where(one, 0, np.maximum(1, np.ceil(np.log(ky_max / e1) / math.log(_KY_TAIL_RATIO)))).astype(int)
     owner, j = _ragged(mg + 1)
     s1o, e1o, mgo = s1[owner], e1[owner], mg[owner]
     first = j == 0
@@ -626,7 +638,54 @@ def _ky_plan(ground, load, kx, Om, y0, ky_max) -> _KyPlan:
     bp[kcore <= 0] = np.nan
     bp.sort(axis=1)
     lo, hi, line = _split_intervals(bp, np.minimum(osc, kd / _KY_DIV))
-    return _KyPlan(kd, osc, tl[owner], 0.5 * (pa + pb), 0.5 * (pb - pa), lo, hi, line)
+    return _KyPlan(kd, osc, tl[owner], 0.5 * (pa + pb), 0.5 * (pb - pa), lo, hi, line, kcore)
+
+
+# ----------------------------------------------------------------------------------------
+# the dynamic ky range on a contour through the complex ky plane
+# ----------------------------------------------------------------------------------------
+#: take the dynamic ky range off the real axis where G allows it (False: always on the axis)
+KY_CONTOUR = True
+#: the contour's height: delta = CONTOUR_HEIGHT x kcore ...
+CONTOUR_HEIGHT = 0.3
+#: ... but at most CONTOUR_GROWTH / max(b, |y0|): the weight sinc(ky b) cos(ky y0) grows like
+#: exp(delta max(b, |y0|)) off the axis, and the integral is that much smaller than its integrand
+CONTOUR_GROWTH = 1.0
+#: first panels along the contour (then adaptive, like the axis' panels)
+CONTOUR_PANELS = 2
+
+
+def _contour_lines(flex, ground, load, Om, p) -> np.ndarray:
+    """Lines whose dynamic ky range [0, kcore] goes on the contour (:func:`_contour`): the
+    package's own G (analytic in kr, continued by ``complex_surface_flexibility``; not a store
+    or a user's function), a load whose ky spectrum is given for complex ky (``complex_ky``),
+    Omega != 0 (the side of the contour is Omega's) and a dynamic range
+    kcore >= 1 / max(depth of the layers, b): below it the layers hold no mode (their cutoffs
+    need k h ~ 1) and the arc gains nothing; there the quasi-static Biot layer (slow-wave
+    diffusion, |k_slow| h ~ 0.3) is where the continuation was measured off by 1.6e-3 (the
+    default case, Omega = 2.5e-4 rad/s)."""
+    func = flex.func if isinstance(flex, CountingFlexibility) else flex
+    if (not KY_CONTOUR or func is not surface_flexibility or not _media(ground)
+            or not getattr(load, "complex_ky", False)):
+        return np.zeros(Om.shape, bool)
+    return (p.kcore * max(ground.depth, load.half_width) >= 1.0) & (Om != 0)
+
+
+def _contour(t, kc, delta, sign):
+    """ky(t) = t + i sign delta sin(pi t / kc) on t in [0, kc], and dky/dt.
+
+    G(sqrt(kx^2 + ky^2), Omega) is analytic in ky between [0, kc] and this arc when the arc
+    bends to the side sign = sign(Omega): there Im ky^2 has Omega's sign, where a passive
+    ground has neither poles (its modes' k_n^2 lie on the other side: e^{i(Omega t - k x)}
+    decays along x > 0 for Omega > 0 when Im k_n < 0) nor the cut of its half-space's
+    sqrt(kr^2 - k^2) (Im k^2 also on the other side). So the integral along the arc equals the
+    axis' (Cauchy), and the arc keeps a distance ~ delta from the nearly real poles that make
+    the axis' integrand peaked (an undamped ground's poles on the axis: the arc gives the
+    limit of vanishing damping, the causal one). At t = 0 and t = kc the arc meets the axis:
+    the integral starts at ky = 0 (J = 2 int_0) and continues on the axis' smooth range."""
+    ph = np.pi * t / kc
+    ky = t + 1j * sign * delta * np.sin(ph)
+    return ky, 1.0 + 1j * sign * delta * (np.pi / kc) * np.cos(ph)
 
 
 def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
@@ -636,7 +695,9 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex. The smooth range: coarse samples
     of kr G (one G call for all lines) interpolated onto fine panels, i.e. effective weights W
     with int interp(kr G) w(ky) / kr dky = W . (kr G)(coarse nodes); the dynamic range:
-    :func:`adaptive_gk` with the one-pole fit, tolerance tol * scale * _KY_TOL.
+    :func:`adaptive_gk` with the one-pole fit, tolerance tol * scale * _KY_TOL, along the
+    arc of :func:`_contour` (lines of :func:`_contour_lines`) or on the axis (the others, and
+    lines where the continuation of G fails at a point).
     """
     kx = np.asarray(kx, float)
     L = kx.size
@@ -660,21 +721,58 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
             tot[sel] = np.einsum("pj,pj->p", (w * weight(ky) / krf) @ M, Gc[sel])
         Jt = _bincount_complex(p.pl, tot, L)
 
-    def fun(ln, ky):
-        kr = np.sqrt(kx[ln][:, None] ** 2 + ky ** 2)
-        g = flex(ground, kr, np.broadcast_to(Om[ln][:, None], kr.shape))
-        sing = ~np.isfinite(g)
-        if sing.any():
-            g = np.where(sing, 0.0, g)
-        return g * weight(ky)
+    on_arc = _contour_lines(flex, ground, load, Om, p)
+    kc = np.where(on_arc, p.kcore, 1.0)
+    delta = np.where(on_arc, np.minimum(CONTOUR_HEIGHT * p.kcore, CONTOUR_GROWTH / max(load.half_width, abs(y0))),
+                     0.0)
+    sign = np.sign(Om)
+    failed = np.zeros(L, bool)
+
+    def fun(ln, t):
+        out = np.zeros(t.shape, complex)
+        axis = ~on_arc[ln]
+        if axis.any():
+            la, ky = ln[axis], t[axis]
+            kr = np.sqrt(kx[la][:, None] ** 2 + ky ** 2)
+            g = flex(ground, kr, np.broadcast_to(Om[la][:, None], kr.shape))
+            out[axis] = np.where(np.isfinite(g), g, 0.0) * weight(ky)
+        if not axis.all():
+            lc = ln[~axis]
+            ky, jac = _contour(t[~axis], kc[lc][:, None], delta[lc][:, None], sign[lc][:, None])
+            g, ok = complex_surface_flexibility(ground, np.sqrt(kx[lc][:, None] ** 2 + ky ** 2), Om[lc])
+            if isinstance(flex, CountingFlexibility):
+                flex.count += g.size
+            failed[lc[~ok.all(axis=1)]] = True
+            out[~axis] = g * weight(ky) * jac
+        return out
 
     # tolerance: relative to a scale of |J| from the smooth part and a static estimate
     g_ref = np.abs(flex(ground, np.maximum(p.kd, 1e-6), Om)) * p.kd  # |G| kr at the dynamic edge
     scale = np.maximum(np.abs(Jt), 2.0 * s0 * g_ref)
     if p.lo.size == 0:
         return Jt
-    r = adaptive_gk(fun, p.lo, p.hi, p.line, tol * scale * _KY_TOL, pole_fit=True, stats=stats)
-    return _bincount_complex(r.line, r.sums, L) + Jt
+    lo, hi, line = _arc_panels(p, on_arc)
+    r = adaptive_gk(fun, lo, hi, line, tol * scale * _KY_TOL, pole_fit=True, stats=stats)
+    Jd = _bincount_complex(r.line, r.sums, L)
+    if failed.any():   # a point the continuation does not reach: those lines on the axis
+        on_arc &= ~failed
+        sel = failed[p.line]
+        r = adaptive_gk(fun, p.lo[sel], p.hi[sel], p.line[sel], tol * scale * _KY_TOL, pole_fit=True, stats=stats)
+        Jd[failed] = _bincount_complex(r.line, r.sums, L)[failed]
+    return Jd + Jt
+
+
+def _arc_panels(p, on_arc):
+    """First panels of the dynamic ky range: the axis' (p.lo, p.hi) for lines on the axis,
+    CONTOUR_PANELS equal panels in t over [0, kcore] for lines on the arc."""
+    axis = ~on_arc[p.line]
+    arc = np.flatnonzero(on_arc)
+    j = np.arange(CONTOUR_PANELS)
+    h = (p.kcore[arc] / CONTOUR_PANELS)[:, None]
+    lo = np.concatenate([p.lo[axis], (j[None, :] * h).ravel()])
+    hi = np.concatenate([p.hi[axis], ((j[None, :] + 1) * h).ravel()])
+    line = np.concatenate([p.line[axis], np.repeat(arc, CONTOUR_PANELS)])
+    return lo, hi, line
 
 
 def _use_store(store, n_nodes, n_omega):

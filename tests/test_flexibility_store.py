@@ -10,6 +10,7 @@ import math
 import numpy as np
 import pytest
 
+from poro_model import transforms as T
 from poro_model.case import load_case
 from poro_model.fmu.build import DEFAULT_CASE
 from poro_model.ground.flexibility_store import STORE_SAFETY, FlexibilityStore
@@ -87,9 +88,12 @@ def test_store_locates_the_surface_wave_poles_of_a_lightly_damped_layer():
     assert poles.size and np.min(np.abs(poles - kR)) < 1e-3 * kR
 
 
-def test_a6_store_equals_direct_on_a_damped_table_column_set():
+def test_a6_store_equals_direct_on_a_damped_table_column_set(monkeypatch):
     # A6 on 10 Omega columns of the 150 Hz table grid, all kx: the store's A6 within 1e-2 tol
-    # of the direct path (both at tol 1e-3), with >= 5x fewer G evaluations
+    # of the direct path (both at tol 1e-3), with >= 5x fewer G evaluations. The same ky
+    # quadrature on the axis for both (a store's G is not continued off the axis), so that the
+    # difference is the store's interpolation alone
+    monkeypatch.setattr(T, "KY_CONTOUR", False)
     env = Envelope(150.0, 60.0, 10.0, ())
     kx, om, _ = table_grid(CASE.ground, CASE.track, env)
     K, W = np.meshgrid(kx, om[1::24], indexing="ij")

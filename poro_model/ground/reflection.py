@@ -235,7 +235,7 @@ def _surface(Dt, St, kr, od):
     """
     g = _g_direct(Dt, St)
     if od["biot"]:
-        rows = np.flatnonzero(np.any(kr * kr > _DIRECT_TOP * np.abs(od["ksl2"]), axis=0))
+        rows = np.flatnonzero(np.any(np.abs(kr * kr) > _DIRECT_TOP * np.abs(od["ksl2"]), axis=0))
         if rows.size:
             def sub(M):
                 return [[x[..., rows] for x in row] for row in M]

@@ -65,6 +65,7 @@ __all__ = [
     "layer_stiffness",
     "halfspace_stiffness",
     "first_order_matrix",
+    "complex_surface_flexibility",
 ]
 
 
@@ -708,6 +709,35 @@ def _auto_flexibility(ground, kr_b, om_b):
 SLOW_LAYER = 0.3
 
 
+def complex_surface_flexibility(ground: Ground, kr, omega) -> tuple[np.ndarray, np.ndarray]:
+    """G(kr, Omega) at complex kr, the analytic continuation of :func:`surface_flexibility` off
+    the real axis (for integration contours through the complex ky plane).
+
+    kr (R, m) complex with Re kr > 0, omega (R,) real, != 0: rows of one Omega. G is a function
+    of kr^2 made of the layers' plane waves (even in each layer's vertical wavenumber nu, so
+    without branch cuts there) and of the half-space's nu = sqrt(kr^2 - k^2), Re nu >= 0 (the
+    principal root: continuous wherever kr^2 - k^2 stays off the negative real axis, e.g. for
+    Im kr^2 of the sign of Omega with a passive medium). Only the reflection recursion is
+    continued; returns (G, valid) with valid False where the recursion is not used on the real
+    axis (``_modal_valid`` at these points: a grazing wave of a layer, a Biot layer in its
+    drained regime), where G is 0 and must be had otherwise.
+    """
+    from .reflection import reflection_flexibility
+
+    kr = np.asarray(kr, complex)
+    W = np.asarray(omega, float).reshape(-1, 1)
+    if not ground.layers and isinstance(ground.base, Rigid):
+        return np.zeros(kr.shape, complex), np.ones(kr.shape, bool)
+    out = np.empty(kr.shape, complex)
+    step = max(1, _BLOCK // max(kr.shape[1], 1))
+    with np.errstate(all="ignore"):
+        for i in range(0, kr.shape[0], step):
+            sl = slice(i, i + step)
+            out[sl] = reflection_flexibility(ground, np.ascontiguousarray(kr[sl].T), W[sl].T).T
+        valid = _modal_valid(ground, kr, W) & np.isfinite(out)
+    return np.where(valid, out, 0.0), valid
+
+
 def _modal_valid(ground, k, omega):
     """Points of the blocks k, omega (broadcast together) where 'auto' takes the reflection recursion:
     where it would take the modal basis for every medium (Omega != 0, no point of
@@ -724,7 +754,7 @@ def _modal_valid(ground, k, omega):
     for j, med in enumerate(media):
         kj2s = med.wavenumbers_squared(omega)
         if isinstance(med, BiotMedium):        # drained regime: |k_slow| < SLOW_DEGENERACY kr
-            ok &= ~(np.abs(kj2s[1]) < SLOW_DEGENERACY ** 2 * k2)
+            ok &= ~(np.abs(kj2s[1]) < SLOW_DEGENERACY ** 2 * np.abs(k2))
         if j < len(ground.layers) and isinstance(med, BiotMedium):
             ok &= ~(np.abs(kj2s[1]) * ground.layers[j].thickness ** 2 < SLOW_LAYER ** 2)
         if j < len(ground.layers):             # a grazing wave of a layer
