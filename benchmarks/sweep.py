@@ -20,10 +20,11 @@ Case: examples/cases/seed_4_1_K1e-9.toml (18 m Biot layer, K = 1e-9, on a stiff 
   and the ratios of time, CPU time and G evaluations. Its error against the reference is
   printed too (that engine had no convergence check near nearly real poles).
 
-The issue's target, a sweep <= 0.1x that engine's time within 0.5 % of the reference, needs a
-fast path for the moving load (a G store in (kr, Omega) with the poles subtracted); it is not
-built (``"fast_path": null`` in the JSON line): the ratios measure what the shared engine
-changes (G by reflection matrices, one BLAS thread per worker, the check) did to a sweep.
+The issue's target is a sweep <= 0.1x that engine's time within 0.5 % of the reference. The
+fast path of the moving load is the ky arc (``poro_model.transforms.KY_CONTOUR``: each kx
+line's dynamic ky range integrated along an arc into the complex ky plane, away from the nearly
+real mode poles) with the smooth range's wider panels; ``"fast_path"`` in the JSON line names
+it. A G store in (kr, Omega) shared across speeds (the poles subtracted) is not built.
 
 Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--baseline] [--make-reference]
 Ends with one JSON line.
@@ -56,6 +57,7 @@ REFERENCE = HERE / "data" / "sweep_4_1_reference.json"
 FREQUENCY = 64.0
 TOP_SPEED = 0.9      # x v_S
 REF_TOLERANCE = 1e-5
+FAST_PATH = "ky arc (transforms.KY_CONTOUR), smooth ky panels of ratio 3, the truncation check's line memo"
 
 
 def setup(n_speeds: int):
@@ -171,13 +173,13 @@ def main():
               f"{cpu / old['cpu_seconds_process_tree']:.3f}, evaluations {res.evaluations / old['evaluations']:.3f} "
               f"(goal <= 0.1)")
         old.update(max_error=float(err_old.max()), u_max=None)
-    print("  fast path for the moving load (G store in (kr, Omega), poles subtracted): not built")
+    print(f"  fast path for the moving load: {FAST_PATH}")
     print(f"  load average before/after: {load0[0]:.1f} / {os.getloadavg()[0]:.1f} (2 cores)")
     print(json.dumps({"speeds": int(speeds.size), "workers": args.workers, "tolerance": args.tolerance,
                       "seconds": wall, "cpu_seconds": cpu,
                       "evaluations": int(res.evaluations), "max_error": float(err.max()),
                       "max_error_normalized": float(err_norm.max()),
-                      "reference_vs_hankel_c0": float(ru[0] / ref["u0_hankel"] - 1), "fast_path": None,
+                      "reference_vs_hankel_c0": float(ru[0] / ref["u0_hankel"] - 1), "fast_path": FAST_PATH,
                       "baseline": old,
                       "load_before": load0[0], "load_after": os.getloadavg()[0]}))
 

@@ -526,7 +526,7 @@ _KY_TOL = 0.25  # ky panels: abs tolerance tol * scale * _KY_TOL
 #: K = 1e-9, 64 Hz, 0.5 v_S, 165 lines to kx = -300, ky_max = 534, against tolerance 1e-9): the
 #: error of J at tolerance 1e-4 stays 5.4e-8 of max |J| for ratios 1.6 to 3 (7e-8 at 4), with
 #: 21.6e3 G evaluations at 1.6, 14.7e3 at 2.5
-_KY_TAIL_RATIO = 2.5
+_KY_TAIL_RATIO = 3.0
 
 
 def _ragged(counts):
