@@ -78,7 +78,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .direct_sum import direct_sum
+from .direct_sum import MIN_NODE_RUN, NodeRun, direct_sum
 from .ground.layers import Ground, Rigid
 from .ground.stiffness import complex_surface_flexibility, surface_flexibility
 from .line_singularities import LineSingularities, graded_breakpoints, line_singularities
@@ -522,10 +522,11 @@ def _sub_rule(m):
 _SUB_RULES = {}
 _KY_DIV = 12.0  # first ky panels of the dynamic range: width <= min(osc, kd / _KY_DIV)
 _KY_TOL = 0.25  # ky panels: abs tolerance tol * scale * _KY_TOL
-#: the smooth ky range's geometric panels: ratio of their edges. Measured (seed 4.1 case,
-#: K = 1e-9, 64 Hz, 0.5 v_S, 165 lines to kx = -300, ky_max = 534, against tolerance 1e-9): the
-#: error of J at tolerance 1e-4 stays 5.4e-8 of max |J| for ratios 1.6 to 3 (7e-8 at 4), with
-#: 21.6e3 G evaluations at 1.6, 14.7e3 at 2.5
+#: the smooth ky range's geometric panels: ratio of their edges. Measured against tolerance
+#: 1e-9 (245 lines to kx = -300): the error of J at tolerance 1e-4 is the same for ratios 1.6
+#: and 3 on y0 = 0 (<= 1.3e-7 of max |J|: seed 4.1 K = 1e-9 at 0.9 v_S and K = 1e-7 at
+#: 1.075 v_S, the default case under a 1.5 m footprint, the soft site), 6.3e-7 against 2e-9 on
+#: an offset line y0 = 6 m (2.4e-6 at ratio 4), with 30-37 % fewer G evaluations than at 1.6
 _KY_TAIL_RATIO = 3.0
 
 
@@ -835,6 +836,7 @@ class LineResult:
     lines: dict = None
     nodes: np.ndarray = None     # kx nodes [rad/m] of the direct sum (both signs)
     weights: np.ndarray = None   # (n_out, n_nodes) weights times integrands
+    runs: list = ()              # uniform runs among the nodes (direct_sum.NodeRun)
 
     @property
     def track_lines(self):
@@ -844,7 +846,7 @@ class LineResult:
         """Every output (n_out, len(x)) at any points x [m] of the line, by the same direct
         kx sum as ``u`` (no new G evaluation; the accuracy of the quadrature holds on the
         window [-info['window'], info['window']])."""
-        return direct_sum(self.nodes, self.weights, x)
+        return direct_sum(self.nodes, self.weights, x, self.runs)
 
 
 def _doppler_points(ground, load):
@@ -1166,6 +1168,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
 
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
     fine_k, fine_w = np.zeros(0), np.zeros((n_out, 0), complex)
+    fine_runs = []
     n_tail_lines = 0
     decay = None
     if p.cmid.size:
@@ -1176,8 +1179,11 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         J = J.reshape(len(p.signs), p.cmid.size, _NC)
         J0 = J0.reshape(len(p.signs), p.cmid.size, _NC)
         fk, fJ, fJ0, fX, fw = [], [], [], [], []
+        off = 0
         for sel, kf, w, M in _fine_groups(p.cmid, p.chalf, p.oscx):
             for si, s in enumerate(p.signs):
+                fine_runs += _fine_node_runs(off, s * kf, s * 2.0 * p.chalf[sel])
+                off += kf.size
                 fk.append((s * kf).ravel())
                 fJ.append((J[si, sel] @ M.T).ravel())
                 fJ0.append((J0[si, sel] @ M.T).ravel())
@@ -1194,8 +1200,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     # check values: every output at the check points; errors relative to each output's
     # magnitude estimated from the first pass (plus the smooth range)
     xc = p.xcheck
-    tail_check = p.full((np.exp(1j * np.outer(fine_k, xc))[None] * fine_w[:, :, None]).sum(axis=1)) \
-        if fine_k.size else np.zeros((n_out, xc.size))
+    tail_check = p.full(direct_sum(fine_k, fine_w, xc, fine_runs)) if fine_k.size else np.zeros((n_out, xc.size))
     n_lines = [0]
 
     def funx(line, kxn):
@@ -1214,11 +1219,13 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
                     norm=norm, max_level=30, keep=True)
     kn = np.concatenate([r.nodes.ravel(), fine_k])
     wI = np.concatenate([r.weights.ravel()[None] * r.extra.reshape(n_out, -1), fine_w], axis=1)
+    runs = [NodeRun(u.idx + r.nodes.size, u.k0, u.dk) for u in fine_runs]
     if p.mirror:  # the nodes of kx < 0: I(-kx) = I(kx) (c = 0) or conj(I(kx)) (omega = 0)
+        runs += [NodeRun(u.idx + kn.size, -u.k0, -u.dk) for u in runs]
         kn = np.concatenate([kn, -kn])
         wI = np.concatenate([wI, wI if p.mirror == "even" else np.conj(wI)], axis=1)
     xs = p.xs
-    res = LineResult(xs, None, {}, None, kn, wI)
+    res = LineResult(xs, None, {}, None, kn, wI, runs)
     u = res.evaluate(xs)
     solved = flexibility.evaluations if isinstance(flexibility, FlexibilityStore) else flex.count
     info = {"evaluations": solved + p.plan_evaluations, "plan_evaluations": p.plan_evaluations,
@@ -1231,7 +1238,19 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
             "kx_singular_reach": _reach(p.sing), "kx_axis_singularities": _on_axis(p),
             "ky_passes": stats.passes, "pole_fits": stats.pole_fits, "ky_max_level": stats.max_level}
     names = tuple(names) if names is not None else tuple(f"out{i}" for i in range(1, n_out))
-    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)}, kn, wI)
+    return LineResult(xs, u[0], info, {n: u[i] for i, n in enumerate(names, start=1)}, kn, wI, runs)
+
+
+def _fine_node_runs(off, kf, width):
+    """The uniform runs of a group of smooth-range panels' fine nodes kf (P, m _NF), laid out
+    panel by panel from ``off`` in the node array, sub-panel-major: node j of the m equal
+    sub-panels of panel i is k0 + q dk, dk = width_i / m. Only runs of >= MIN_NODE_RUN."""
+    P, n = kf.shape
+    m = n // _NF
+    if m < MIN_NODE_RUN:
+        return []
+    base = np.arange(m)[None, :] * _NF + np.arange(_NF)[:, None]       # (NF, m)
+    return [NodeRun(off + i * n + base, kf[i, :_NF].copy(), float(width[i]) / m) for i in range(P)]
 
 
 # ----------------------------------------------------------------------------------------
