@@ -417,7 +417,7 @@ class Accepted:
 
 
 def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=40,
-                keep=False, stats=None) -> Accepted:
+                keep=False, stats=None, mapping=None) -> Accepted:
     """Vectorised adaptive G7-K15 over many panels of many integrals (the one adaptive rule).
 
     fun(line (P,), k (P, 15)) -> values (P, 15) of a scalar integrand or (P, 15, m) of m
@@ -433,12 +433,20 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
     acc = {"s": [], "l": [], "k": [], "w": [], "x": []}
     scale = None
     level = 0
+    origin, mscale = (None, None) if mapping is None else mapping
     while lo.size:
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         k = mid[:, None] + half[:, None] * GK_NODES[None, :]
+        jac = None
+        if origin is not None:     # k = origin + scale u^2 on mapped panels (u: the panel's variable)
+            mapped = np.isfinite(origin)[:, None]
+            jac = np.where(mapped, 2.0 * np.abs(mscale)[:, None] * k, 1.0)   # |dk/du|: u runs from k* outwards
+            k = np.where(mapped, origin[:, None] + mscale[:, None] * k * k, k)
         v, extra = fun(line, k) if keep else (fun(line, k), None)
         wk = (half[:, None] * GK_WK[None, :])
         wg = (half[:, None] * GK_WG[None, :])
+        if jac is not None:
+            wk, wg = wk * jac, wg * jac
         if v.ndim == 3:
             sk = np.einsum("pn,pnm->pm", wk, v)
             sg = np.einsum("pn,pnm->pm", wg, v)
@@ -470,6 +478,8 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
         lo, hi, line, midb = lo[bad], hi[bad], line[bad], mid[bad]
         lo, hi, line = (np.concatenate([lo, midb]), np.concatenate([midb, hi]),
                         np.concatenate([line, line]))
+        if origin is not None:
+            origin, mscale = np.tile(origin[bad], 2), np.tile(mscale[bad], 2)
         level += 1
         if stats is not None:
             stats.passes += 1
@@ -994,6 +1004,50 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility
                      sing.evaluations if fresh else 0, k_lo, reused)
 
 
+#: panels next to a singular point of J go through k = k* +- W u^2 (:func:`_singular_maps`)
+SINGULAR_MAP = True
+#: ... when the point is sharp: its distance d from the axis below this fraction of the panel
+MAP_SHARPNESS = 0.1
+
+
+def _singular_maps(p):
+    """The first dynamic kx panels with the ones next to a singular point k* of J (an inverse
+    square-root branch point, J ~ (kx - kx*)^(-1/2) at d -> 0) in the variable u of
+    kx = k* + W u^2 (k* at the left end) or kx = k* - W u^2 (at the right end), u in [0, 1]:
+    J dkx = 2 W u J du is smooth in u (the branch point's 1/sqrt becomes a constant), so the
+    adaptive rule needs no geometric refinement towards k*. A panel with a singular point at
+    both ends is halved first. Only sharp points are mapped, d < MAP_SHARPNESS x the panel's
+    width: a broad one (d ~ W, e.g. Biot K = 1e-7) leaves J smooth on the panel, where the map
+    would only crowd the nodes at k* (measured: 16 % more kx lines at K = 1e-7, 0.5 v_S).
+    Returns (lo, hi, (origin, scale)) for :func:`adaptive_gk`."""
+    ok = np.isfinite(p.sing.kx) & np.isfinite(p.sing.distance)
+    sk, sd = p.sing.kx[ok], p.sing.distance[ok]
+    lo, hi = p.lo, p.hi
+
+    def ends(lo, hi):
+        """Whether each panel's left / right end is a sharp singular point (sk ascending)."""
+        w = hi - lo
+        if sk.size == 0:
+            return np.zeros(lo.shape, bool), np.zeros(lo.shape, bool)
+        out = []
+        for e in (lo, hi):
+            i = np.minimum(np.searchsorted(sk, e), sk.size - 1)
+            out.append((sk[i] == e) & (sd[i] < MAP_SHARPNESS * w))
+        return tuple(out)
+
+    left, right = ends(lo, hi)
+    both = left & right
+    if both.any():
+        m = 0.5 * (lo[both] + hi[both])
+        lo = np.concatenate([lo[~both], lo[both], m])
+        hi = np.concatenate([hi[~both], m, hi[both]])
+        left, right = ends(lo, hi)
+    origin = np.where(left, lo, np.where(right, hi, np.nan))
+    scale = np.where(left, hi - lo, np.where(right, lo - hi, 0.0))
+    mapped = left | right
+    return np.where(mapped, 0.0, lo), np.where(mapped, 1.0, hi), (origin, scale)
+
+
 def _nested_panels(inner, bp, k_lo, KA, hx):
     """First dynamic panels of a re-solve whose dynamic range [k_lo, KA] contains the previous
     plan's [inner.k_lo, inner.KA]: the previous panels there, unchanged, and new panels (width
@@ -1215,8 +1269,9 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
 
     # with a mirror the check points are symmetric, so the per-panel bound holds for the
     # panel and for its mirror image alike
-    r = adaptive_gk(funx, p.lo, p.hi, np.zeros(p.lo.size, int), np.array([tol / 4.0]),
-                    norm=norm, max_level=30, keep=True)
+    lo, hi, mapping = _singular_maps(p) if SINGULAR_MAP else (p.lo, p.hi, None)
+    r = adaptive_gk(funx, lo, hi, np.zeros(lo.size, int), np.array([tol / 4.0]),
+                    norm=norm, max_level=30, keep=True, mapping=mapping)
     kn = np.concatenate([r.nodes.ravel(), fine_k])
     wI = np.concatenate([r.weights.ravel()[None] * r.extra.reshape(n_out, -1), fine_w], axis=1)
     runs = [NodeRun(u.idx + r.nodes.size, u.k0, u.dk) for u in fine_runs]

@@ -146,3 +146,40 @@ def test_check_mode_reads_the_plan_and_the_tail():
     assert T.check_mode(dict(base, kx_singular_reach=400.0)) == "truncation"
     assert T.check_mode(dict(base, kx_tail_decay=[1.2, 0.5])) == "truncation"
     assert T.check_mode(dict(base, kx_tail_decay=None)) is None
+
+
+def test_singular_maps_cover_the_same_panels():
+    k9 = load_case("examples/cases/seed_4_1_K1e-9.toml")
+    p = T._line_plan(k9.ground, replace(k9.load, frequency=64.0, speed=0.5 * V_S_BIOT), None, 1e-4, None, None,
+                     None, 801)
+    lo, hi, (origin, scale) = T._singular_maps(p)
+    mapped = np.isfinite(origin)
+    assert mapped.sum() >= 0.5 * p.sing.kx.size        # most of K = 1e-9's points are sharp
+    assert np.all(np.isin(origin[mapped], p.sing.kx))
+    # the mapped panels' k ranges: [k*, k* + W] or [k* - |W|, k*]; with the others they tile
+    # the dynamic range as the planned panels do
+    a = np.where(mapped, np.minimum(origin, origin + scale), lo)
+    b = np.where(mapped, np.maximum(origin, origin + scale), hi)
+    order = np.argsort(a)
+    assert a[order][0] == p.lo.min() and b[order][-1] == p.hi.max()
+    assert np.allclose(a[order][1:], b[order][:-1], rtol=0, atol=1e-12)
+
+
+def test_singular_maps_save_kx_lines_at_the_same_accuracy(monkeypatch):
+    # J ~ (kx - kx*)^(-1/2) next to each sharp singular point: in u (kx = kx* + W u^2) the
+    # adaptive rule needs no geometric refinement towards kx*. Measured on K = 1e-9 at 0.5 and
+    # 0.9 v_S: 23 % fewer kx lines, the same error against tolerance 1e-6 (K = 1e-7, whose
+    # points are broad, is left as it was: within 2 % of the lines)
+    k9 = load_case("examples/cases/seed_4_1_K1e-9.toml")
+    load = replace(k9.load, frequency=64.0, speed=0.5 * V_S_BIOT)
+    ref = T.line_response(k9.ground, load, tolerance=1e-6, check=False)
+    out = {}
+    for on in (False, True):
+        monkeypatch.setattr(T, "SINGULAR_MAP", on)
+        r = T.line_response(k9.ground, load, tolerance=1e-4, check=False)
+        out[on] = (r.info["kx_lines_evaluated"], np.max(np.abs(r.u - ref.u)) / np.max(np.abs(ref.u)), r.u)
+    assert out[True][0] < 0.9 * out[False][0]
+    # the two solves agree within their tolerance, and their error against the tight solve is
+    # the same (3.1e-4 and 3.2e-4 measured: it lies elsewhere than at the mapped panels)
+    assert np.max(np.abs(out[True][2] - out[False][2])) <= 1e-4 * np.max(np.abs(ref.u))
+    assert out[True][1] <= 1.05 * out[False][1]
