@@ -1008,6 +1008,10 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility
 SINGULAR_MAP = True
 #: ... when the point is sharp: its distance d from the axis below this fraction of the panel
 MAP_SHARPNESS = 0.1
+#: ... and the tolerance at most this: measured at 1e-4 (the seed 4.1 sweep) 22 % fewer G
+#: evaluations, at 1e-3 (the paper's figures) 10-15 % more at 64 Hz (there the end panel needs
+#: few bisections, and the map halves the far end's resolution of exp(i kx x))
+MAP_TOLERANCE = 1e-4
 
 
 def _singular_maps(p):
@@ -1269,7 +1273,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
 
     # with a mirror the check points are symmetric, so the per-panel bound holds for the
     # panel and for its mirror image alike
-    lo, hi, mapping = _singular_maps(p) if SINGULAR_MAP else (p.lo, p.hi, None)
+    lo, hi, mapping = _singular_maps(p) if SINGULAR_MAP and tol <= MAP_TOLERANCE else (p.lo, p.hi, None)
     r = adaptive_gk(funx, lo, hi, np.zeros(lo.size, int), np.array([tol / 4.0]),
                     norm=norm, max_level=30, keep=True, mapping=mapping)
     kn = np.concatenate([r.nodes.ravel(), fine_k])
