@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft as sfft
 
 #: shortest uniform run of points summed by the factorised phases (shorter: pairwise)
 MIN_RUN = 16
@@ -149,10 +150,10 @@ def _chirp_sum(c, k0, dk: float, x0: float, h: float, m: int) -> np.ndarray:
     half_theta = 0.5 * dk * h
     a = c * _cis(dk * x0 * q + half_theta * (q * q))                  # (n_out, J, Q)
     n = np.arange(-(Q - 1), m, dtype=float)
-    L = _fast_len(Q + m - 1)
+    L = sfft.next_fast_len(Q + m - 1)
     v = np.zeros(L, complex)
     v[np.arange(-(Q - 1), m) % L] = _cis(-half_theta * (n * n))
-    conv = np.fft.ifft(np.fft.fft(a, L, axis=-1) * np.fft.fft(v), axis=-1)[..., :m]   # (n_out, J, m)
+    conv = sfft.ifft(sfft.fft(a, L, axis=-1) * sfft.fft(v), axis=-1)[..., :m]   # (n_out, J, m)
     xp = x0 + h * p
     phase = _cis(np.outer(k0, xp) + half_theta * (p * p)[None, :])    # (J, m)
     return np.einsum("ojm,jm->om", conv, phase)
@@ -174,22 +175,6 @@ def _powers_sum(c, k0, dk: float, xs) -> np.ndarray:
             np.cumprod(zq, axis=0, out=zq)
         out[:, s:s + step] = np.einsum("ojq,qm,jm->om", c, zq, _cis(np.outer(k0, x)), optimize=True)
     return out
-
-
-def _fast_len(n: int) -> int:
-    """The next 2^a 3^b 5^c >= n (an FFT length without large prime factors)."""
-    best = 1 << max(0, (n - 1).bit_length())
-    f5 = 1
-    while f5 < best:
-        f35 = f5
-        while f35 < best:
-            f = f35
-            while f < n:
-                f *= 2
-            best = min(best, f)
-            f35 *= 3
-        f5 *= 5
-    return best
 
 
 def _pairwise(k, w, xs) -> np.ndarray:
