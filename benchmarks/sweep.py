@@ -57,7 +57,8 @@ REFERENCE = HERE / "data" / "sweep_4_1_reference.json"
 FREQUENCY = 64.0
 TOP_SPEED = 0.9      # x v_S
 REF_TOLERANCE = 1e-5
-FAST_PATH = "ky arc (transforms.KY_CONTOUR), smooth ky panels of ratio 3, the truncation check's line memo"
+FAST_PATH = ("ky arc (transforms.KY_CONTOUR), smooth ky panels of ratio 3, kx panels mapped at sharp singular "
+             "points (transforms.SINGULAR_MAP), chirp z-transform kx sums")
 
 
 def setup(n_speeds: int):
