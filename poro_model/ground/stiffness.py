@@ -686,23 +686,33 @@ _BLOCK = 4096
 def _auto_flexibility(ground, kr_b, om_b):
     """'auto': the reflection recursion (ground/reflection.py) where the modal basis is valid,
     in blocks of rows of one Omega; the assembly with 'auto' routing at the other points."""
-    from .reflection import omega_data, omega_data_block, omega_rows, reflection_flexibility
+
+    from .reflection import omega_rows
 
     K, W = omega_rows(kr_b, om_b)
-    KT, WT = np.ascontiguousarray(K.T), W.T    # kr (m, rows), Omega (1, rows): long inner loops
-    out = np.empty(KT.shape, complex)
-    step = max(1, _BLOCK // KT.shape[0])
-    with np.errstate(all="ignore"):
-        ods = omega_data(ground, WT)            # once for all rows
-        for i in range(0, KT.shape[1], step):
-            sl = slice(i, i + step)
-            out[:, sl] = reflection_flexibility(ground, KT[:, sl], WT[:, sl], omega_data_block(ods, sl))
-    out = out.T
+    out = _reflection_rows(ground, K, W)
     bad = ~_modal_valid(ground, K, W)
     if bad.any():
         Wb = np.broadcast_to(W, K.shape)
         out[bad] = _assembled_flexibility(ground, K[bad], Wb[bad], "auto")
     return out
+
+
+def _reflection_rows(ground, K, W):
+    """The reflection recursion on rows of one Omega: K (rows, m) [rad/m] (real or complex),
+    W (rows, 1) [rad/s]; the Omega-only quantities once for all rows, then blocks of
+    ~_BLOCK points with kr along the first axis (long inner loops). Returns (rows, m)."""
+    from .reflection import omega_data, omega_data_block, reflection_flexibility
+
+    KT, WT = np.ascontiguousarray(K.T), W.T    # kr (m, rows), Omega (1, rows)
+    out = np.empty(KT.shape, complex)
+    step = max(1, _BLOCK // KT.shape[0])
+    with np.errstate(all="ignore"):
+        ods = omega_data(ground, WT)
+        for i in range(0, KT.shape[1], step):
+            sl = slice(i, i + step)
+            out[:, sl] = reflection_flexibility(ground, KT[:, sl], WT[:, sl], omega_data_block(ods, sl))
+    return out.T
 
 
 #: the reflection recursion needs |k_slow| h >= SLOW_LAYER in every Biot layer (h its thickness)
@@ -722,18 +732,12 @@ def complex_surface_flexibility(ground: Ground, kr, omega) -> tuple[np.ndarray, 
     axis (``_modal_valid`` at these points: a grazing wave of a layer, a Biot layer in its
     drained regime), where G is 0 and must be had otherwise.
     """
-    from .reflection import reflection_flexibility
-
     kr = np.asarray(kr, complex)
     W = np.asarray(omega, float).reshape(-1, 1)
     if not ground.layers and isinstance(ground.base, Rigid):
         return np.zeros(kr.shape, complex), np.ones(kr.shape, bool)
-    out = np.empty(kr.shape, complex)
-    step = max(1, _BLOCK // max(kr.shape[1], 1))
+    out = _reflection_rows(ground, kr, W)
     with np.errstate(all="ignore"):
-        for i in range(0, kr.shape[0], step):
-            sl = slice(i, i + step)
-            out[sl] = reflection_flexibility(ground, np.ascontiguousarray(kr[sl].T), W[sl].T).T
         valid = _modal_valid(ground, kr, W) & np.isfinite(out)
     return np.where(valid, out, 0.0), valid
 
