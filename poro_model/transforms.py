@@ -427,7 +427,10 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
     after the first pass. Otherwise it is bisected. ``pole_fit`` (scalar integrands): a
     failing panel is retried with one nearly real pole subtracted (:func:`_pole_subtracted`).
     Panels are also accepted at ``max_level``, when narrower than 1e-13 |mid|, or when the
-    estimate is not finite. All panels of a pass are evaluated in one call.
+    estimate is not finite. All panels of a pass are evaluated in one call. ``mapping``
+    (origin, scale), per panel: where origin is finite, (lo, hi) is a range of u and the
+    integrand is taken at k = origin + scale u^2 with the weight |dk/du| = 2 |scale| u (the
+    nodes returned with ``keep`` are those k); elsewhere k = u.
     """
     tol = np.asarray(tol, float)
     acc = {"s": [], "l": [], "k": [], "w": [], "x": []}
@@ -990,10 +993,10 @@ def _line_plan(ground, load, x, tolerance, kmax, ky_max, window, nx, flexibility
     sing, fresh = _singular_points(ground, load, k_lo, KA, flexibility, FAR_SCAN * kx_max)
     bp = np.concatenate([[k_lo, KA], dop[(dop > k_lo) & (dop < KA)], _singular_breakpoints(sing, hx, tolerance)])
     bp = np.unique(bp[(bp >= k_lo) & (bp <= KA)])
-    lo, hi = _panels_between(bp, hx)
-    reused = 0
     if inner is not None and inner.mirror == mirror and k_lo <= inner.k_lo and inner.KA <= KA:
         lo, hi, reused = _nested_panels(inner, bp, k_lo, KA, hx)
+    else:
+        (lo, hi), reused = _panels_between(bp, hx), 0
     if KA < kx_max:
         e = _geometric_edges(KA, kx_max)
         cmid, chalf = 0.5 * (e[:-1] + e[1:]), 0.5 * (e[1:] - e[:-1])
@@ -1325,8 +1328,6 @@ REACH_WIDTHS = 2.0
 #: breakpoint (golden section to 0.618^40 ~ 1e-8 of the step, then the quadratic's Re kx*) is
 #: then not known to within d, so the panels next to it need not straddle it
 AXIS_FRACTION = 1e-6
-#: the load speed is "near" a feature speed v (S, Rayleigh) within this fraction of v
-NEAR_SPEED = 0.15
 #: the check accepts when two solves a step apart agree within CHECK_FACTOR x tol
 CHECK_FACTOR = 10.0
 #: the tolerance check refines the tolerance down to this, then warns
