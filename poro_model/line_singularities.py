@@ -16,7 +16,7 @@ for every mode at once, and they are exactly the zeros of
 a function of the one real variable kx. So they are found like the modes of
 :func:`poro_model.ground.dispersion.ground_dispersion`, but along the Doppler line instead of at
 fixed frequency: a uniform scan of ln|h| over the kx range, its dips (prominence test), refined
-by golden section, then the complex zero kx* of h from a quadratic through three real samples
+by a vectorised grid section (:func:`_section_min`), then the complex zero kx* of h from a quadratic through three real samples
 (h is analytic near a simple pole of G, so h(k0 + t) = alpha + beta t + gamma t^2 + O(t^3)).
 The distance of the singularity from the real kx axis is d = |Im kx*|; for a lightly damped
 mode d ~ |Im k_n| / |1 -+ c / c_g| (c_g the mode's group speed), larger near tangency where two
@@ -31,8 +31,9 @@ factor e) out to k_far; there the zeros are typically broad (d ~ |kx|), e.g. Bio
 reach |kx*| + 2 d is counted; that is where the truncation, not the quadrature, fails.
 
 Cost: the scan (32 points per pi / H over the range, H the depth of the layers, 400 to
-MAX_SCAN, plus the far points) and GOLDEN_STEPS + 2 plus 3 - 12 evaluations per dip, all at
-ky = 0: measured 9 000 - 23 000 G evaluations on the seed's 18 m layer (KA = 17 - 103 1/m, far
+MAX_SCAN, plus the far points) and SECTION_STEPS x SECTION_POINTS plus 3 - 12 evaluations per
+dip, all at ky = 0, in SECTION_STEPS + 2 - 5 calls of G (few calls, not few points: a call for
+a few dozen points costs ~1 ms, a point in a large call ~2.5 us): measured 9 000 - 23 000 G evaluations on the seed's 18 m layer (KA = 17 - 103 1/m, far
 scan to 16 kx_max), against 3e5 - 4e6 of a line solve (0.6 - 4 %).
 
 Not found: a mode that makes no dip of |1/G| on the line (its pole cancelled by a zero of G,
@@ -47,15 +48,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ground.dispersion import _golden_min, quadratic_root
+from .ground.dispersion import quadratic_root
 from .ground.stiffness import surface_flexibility
+from .peaks import find_peaks
 
 __all__ = ["LineSingularities", "line_singularities"]
 
 #: scan points over the kx range, cap
 MAX_SCAN = 20000
-#: golden-section steps refining each dip (shrink its 2-sample bracket by 0.618^n)
-GOLDEN_STEPS = 40
+#: the grid section refining each dip: SECTION_POINTS interior points a step, each step shrinks
+#: the bracket by 2 / (SECTION_POINTS + 1); 13 steps of 8 (2/9)^13 = 3.2e-9 place the minimum as
+#: closely as 40 golden-section steps (0.618^40 = 4.3e-9) in 13 calls of G instead of 42
+SECTION_POINTS = 8
+SECTION_STEPS = 13
 #: geometric scan beyond the uniform range: points per factor e in |kx|
 FAR_DENSITY = 64
 #: smallest dip of ln|h| (against its surroundings) taken for a zero of h
@@ -66,7 +71,7 @@ PROMINENCE = 0.02
 class LineSingularities:
     """Singular points of J along the line: kx = Re kx* [rad/m] (ascending), distance d =
     |Im kx*| [rad/m] from the real kx axis, the G ``evaluations`` spent locating them, and the
-    uniform scan ``step`` [rad/m] (Re kx* is placed to ~1e-8 of it by the golden section)."""
+    uniform scan ``step`` [rad/m] (Re kx* is placed to ~1e-8 of it by the grid section)."""
 
     kx: np.ndarray
     distance: np.ndarray
@@ -82,6 +87,22 @@ def _h(flex, ground, load, kx):
         a = np.abs(h)
         good = (a > 0) & np.isfinite(a)
         return np.log(np.maximum(a, 1e-300)), np.where(good, h / np.where(good, a, 1.0), 1.0)
+
+
+def _section_min(f, a, b, points: int = SECTION_POINTS, steps: int = SECTION_STEPS):
+    """Minima of f on the brackets [a, b] (arrays, f unimodal on each): at each step f at
+    ``points`` equally spaced interior points of every bracket in one call, then the bracket
+    the two neighbours of the lowest (width x 2 / (points + 1)). Returns the brackets' centres."""
+    a, b = np.asarray(a, float).copy(), np.asarray(b, float).copy()
+    frac = np.arange(1, points + 1) / (points + 1)
+    rows = np.arange(a.size)
+    for _ in range(steps):
+        x = a[:, None] + (b - a)[:, None] * frac[None, :]
+        v = f(x)
+        best = x[rows, np.argmin(np.where(np.isnan(v), np.inf, v), axis=1)]
+        h = (b - a) / (points + 1)
+        a, b = best - h, best + h
+    return 0.5 * (a + b)
 
 
 def scan_size(ground, k_lo: float, k_hi: float) -> int:
@@ -165,8 +186,6 @@ def line_singularities(ground, load, k_lo: float, k_hi: float, flexibility=None,
     -------
     LineSingularities (kx [rad/m], distance [rad/m], evaluations).
     """
-    from scipy.signal import find_peaks
-
     if not (np.isfinite(k_lo) and np.isfinite(k_hi) and k_lo < k_hi):
         raise ValueError(f"kx range [{k_lo}, {k_hi}] must be finite with k_lo < k_hi [rad/m]")
     flex = flexibility if flexibility is not None else surface_flexibility
@@ -181,11 +200,11 @@ def line_singularities(ground, load, k_lo: float, k_hi: float, flexibility=None,
     la, _ = f(kx)
     if not np.all(np.isfinite(la)):
         la = np.where(np.isfinite(la), la, np.nanmax(np.where(np.isfinite(la), la, -np.inf)))
-    peaks, _ = find_peaks(-la, prominence=PROMINENCE)
+    peaks = find_peaks(-la, PROMINENCE)
     if peaks.size == 0:
         return LineSingularities(np.zeros(0), np.zeros(0), count[0], step)
     a, b = kx[peaks - 1], kx[peaks + 1]
-    k_min = _golden_min(lambda k: f(k)[0], a, b, steps=GOLDEN_STEPS)
+    k_min = _section_min(lambda k: f(k)[0], a, b)
     root = _zeros(f, k_min, 0.5 * (b - a))
     ok = np.isfinite(root)
     # no simple zero found (NaN distance): the dip's real minimum, location known to the step

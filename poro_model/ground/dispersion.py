@@ -193,7 +193,7 @@ def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None
     -------
     DispersionCurves with phase_velocity (n_f, modes) [m/s], NaN where a mode is absent.
     """
-    from scipy.signal import find_peaks
+    from ..peaks import find_peaks
 
     f = np.atleast_1d(np.asarray(frequencies, float))
     if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
@@ -225,7 +225,7 @@ def ground_dispersion(ground: Ground, frequencies, modes: int = 1, *, c_min=None
         if lossless:   # D is real: a mode is a sign change through zero (a pole is one through infinity)
             lo_i, hi_i = _zero_crossings(logd[i], phase[i].real)
         else:
-            peaks, _ = find_peaks(-logd[i], prominence=prominence)
+            peaks = find_peaks(-logd[i], prominence)
             lo_i, hi_i = peaks - 1, peaks + 1
         rows += [i] * len(lo_i)
         a += list(kr[i, lo_i])
