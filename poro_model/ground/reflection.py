@@ -120,14 +120,14 @@ def _omega_data(medium, om):
         csl = lam + 2 * mu + beta * m * (beta + rsl)
         sP, sS = kf2 / w2, ks2 / w2
         return dict(biot=True, w2=w2, mu=mu, kf2=kf2, ks2=ks2, ksl2=ksl2, sP=sP, sS=sS,
-                    ds=sP - sS, cPkf2=cP * kf2, cPsP=cP * sP, rP=rP, rS=medium.shear_ratio(om),
+                    ids=1.0 / (sP - sS), w2ds=w2 * (sP - sS), cPkf2=cP * kf2, cPsP=cP * sP, rP=rP, rS=medium.shear_ratio(om),
                     rsl=rsl, cslksl2=csl * ksl2, s20=-m * kf2 * (beta + rP),
                     s21=m * sP * (beta + rP), s22=-m * ksl2 * (beta + rsl))
     sP = medium.rho / (lam + 2 * mu)
     sS = medium.rho / mu
     cP = lam + 2 * mu
-    return dict(biot=False, w2=w2, mu=mu, kf2=w2 * sP, ks2=w2 * sS, sP=sP, sS=sS, ds=sP - sS,
-                cPkf2=cP * w2 * sP, cPsP=cP * sP)
+    return dict(biot=False, w2=w2, mu=mu, kf2=w2 * sP, ks2=w2 * sS, sP=sP, sS=sS, ids=1.0 / (sP - sS),
+                w2ds=w2 * (sP - sS), cPkf2=cP * w2 * sP, cPsP=cP * sP)
 
 
 def _columns(od, om, k, k2):
@@ -138,12 +138,12 @@ def _columns(od, om, k, k2):
     Omega-only factors from ``_omega_data``.
     """
     ik = 1j * k
-    mu, sP, sS, ds = od["mu"], od["sP"], od["sS"], od["ds"]
+    mu, sP, sS = od["mu"], od["sP"], od["sS"]
     nuP = vertical_wavenumber(k2, od["kf2"], om)
     nuS = vertical_wavenumber(k2, od["ks2"], om)
     sum_nu = nuS + nuP
-    dnu = od["w2"] * ds / sum_nu                      # nu_S - nu_P without cancellation
-    t = sum_nu / ds
+    dnu = od["w2ds"] / sum_nu                         # nu_S - nu_P = Omega^2 (sP - sS) / (nu_S + nu_P)
+    t = sum_nu * od["ids"]                            # (nu_S + nu_P) / (sP - sS)
     iP, iS = 1.0 / (nuP + k), 1.0 / (nuS + k)
     two_mu_k = 2 * mu * k
     Dd = [[ik, -1j * sS * t * iS], [-nuP, -sP * t * iP]]
@@ -165,11 +165,11 @@ def _columns(od, om, k, k2):
 
 def _decay(nus, dnu, h):
     """(e_P, e_S, e_PS[, e_sl]): exp(-nu h) and the divided difference (e_S - e_P)/(nu_S - nu_P)
-    (``stiffness._phi_dd``: by expm1 where |dnu h| < 0.5)."""
+    (as ``stiffness._phi_dd``, by expm1 where dnu h is small: |Re| + |Im| < 0.5 here)."""
     eP, eS = np.exp(-nus[0] * h), np.exp(-nus[1] * h)
     ePS = (eS - eP) / dnu
     x = -dnu * h
-    small = np.abs(x) < 0.5
+    small = np.abs(x.real) + np.abs(x.imag) < 0.5    # |x| < 0.5 up to sqrt 2, without the modulus
     if small.any():                  # only there the expm1 form (no cancellation)
         xs = x[small]
         phi = np.where(xs == 0, 1.0, np.expm1(xs) / np.where(xs == 0, 1.0, xs))
@@ -181,12 +181,13 @@ def _decay(nus, dnu, h):
 
 
 # ---- the recursion ------------------------------------------------------------------------
-def _through_layer(Dd, Sd, e, Z, mask):
-    """(Dt, St) of a layer given the impedance Z below (None: rigid) and the interface's
+def _through_layer(Dd, Sd, e, Z, mask, top=False):
+    """(Dt, St, Y) of a layer given the impedance Z below (None: rigid) and the interface's
     active dofs ``mask`` (tuple of bool, length n).
 
     The signs of F = diag(1, -1, -1) are applied as additions and subtractions, and the
-    minus of X as Y = -X: Dt = Dd - F Dd Y, St = Sd + F Sd Y."""
+    minus of X as Y = -X: Dt = Dd - F Dd Y, St = Sd + F Sd Y. ``top``: only the row of Dt
+    that G needs (u_z, row 1) is formed, the others are None (``_dt_rows`` forms them)."""
     n = len(Dd)
     A1, A2 = [], []                           # Q F Dd - P F Sd and Q Dd + P Sd, row by row
     for i in range(n):
@@ -204,10 +205,17 @@ def _through_layer(Dd, Sd, e, Z, mask):
         A1.append(r1)
         A2.append(r2)
     Y = _e_left(e, _mm(_inv(A1), _e_right(A2, e)))
-    DY, SY = _mm(Dd, Y), _mm(Sd, Y)
-    Dt = [[x - y for x, y in zip(Dd[0], DY[0])]] + [[x + y for x, y in zip(Dd[i], DY[i])] for i in range(1, n)]
+    SY = _mm(Sd, Y)
+    rows = _dt_rows(Dd, Y, (1,) if top else range(n))
+    Dt = [rows.get(i) for i in range(n)]
     St = [[x + y for x, y in zip(Sd[0], SY[0])]] + [[x - y for x, y in zip(Sd[i], SY[i])] for i in range(1, n)]
-    return Dt, St
+    return Dt, St, Y
+
+
+def _dt_rows(Dd, Y, rows):
+    """The rows ``rows`` of Dt = Dd - F Dd Y, as {row: entries}."""
+    DY = _mm([Dd[i] for i in rows], Y)
+    return {i: [x - y if i == 0 else x + y for x, y in zip(Dd[i], DY[r])] for r, i in enumerate(rows)}
 
 
 def _inv11(a):
@@ -224,7 +232,7 @@ def _inv11(a):
 _DIRECT_TOP = 1e3
 
 
-def _surface(Dt, St, kr, od):
+def _surface(Dt, St, kr, od, Dd, Y):
     """G = (Z_top^-1)[1, 1] = -(Dt St^-1)[1, 1] at the surface (f_top = -s_top = e_1).
 
     From the second row of Dt and the second column of adj(St) (a few products), except in a
@@ -232,6 +240,8 @@ def _surface(Dt, St, kr, od):
     nearly parallel and that form loses accuracy as eps (kr / |k_slow|)^2 (measured
     1.3e-16 (kr / |k_slow|)^2): rows (points of one Omega) with kr^2 > _DIRECT_TOP |k_slow|^2
     (error > ~1e-13) take the inverse of the basis-free stiffness Z_top = -St Dt^-1 instead.
+    Dt may hold row 1 only (``_through_layer(top=True)``); the other rows are formed there
+    from Dd and Y.
     """
     g = _g_direct(Dt, St)
     if od["biot"]:
@@ -239,7 +249,8 @@ def _surface(Dt, St, kr, od):
         if rows.size:
             def sub(M):
                 return [[x[..., rows] for x in row] for row in M]
-            g[..., rows] = -_inv11(_mm(sub(St), _inv(sub(Dt))))
+            full = _dt_rows(sub(Dd), sub(Y), range(len(Dd)))
+            g[..., rows] = -_inv11(_mm(sub(St), _inv([full[i] for i in range(len(Dd))])))
     return g
 
 
@@ -298,9 +309,9 @@ def reflection_flexibility(ground: Ground, kr, om, ods=None) -> np.ndarray:
         n = len(Dd)
         # active bottom dofs: none on a rigid base; w_z only between two Biot media
         mask = (False,) * n if Z is None else (True, True, _biot(med) and below)[:n]
-        Dt, St = _through_layer(Dd, Sd, _decay(nus, dnu, layers[i].thickness), Z, mask)
+        Dt, St, Y = _through_layer(Dd, Sd, _decay(nus, dnu, layers[i].thickness), Z, mask, top=i == 0)
         if i == 0:
-            return _surface(Dt, St, kr, ods[0])
+            return _surface(Dt, St, kr, ods[0], Dd, Y)
         Z = [[-x for x in row] for row in _mm(St, _inv(Dt))]
         below = _biot(med)
     raise AssertionError("unreachable")

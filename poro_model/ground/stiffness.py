@@ -77,9 +77,11 @@ def vertical_wavenumber(kr2, k2, omega) -> np.ndarray:
     """nu = sqrt(kr^2 - k^2), Re nu >= 0; on the cut sign(Im nu) = sign(Omega) (radiation).
 
     The principal square root has Re nu >= 0 already; only where Re nu vanishes (to 1e-14
-    |nu|: an undamped propagating wave) is the sign chosen by Omega."""
+    |Im nu|: an undamped propagating wave) is the sign chosen by Omega. (|Im nu|, not |nu|:
+    the same test to a factor 1 + 1e-28, without the modulus, a third of this function's
+    cost in the reflection recursion.)"""
     nu = np.sqrt(np.asarray(kr2 - k2, complex))
-    cut = nu.real <= 1e-14 * np.abs(nu)
+    cut = nu.real <= 1e-14 * np.abs(nu.imag)
     if not cut.any():
         return nu
     flip = cut & (nu.imag * np.sign(omega) < 0)
@@ -690,8 +692,8 @@ def _auto_flexibility(ground, kr_b, om_b):
     from .reflection import omega_rows
 
     K, W = omega_rows(kr_b, om_b)
-    out = _reflection_rows(ground, K, W)
-    bad = ~_modal_valid(ground, K, W)
+    out, ods = _reflection_rows(ground, K, W)
+    bad = ~_modal_valid(ground, K, W, _body_wavenumbers(ods))
     if bad.any():
         Wb = np.broadcast_to(W, K.shape)
         out[bad] = _assembled_flexibility(ground, K[bad], Wb[bad], "auto")
@@ -701,7 +703,8 @@ def _auto_flexibility(ground, kr_b, om_b):
 def _reflection_rows(ground, K, W):
     """The reflection recursion on rows of one Omega: K (rows, m) [rad/m] (real or complex),
     W (rows, 1) [rad/s]; the Omega-only quantities once for all rows, then blocks of
-    ~_BLOCK points with kr along the first axis (long inner loops). Returns (rows, m)."""
+    ~_BLOCK points with kr along the first axis (long inner loops). Returns G (rows, m) and
+    the Omega-only quantities (``reflection.omega_data`` of the rows, (1, rows) arrays)."""
     from .reflection import omega_data, omega_data_block, reflection_flexibility
 
     KT, WT = np.ascontiguousarray(K.T), W.T    # kr (m, rows), Omega (1, rows)
@@ -712,7 +715,13 @@ def _reflection_rows(ground, K, W):
         for i in range(0, KT.shape[1], step):
             sl = slice(i, i + step)
             out[:, sl] = reflection_flexibility(ground, KT[:, sl], WT[:, sl], omega_data_block(ods, sl))
-    return out.T
+    return out.T, ods
+
+
+def _body_wavenumbers(ods):
+    """Per medium, its squared body wavenumbers (rows, 1) from ``reflection.omega_data``'s
+    (1, rows) arrays, in the order of ``wavenumbers_squared`` (Biot: fast, slow, S)."""
+    return [tuple(od[k].T for k in (("kf2", "ksl2", "ks2") if od["biot"] else ("kf2", "ks2"))) for od in ods]
 
 
 #: the reflection recursion needs |k_slow| h >= SLOW_LAYER in every Biot layer (h its thickness)
@@ -736,27 +745,28 @@ def complex_surface_flexibility(ground: Ground, kr, omega) -> tuple[np.ndarray, 
     W = np.asarray(omega, float).reshape(-1, 1)
     if not ground.layers and isinstance(ground.base, Rigid):
         return np.zeros(kr.shape, complex), np.ones(kr.shape, bool)
-    out = _reflection_rows(ground, kr, W)
+    out, ods = _reflection_rows(ground, kr, W)
     with np.errstate(all="ignore"):
-        valid = _modal_valid(ground, kr, W) & np.isfinite(out)
+        valid = _modal_valid(ground, kr, W, _body_wavenumbers(ods)) & np.isfinite(out)
     return np.where(valid, out, 0.0), valid
 
 
-def _modal_valid(ground, k, omega):
+def _modal_valid(ground, k, omega, body=None):
     """Points of the blocks k, omega (broadcast together) where 'auto' takes the reflection recursion:
     where it would take the modal basis for every medium (Omega != 0, no point of
     ``_degenerate`` or, in a layer, ``_grazing``), and |k_slow| h >= SLOW_LAYER in each Biot
     layer. Below that (Omega < 0.09 c_v / h^2, c_v the consolidation coefficient: a near-static
     layer in its drained regime) the recursion's round-off grows past the assembly's, by up to
     1e3 at |k_slow| h ~ 1e-2; from 0.3 on, the two differ by <= 1e-9 and less than either
-    differs from the transfer evaluation (tests/test_reflection.py)."""
+    differs from the transfer evaluation (tests/test_reflection.py). ``body``: the media's
+    ``wavenumbers_squared(omega)`` if at hand (:func:`_body_wavenumbers`)."""
     media = [lay.medium for lay in ground.layers]
     if not isinstance(ground.base, Rigid):
         media.append(ground.base)
     ok = np.broadcast_to(omega != 0, k.shape).copy()
     k2 = k * k
     for j, med in enumerate(media):
-        kj2s = med.wavenumbers_squared(omega)
+        kj2s = med.wavenumbers_squared(omega) if body is None else body[j]
         if isinstance(med, BiotMedium):        # drained regime: |k_slow| < SLOW_DEGENERACY kr
             ok &= ~(np.abs(kj2s[1]) < SLOW_DEGENERACY ** 2 * np.abs(k2))
         if j < len(ground.layers) and isinstance(med, BiotMedium):
