@@ -16,14 +16,14 @@ for every mode at once, and they are exactly the zeros of
 a function of the one real variable kx. So they are found like the modes of
 :func:`poro_model.ground.dispersion.ground_dispersion`, but along the Doppler line instead of at
 fixed frequency: a uniform scan of ln|h| over the kx range, its dips (prominence test), refined
-by a vectorised grid section (:func:`_section_min`), then the complex zero kx* of h from a quadratic through three real samples
-(h is analytic near a simple pole of G, so h(k0 + t) = alpha + beta t + gamma t^2 + O(t^3)).
-The distance of the singularity from the real kx axis is d = |Im kx*|; for a lightly damped
-mode d ~ |Im k_n| / |1 -+ c / c_g| (c_g the mode's group speed), larger near tangency where two
-zeros meet. Like the dispersion's Im kr_p, d is an estimate: the quadratic is accurate to
-O(max(delta, d)^3) and, where 1/G varies on the scale of d (a pole next to a zero of G), off by
-a factor of a few. Body-wave branch points are not zeros of h; they are the planner's Doppler
-points already.
+by a vectorised grid section (:func:`_section_min`), then the complex zero kx* of h from a
+quadratic through three real samples (h is analytic near a simple pole of G, so h(k0 + t) =
+alpha + beta t + gamma t^2 + O(t^3)). The distance of the singularity from the real kx axis is d
+= |Im kx*|; for a lightly damped mode d ~ |Im k_n| / |1 -+ c / c_g| (c_g the mode's group
+speed), larger near tangency where two zeros meet. Like the dispersion's Im kr_p, d is an
+estimate: the quadratic is accurate to O(max(delta, d)^3) and, where 1/G varies on the scale of
+d (a pole next to a zero of G), off by a factor of a few. Body-wave branch points are not zeros
+of h; they are the planner's Doppler points already.
 
 Far points: beyond the uniform range the scan goes on geometrically (FAR_DENSITY points per
 factor e) out to k_far; there the zeros are typically broad (d ~ |kx|), e.g. Biot K = 1e-7 at
@@ -33,8 +33,9 @@ reach |kx*| + 2 d is counted; that is where the truncation, not the quadrature, 
 Cost: the scan (32 points per pi / H over the range, H the depth of the layers, 400 to
 MAX_SCAN, plus the far points) and SECTION_STEPS x SECTION_POINTS plus 3 - 12 evaluations per
 dip, all at ky = 0, in SECTION_STEPS + 2 - 5 calls of G (few calls, not few points: a call for
-a few dozen points costs ~1 ms, a point in a large call ~2.5 us): measured 9 000 - 23 000 G evaluations on the seed's 18 m layer (KA = 17 - 103 1/m, far
-scan to 16 kx_max), against 3e5 - 4e6 of a line solve (0.6 - 4 %).
+a few dozen points costs ~1 ms, a point in a large call ~2 us): measured 9 000 - 25 000 G
+evaluations on the seed's 18 m layer (KA = 17 - 103 1/m, far scan to 16 kx_max), against
+1e5 - 4e6 of a line solve (1 - 8 %).
 
 Not found: a mode that makes no dip of |1/G| on the line (its pole cancelled by a zero of G,
 or a dip shallower than PROMINENCE); conversely a dip whose mode barely reaches the surface can

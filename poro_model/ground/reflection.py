@@ -120,7 +120,8 @@ def _omega_data(medium, om):
         csl = lam + 2 * mu + beta * m * (beta + rsl)
         sP, sS = kf2 / w2, ks2 / w2
         return dict(biot=True, w2=w2, mu=mu, kf2=kf2, ks2=ks2, ksl2=ksl2, sP=sP, sS=sS,
-                    ids=1.0 / (sP - sS), w2ds=w2 * (sP - sS), cPkf2=cP * kf2, cPsP=cP * sP, rP=rP, rS=medium.shear_ratio(om),
+                    ids=1.0 / (sP - sS), w2ds=w2 * (sP - sS), cPkf2=cP * kf2, cPsP=cP * sP, rP=rP,
+                    rS=medium.shear_ratio(om),
                     rsl=rsl, cslksl2=csl * ksl2, s20=-m * kf2 * (beta + rP),
                     s21=m * sP * (beta + rP), s22=-m * ksl2 * (beta + rsl))
     sP = medium.rho / (lam + 2 * mu)
