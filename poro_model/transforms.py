@@ -428,15 +428,17 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
     failing panel is retried with one nearly real pole subtracted (:func:`_pole_subtracted`).
     Panels are also accepted at ``max_level``, when narrower than 1e-13 |mid|, or when the
     estimate is not finite. All panels of a pass are evaluated in one call. ``mapping``
-    (origin, scale), per panel: where origin is finite, (lo, hi) is a range of u and the
-    integrand is taken at k = origin + scale u^2 with the weight |dk/du| = 2 |scale| u (the
-    nodes returned with ``keep`` are those k); elsewhere k = u.
+    (origin, scale[, two_sided]), per panel: where origin is finite, (lo, hi) is a range of u
+    and the integrand is taken at k = origin + scale u^2 with the weight |dk/du| = 2 |scale| u,
+    or where ``two_sided`` at k = origin + scale (1 - cos(pi u)) / 2, |dk/du| = scale (pi / 2)
+    sin(pi u) (u in [0, 1]: quadratic at both ends; the nodes returned with ``keep`` are those
+    k); elsewhere k = u.
     """
     tol = np.asarray(tol, float)
     acc = {"s": [], "l": [], "k": [], "w": [], "x": []}
     scale = None
     level = 0
-    origin, mscale = (None, None) if mapping is None else mapping
+    origin, mscale, mcos = (None, None, None) if mapping is None else (tuple(mapping) + (None,))[:3]
     while lo.size:
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         k = mid[:, None] + half[:, None] * GK_NODES[None, :]
@@ -444,12 +446,17 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
         if origin is not None:     # k = origin + scale u^2 on mapped panels (u: the panel's variable)
             mapped = np.isfinite(origin)[:, None]
             jac = np.where(mapped, 2.0 * np.abs(mscale)[:, None] * k, 1.0)   # |dk/du|: u runs from k* outwards
+            ku = k
             k = np.where(mapped, origin[:, None] + mscale[:, None] * k * k, k)
+            if mcos is not None and mcos.any():   # origin + scale (1 - cos(pi u)) / 2
+                two = (mapped & mcos[:, None])
+                jac = np.where(two, mscale[:, None] * (0.5 * np.pi) * np.sin(np.pi * ku), jac)
+                k = np.where(two, origin[:, None] + mscale[:, None] * 0.5 * (1.0 - np.cos(np.pi * ku)), k)
         v, extra = fun(line, k) if keep else (fun(line, k), None)
         wk = (half[:, None] * GK_WK[None, :])
         wg = (half[:, None] * GK_WG[None, :])
-        if jac is not None:
-            wk, wg = wk * jac, wg * jac
+        if jac is not None:        # integrate v |dk/du| in u (the pole fit too)
+            v = v * (jac[:, :, None] if v.ndim == 3 else jac)
         if v.ndim == 3:
             sk = np.einsum("pn,pnm->pm", wk, v)
             sg = np.einsum("pn,pnm->pm", wg, v)
@@ -475,7 +482,7 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
         acc["l"].append(line[ok])
         if keep:
             acc["k"].append(k[ok])
-            acc["w"].append(wk[ok])
+            acc["w"].append(wk[ok] if jac is None else (wk * jac)[ok])
             acc["x"].append(extra[:, ok])
         bad = ~ok
         lo, hi, line, midb = lo[bad], hi[bad], line[bad], mid[bad]
@@ -483,6 +490,8 @@ def adaptive_gk(fun, lo, hi, line, tol, *, norm=None, pole_fit=False, max_level=
                         np.concatenate([line, line]))
         if origin is not None:
             origin, mscale = np.tile(origin[bad], 2), np.tile(mscale[bad], 2)
+            if mcos is not None:
+                mcos = np.tile(mcos[bad], 2)
         level += 1
         if stats is not None:
             stats.passes += 1
@@ -667,6 +676,13 @@ CONTOUR_HEIGHT = 0.3
 CONTOUR_GROWTH = 1.0
 #: first panels along the contour (then adaptive, like the axis' panels)
 CONTOUR_PANELS = 2
+#: the first of them, [0, h], in t = h u^2: next to a singular point of the kx integrand the
+#: pole pair +-ky_p of a mode lies |ky_p| << kcore from the arc's start (the pinch of ky = 0),
+#: and the adaptive rule bisected towards t = 0 down to |ky_p|; in u the pair is sqrt(|ky_p| / h)
+#: away, half the levels (measured: 20-28 % fewer G evaluations a sweep speed, the same J) ...
+ARC_MAP = True
+#: ... split at these u from the start (nearly every line's first panel failed its first pass)
+ARC_SPLIT = (0.0, 0.5, 1.0)
 
 
 def _contour_lines(flex, ground, load, Om, p) -> np.ndarray:
@@ -765,8 +781,8 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     scale = np.maximum(np.abs(Jt), 2.0 * s0 * g_ref)
     if p.lo.size == 0:
         return Jt
-    lo, hi, line = _arc_panels(p, on_arc)
-    r = adaptive_gk(fun, lo, hi, line, tol * scale * _KY_TOL, pole_fit=True, stats=stats)
+    lo, hi, line, mapping = _arc_panels(p, on_arc)
+    r = adaptive_gk(fun, lo, hi, line, tol * scale * _KY_TOL, pole_fit=True, stats=stats, mapping=mapping)
     Jd = _bincount_complex(r.line, r.sums, L)
     if failed.any():   # a point the continuation does not reach: those lines on the axis
         on_arc &= ~failed
@@ -777,16 +793,28 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
 
 
 def _arc_panels(p, on_arc):
-    """First panels of the dynamic ky range: the axis' (p.lo, p.hi) for lines on the axis,
-    CONTOUR_PANELS equal panels in t over [0, kcore] for lines on the arc."""
+    """First panels of the dynamic ky range: the axis' (p.lo, p.hi) for lines on the axis;
+    on the arc, [0, h] (h = kcore / CONTOUR_PANELS) mapped t = h u^2 and split at ARC_SPLIT in
+    u, then CONTOUR_PANELS - 1 equal panels in t. Returns (lo, hi, line, mapping)."""
     axis = ~on_arc[p.line]
     arc = np.flatnonzero(on_arc)
-    j = np.arange(CONTOUR_PANELS)
-    h = (p.kcore[arc] / CONTOUR_PANELS)[:, None]
-    lo = np.concatenate([p.lo[axis], (j[None, :] * h).ravel()])
-    hi = np.concatenate([p.hi[axis], ((j[None, :] + 1) * h).ravel()])
-    line = np.concatenate([p.line[axis], np.repeat(arc, CONTOUR_PANELS)])
-    return lo, hi, line
+    h = p.kcore[arc] / CONTOUR_PANELS
+    ue = np.asarray(ARC_SPLIT if ARC_MAP else (0.0, 1.0))
+    te = np.arange(1, CONTOUR_PANELS + 1)
+    nm = ue.size - 1
+    lo_a = np.concatenate([np.broadcast_to(ue[:-1], (arc.size, nm)), h[:, None] * te[None, :-1]], axis=1)
+    hi_a = np.concatenate([np.broadcast_to(ue[1:], (arc.size, nm)), h[:, None] * te[None, 1:]], axis=1)
+    na = int(axis.sum())
+    org = np.concatenate([np.full(na, np.nan), np.tile(np.r_[np.zeros(nm), np.full(CONTOUR_PANELS - 1, np.nan)],
+                                                          arc.size)])
+    scl = np.concatenate([np.ones(na), np.repeat(h, nm + CONTOUR_PANELS - 1)])
+    if not ARC_MAP:       # t = h u on [0, 1]
+        lo_a[:, 0], hi_a[:, 0] = 0.0, h
+        org[:] = np.nan
+    lo = np.concatenate([p.lo[axis], lo_a.ravel()])
+    hi = np.concatenate([p.hi[axis], hi_a.ravel()])
+    line = np.concatenate([p.line[axis], np.repeat(arc, nm + CONTOUR_PANELS - 1)])
+    return lo, hi, line, ((org, scl) if arc.size and ARC_MAP else None)
 
 
 def _use_store(store, n_nodes, n_omega):
@@ -1015,6 +1043,10 @@ MAP_SHARPNESS = 0.1
 #: evaluations, at 1e-3 (the paper's figures) 10-15 % more at 64 Hz (there the end panel needs
 #: few bisections, and the map halves the far end's resolution of exp(i kx x))
 MAP_TOLERANCE = 1e-4
+#: a panel with a sharp point at both ends in kx = a + (b - a)(1 - cos(pi u)) / 2 (quadratic at
+#: both ends) instead of halved into two one-sided maps: measured 7 % fewer kx lines at 0.5 v_S
+#: (1225 against 1315), 10 % fewer G evaluations over seven sweep speeds, the same error
+TWO_SIDED_MAP = True
 
 
 def _singular_maps(p):
@@ -1023,10 +1055,11 @@ def _singular_maps(p):
     kx = k* + W u^2 (k* at the left end) or kx = k* - W u^2 (at the right end), u in [0, 1]:
     J dkx = 2 W u J du is smooth in u (the branch point's 1/sqrt becomes a constant), so the
     adaptive rule needs no geometric refinement towards k*. A panel with a singular point at
-    both ends is halved first. Only sharp points are mapped, d < MAP_SHARPNESS x the panel's
+    both ends goes through kx = lo + (hi - lo)(1 - cos(pi u)) / 2 (TWO_SIDED_MAP; else it is
+    halved first). Only sharp points are mapped, d < MAP_SHARPNESS x the panel's
     width: a broad one (d ~ W, e.g. Biot K = 1e-7) leaves J smooth on the panel, where the map
     would only crowd the nodes at k* (measured: 16 % more kx lines at K = 1e-7, 0.5 v_S).
-    Returns (lo, hi, (origin, scale)) for :func:`adaptive_gk`."""
+    Returns (lo, hi, (origin, scale, two_sided)) for :func:`adaptive_gk`."""
     ok = np.isfinite(p.sing.kx) & np.isfinite(p.sing.distance)
     sk, sd = p.sing.kx[ok], p.sing.distance[ok]
     lo, hi = p.lo, p.hi
@@ -1044,15 +1077,16 @@ def _singular_maps(p):
 
     left, right = ends(lo, hi)
     both = left & right
-    if both.any():
+    if both.any() and not TWO_SIDED_MAP:
         m = 0.5 * (lo[both] + hi[both])
         lo = np.concatenate([lo[~both], lo[both], m])
         hi = np.concatenate([hi[~both], m, hi[both]])
         left, right = ends(lo, hi)
+        both = left & right
     origin = np.where(left, lo, np.where(right, hi, np.nan))
     scale = np.where(left, hi - lo, np.where(right, lo - hi, 0.0))
     mapped = left | right
-    return np.where(mapped, 0.0, lo), np.where(mapped, 1.0, hi), (origin, scale)
+    return np.where(mapped, 0.0, lo), np.where(mapped, 1.0, hi), (origin, scale, both)
 
 
 def _nested_panels(inner, bp, k_lo, KA, hx):

@@ -102,3 +102,37 @@ def test_the_quasi_static_and_the_store_stay_on_the_axis():
     assert T._contour_lines(flex, DAMPED.ground, load, om, p).tolist() == [False, False, True]
     other = T.CountingFlexibility(lambda g, kr, w: surface_flexibility(g, kr, w))
     assert not T._contour_lines(other, DAMPED.ground, load, om, p).any()
+
+
+def _near_singular_lines(ground, load, n=6):
+    """kx lines at geometric distances 1e-1 .. 1e-5 rad/m from the line's singular points
+    (where a mode's pole pair +-ky_p pinches ky = 0)."""
+    from poro_model.line_singularities import line_singularities
+
+    sing = line_singularities(ground, load, -10.0, 10.0)
+    ks = sing.kx[np.isfinite(sing.kx)][:n]
+    off = np.geomspace(1e-5, 1e-1, 5)
+    return np.sort(np.concatenate([ks[:, None] + off[None, :], ks[:, None] - off[None, :]]).ravel())
+
+
+@pytest.mark.parametrize("speed", [0.45, 0.9])
+def test_mapped_first_arc_panel_near_the_pinch(monkeypatch, speed):
+    # next to a singular point the pole pair +-ky_p sits |ky_p| from the arc's start t = 0;
+    # the first arc panel in t = h u^2 (ARC_MAP) halves the bisection levels towards it. Same
+    # J (against the axis at tolerance 1e-9: within 1e-6 of max |J| at tolerance 1e-7, as the
+    # unmapped arc; measured 2e-11 and 1.6e-10), and at the sweep's tolerance 1e-4 measured
+    # 27-28 % fewer G evaluations on these 60 lines (0.45 and 0.9 v_S)
+    ground = SEED.ground
+    load = replace(SEED.load, frequency=64.0, speed=speed * _v_s(ground))
+    kx = _near_singular_lines(ground, load)
+    ref, _ = _J(monkeypatch, ground, load, kx, 0.0, 1e-9, False)
+    scale = np.max(np.abs(ref))
+    out = {}
+    for mapped in (False, True):
+        monkeypatch.setattr(T, "ARC_MAP", mapped)
+        J7, _ = _J(monkeypatch, ground, load, kx, 0.0, 1e-7, True)
+        J4, n4 = _J(monkeypatch, ground, load, kx, 0.0, 1e-4, True)
+        out[mapped] = (np.max(np.abs(J7 - ref)) / scale, np.max(np.abs(J4 - ref)) / scale, n4)
+    assert out[True][0] < 1e-6 and out[False][0] < 1e-6
+    assert out[True][1] < 1e-4
+    assert out[True][2] < 0.8 * out[False][2]

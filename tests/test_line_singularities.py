@@ -152,10 +152,13 @@ def test_singular_maps_cover_the_same_panels():
     k9 = load_case("examples/cases/seed_4_1_K1e-9.toml")
     p = T._line_plan(k9.ground, replace(k9.load, frequency=64.0, speed=0.5 * V_S_BIOT), None, 1e-4, None, None,
                      None, 801)
-    lo, hi, (origin, scale) = T._singular_maps(p)
+    lo, hi, (origin, scale, two) = T._singular_maps(p)
     mapped = np.isfinite(origin)
     assert mapped.sum() >= 0.5 * p.sing.kx.size        # most of K = 1e-9's points are sharp
     assert np.all(np.isin(origin[mapped], p.sing.kx))
+    # a panel between two sharp points: one panel in the two-sided map, both ends singular
+    assert two.sum() >= 3 and np.all(mapped[two]) and np.all(scale[two] > 0)
+    assert np.all(np.isin(origin[two] + scale[two], p.sing.kx))
     # the mapped panels' k ranges: [k*, k* + W] or [k* - |W|, k*]; with the others they tile
     # the dynamic range as the planned panels do
     a = np.where(mapped, np.minimum(origin, origin + scale), lo)
@@ -174,12 +177,17 @@ def test_singular_maps_save_kx_lines_at_the_same_accuracy(monkeypatch):
     load = replace(k9.load, frequency=64.0, speed=0.5 * V_S_BIOT)
     ref = T.line_response(k9.ground, load, tolerance=1e-6, check=False)
     out = {}
-    for on in (False, True):
+    for on, two in ((False, False), (True, False), (True, True)):
         monkeypatch.setattr(T, "SINGULAR_MAP", on)
+        monkeypatch.setattr(T, "TWO_SIDED_MAP", two)
         r = T.line_response(k9.ground, load, tolerance=1e-4, check=False)
-        out[on] = (r.info["kx_lines_evaluated"], np.max(np.abs(r.u - ref.u)) / np.max(np.abs(ref.u)), r.u)
-    assert out[True][0] < 0.9 * out[False][0]
-    # the two solves agree within their tolerance, and their error against the tight solve is
+        out[on, two] = (r.info["kx_lines_evaluated"], np.max(np.abs(r.u - ref.u)) / np.max(np.abs(ref.u)), r.u)
+    assert out[True, False][0] < 0.9 * out[False, False][0]
+    # a panel between two sharp points in one two-sided map instead of two halves: measured
+    # 7 % fewer kx lines again (1225 against 1315), the same error (3.14e-4 against 3.17e-4)
+    assert out[True, True][0] < 0.96 * out[True, False][0]
+    # the solves agree within their tolerance, and their error against the tight solve is
     # the same (3.1e-4 and 3.2e-4 measured: it lies elsewhere than at the mapped panels)
-    assert np.max(np.abs(out[True][2] - out[False][2])) <= 1e-4 * np.max(np.abs(ref.u))
-    assert out[True][1] <= 1.05 * out[False][1]
+    for mapped in ((True, False), (True, True)):
+        assert np.max(np.abs(out[mapped][2] - out[False, False][2])) <= 1e-4 * np.max(np.abs(ref.u))
+        assert out[mapped][1] <= 1.05 * out[False, False][1]
