@@ -30,6 +30,11 @@ Two paths:
   range (error measured on u(x) at check points of the x window), coarse sampling of the
   smooth J(kx) = I(kx)/sinc(kx a) plus interpolation beyond it, then a direct sum at the
   requested x.  All G evaluations of one refinement pass go in one batched call.
+  Three substitutions keep the adaptive rules off their worst cases: the first arc panel in
+  t = h u^2 (a mode's pole pair pinches ky = 0 next to a singular point of J), the kx panels
+  next to a sharp singular point in kx = kx* +- W u^2 (or, between two, a cosine map), and on
+  each kx panel the smooth ky range's part of J integrated at the 7 Gauss nodes only and
+  interpolated to the 8 Kronrod nodes (:func:`_panel_lines`; |K15 - G7| sees that error).
 
 Structure: planners (:func:`_ky_plan` the ky panels of many kx lines, :func:`_line_plan`
 the kx panels), one adaptive rule (:func:`adaptive_gk`, used by the ky and the kx level), the
@@ -619,10 +624,11 @@ class _KyPlan:
     kcore: np.ndarray
 
 
-def _ky_plan(ground, load, kx, Om, y0, ky_max) -> _KyPlan:
+def _ky_plan(ground, load, kx, Om, y0, ky_max, kcore=None) -> _KyPlan:
     """Plan the ky panels of every kx line (array operations, no loop over lines).
 
-    Dynamic range [0, kcore], kcore = sqrt(K_dyn^2 - kx^2): breakpoints 0, kcore,
+    Dynamic range [0, kcore], kcore = sqrt(K_dyn^2 - kx^2) (or the given ``kcore`` per line
+    where larger: a split shared by the lines of a kx panel): breakpoints 0, kcore,
     sqrt(k_f^2 - kx^2) of the features above |kx|, and |kx|, |kx|/4 (kx != 0), then panels
     no wider than min(osc, K_dyn / _KY_DIV). Smooth range [kcore, ky_max]: one panel
     [kcore, e1] then geometric panels (ratio <= 1.6) from e1 to ky_max.
@@ -630,7 +636,8 @@ def _ky_plan(ground, load, kx, Om, y0, ky_max) -> _KyPlan:
     L = kx.size
     b = load.half_width
     kd = _kdyn(ground, Om, load)
-    kcore = np.minimum(np.sqrt(np.maximum(kd ** 2 - kx ** 2, 0.0)), ky_max)
+    own = np.sqrt(np.maximum(kd ** 2 - kx ** 2, 0.0))
+    kcore = np.minimum(own if kcore is None else np.maximum(own, kcore), ky_max)
     feats = feature_wavenumbers(ground, Om)  # (nf, L)
     osc = math.pi / (2.0 * max(b, abs(y0)))  # quarter period of the oscillating weight
     kxa = np.abs(kx)
@@ -718,9 +725,14 @@ def _contour(t, kc, delta, sign):
     return ky, 1.0 + 1j * sign * delta * (np.pi / kc) * np.cos(ph)
 
 
-def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
+def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None, kcore=None, smooth=None,
+                  parts=False):
     """J(kx) = 2 int_0^ky_max G(kr, Omega) s(ky) cos(ky y0) dky, s = sinc(ky b) Q0/4pi^2,
     Omega = omega - kx c (or the given ``Om`` per kx).
+
+    ``kcore``: the split between the dynamic and the smooth range per line, where larger than
+    the line's own; ``smooth``: the smooth range's part per line, given (not integrated);
+    ``parts``: return (J, smooth part) (:func:`_panel_lines`).
 
     (So I(kx) = J(kx) sinc(kx a).) Returns J (L,) complex. The smooth range: coarse samples
     of kr G (one G call for all lines) interpolated onto fine panels, i.e. effective weights W
@@ -733,7 +745,7 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     L = kx.size
     Om = load.omega - kx * load.speed if Om is None else np.broadcast_to(np.asarray(Om, float), kx.shape)
     s0 = load.spectrum(0.0, 0.0)
-    p = _ky_plan(ground, load, kx, Om, y0, ky_max)
+    p = _ky_plan(ground, load, kx, Om, y0, ky_max, kcore)
 
     def weight(ky):
         if y0 == 0.0:                  # cos(0) = 1: skip it on the (many) fine nodes
@@ -741,7 +753,9 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
         return 2.0 * load.spectrum(0.0, ky) * np.cos(ky * y0)
 
     Jt = np.zeros(L, complex)
-    if p.pl.size:
+    if smooth is not None:
+        Jt = np.asarray(smooth, complex)
+    elif p.pl.size:
         nodes = p.mid[:, None] + p.half[:, None] * _XC[None, :]
         kr = np.sqrt(kx[p.pl][:, None] ** 2 + nodes ** 2)
         Gc = flex(ground, kr, np.broadcast_to(Om[p.pl][:, None], kr.shape)) * kr
@@ -780,7 +794,7 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
     g_ref = np.abs(flex(ground, np.maximum(p.kd, 1e-6), Om)) * p.kd  # |G| kr at the dynamic edge
     scale = np.maximum(np.abs(Jt), 2.0 * s0 * g_ref)
     if p.lo.size == 0:
-        return Jt
+        return (Jt, Jt) if parts else Jt
     lo, hi, line, mapping = _arc_panels(p, on_arc)
     r = adaptive_gk(fun, lo, hi, line, tol * scale * _KY_TOL, pole_fit=True, stats=stats, mapping=mapping)
     Jd = _bincount_complex(r.line, r.sums, L)
@@ -789,7 +803,61 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None):
         sel = failed[p.line]
         r = adaptive_gk(fun, p.lo[sel], p.hi[sel], p.line[sel], tol * scale * _KY_TOL, pole_fit=True, stats=stats)
         Jd[failed] = _bincount_complex(r.line, r.sums, L)[failed]
-    return Jd + Jt
+    return (Jd + Jt, Jt) if parts else Jd + Jt
+
+
+#: the kx panels' Kronrod-only nodes take the smooth ky range's part of J interpolated from the
+#: panel's Gauss nodes (:func:`_panel_lines`)
+SMOOTH_FROM_GAUSS = True
+_GAUSS = np.flatnonzero(GK_WG != 0)
+_KRONROD = np.flatnonzero(GK_WG == 0)
+_GAUSS_TO_KRONROD = None
+
+
+#: ... except on panels whose kx range comes closer than this many widths to the Doppler point
+#: kx = omega / c (Omega = 0): there G is not analytic in Omega (a Biot medium's diffusion
+#: sqrt(Omega), a hysteretic law's sign(Omega), a relaxation law's poles at Omega = i omega_k),
+#: measured 5e-4 of max |J| on the panels next to it
+DOPPLER_WIDTHS = 2.0
+
+
+def _near_doppler(load, kxn):
+    """Panels (rows of kxn, their nodes) within DOPPLER_WIDTHS widths of kx = omega / c."""
+    if load.speed == 0:
+        return np.zeros(kxn.shape[0], bool)
+    d = load.omega / load.speed
+    a, b = kxn.min(axis=1), kxn.max(axis=1)
+    w = DOPPLER_WIDTHS * (b - a)
+    return (d > a - w) & (d < b + w)
+
+
+def _panel_lines(ky_integrals, kdyn, kxn):
+    """J at the 15 nodes kxn (P, 15) of adaptive kx panels, the smooth ky range integrated at
+    the 7 Gauss nodes only.
+
+    J = J_dyn + J_smooth, split at ky = K per panel (the largest kcore of its nodes: a split
+    the same for the panel's lines). With K fixed, J_smooth(kx) = int_K^ky_max G(sqrt(kx^2 +
+    ky^2), omega - c kx) w(ky) dky is analytic in kx on the panel (kr >= K_dyn > 1.5 x every
+    feature there; the panel's ends hold the Doppler and singular points), so it is taken at
+    the Kronrod nodes by the degree-6 interpolant in the panel's variable (u, the GK nodes,
+    also on a mapped panel). The adaptive rule's estimate |K15 - G7| sees the interpolation's
+    error: G7 uses the Gauss nodes alone, where J is integrated in full.
+    ``ky_integrals(kx, kcore, smooth)`` -> (J, J_smooth); ``kdyn(kx)`` -> K_dyn at the lines.
+    """
+    global _GAUSS_TO_KRONROD
+    if _GAUSS_TO_KRONROD is None:
+        _GAUSS_TO_KRONROD = _interp_matrix(GK_NODES[_GAUSS], GK_NODES[_KRONROD])
+    P = kxn.shape[0]
+    kd = kdyn(kxn.ravel()).reshape(kxn.shape)
+    K = np.sqrt(np.maximum(kd ** 2 - kxn ** 2, 0.0)).max(axis=1)
+    kg, kk = kxn[:, _GAUSS], kxn[:, _KRONROD]
+    Jg, Sg = ky_integrals(kg.ravel(), np.repeat(K, _GAUSS.size), None)
+    Sk = Sg.reshape(P, _GAUSS.size) @ _GAUSS_TO_KRONROD.T
+    Jk, _ = ky_integrals(kk.ravel(), np.repeat(K, _KRONROD.size), Sk.ravel())
+    J = np.empty(kxn.shape, complex)
+    J[:, _GAUSS] = Jg.reshape(P, -1)
+    J[:, _KRONROD] = Jk.reshape(P, -1)
+    return J
 
 
 def _arc_panels(p, on_arc):
@@ -1142,6 +1210,29 @@ class _LineMemo:
         self.hits += int(hit.sum())
         return out
 
+    def panels(self, key, kxn, compute):
+        """compute(kxn (P, n)) -> (n_q, P n), from the memo for the panels whose nodes were all
+        met before (a re-solve keeps the previous panels whole)."""
+        if key != self.key:
+            self.key, self.k, self.v = key, np.zeros(0), None
+        P, n = kxn.shape
+        if self.v is None:
+            out = compute(kxn)
+            self._add(kxn.ravel(), out)
+            return out
+        flat = kxn.ravel()
+        i = np.minimum(np.searchsorted(self.k, flat), self.k.size - 1)
+        hit = (self.k[i] == flat).reshape(P, n).all(axis=1)
+        out = np.empty((self.v.shape[0], P, n), complex)
+        out[:, hit] = self.v[:, i.reshape(P, n)[hit]]
+        miss = np.flatnonzero(~hit)
+        if miss.size:
+            new = compute(kxn[miss])
+            out[:, miss] = new.reshape(-1, miss.size, n)
+            self._add(kxn[miss].ravel(), new)
+        self.hits += int(hit.sum()) * n
+        return out.reshape(-1, P * n)
+
     def _add(self, k, v):
         if k.size == 0:
             return
@@ -1261,6 +1352,40 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
         """The kx-integrands (n_out, L) at kx nodes: the ky integral(s), then ``integrand``."""
         return call(kxs, *lines(kxs))
 
+    def kdyn(kxs):
+        return _kdyn(ground, load.omega - kxs * load.speed, load)
+
+    def solved_panels(kxn):
+        """(n_q, P 15) as ``solved_lines`` at the nodes of kx panels (P, 15), the smooth ky
+        range from the Gauss nodes (:func:`_panel_lines`) except on the panels near the
+        Doppler point (:func:`_near_doppler`), which are solved at every node."""
+        near = _near_doppler(load, kxn)
+        if near.all():
+            return solved_lines(kxn.ravel())
+        good = kxn[~near]
+
+        def at(yy):
+            return _panel_lines(lambda k, kc, sm: _ky_integrals(flex, ground, load, k, yy, tol, p.ky_lim, stats,
+                                                                kcore=kc, smooth=sm, parts=True), kdyn, good).ravel()
+        J = at(y)
+        J0 = J if (not needs_y0 or y == 0.0) else at(0.0)
+        rows = [J[None], J0[None]] + ([] if aux is None else
+                                      [np.asarray(aux(good.ravel()), complex).reshape(-1, good.size)])
+        V = np.concatenate(rows).reshape(-1, good.shape[0], kxn.shape[1])
+        out = np.empty((V.shape[0],) + kxn.shape, complex)
+        out[:, ~near] = V
+        if near.any():
+            out[:, near] = solved_lines(kxn[near].ravel()).reshape(V.shape[0], -1, kxn.shape[1])
+        return out.reshape(V.shape[0], -1)
+
+    def panel_integrand(kxn):
+        """The kx-integrands (n_out, P, 15) at the nodes of adaptive kx panels."""
+        if not (SMOOTH_FROM_GAUSS and kxn.shape[1] == GK_NODES.size and flex.func is surface_flexibility):
+            return kx_integrand(kxn.ravel()).reshape((n_out,) + kxn.shape)
+        V = solved_panels(kxn) if memo is None else memo.panels((tol, p.ky_lim, y, needs_y0), kxn, solved_panels)
+        X = None if aux is None else V[2:]
+        return call(kxn.ravel(), V[0], V[1], X).reshape((n_out,) + kxn.shape)
+
     # --- smooth kx range: coarse samples of J, interpolated to fine nodes ----------------
     fine_k, fine_w = np.zeros(0), np.zeros((n_out, 0), complex)
     fine_runs = []
@@ -1299,7 +1424,7 @@ def line_response(ground: Ground, load, x=None, y=0.0, *, flexibility=None, kmax
     n_lines = [0]
 
     def funx(line, kxn):
-        I = kx_integrand(kxn.ravel()).reshape((n_out,) + kxn.shape)
+        I = panel_integrand(kxn)
         n_lines[0] += kxn.size
         v = I[:, :, :, None] * np.exp(1j * kxn[:, :, None] * xc[None, None, :])[None]
         return np.moveaxis(v, 0, 2).reshape(kxn.shape + (n_out * xc.size,)), I
@@ -1359,7 +1484,7 @@ TAIL_DECAY_MIN = 0.9
 #: reach of a singular point: |kx*| + REACH_WIDTHS x its distance d from the axis (its bump)
 REACH_WIDTHS = 2.0
 #: a singular point is on the axis for the planner when d < AXIS_FRACTION x the scan step: its
-#: breakpoint (golden section to 0.618^40 ~ 1e-8 of the step, then the quadratic's Re kx*) is
+#: breakpoint (grid section to (2/9)^13 ~ 3e-9 of the step, then the quadratic's Re kx*) is
 #: then not known to within d, so the panels next to it need not straddle it
 AXIS_FRACTION = 1e-6
 #: the check accepts when two solves a step apart agree within CHECK_FACTOR x tol
