@@ -273,11 +273,18 @@ def _biot(medium) -> bool:
 
 def omega_data(ground: Ground, om) -> list:
     """The Omega-only quantities (``_omega_data``) of every layer, then of the base (none for
-    a rigid one), at om (1, R) [rad/s]."""
+    a rigid one), at om (1, R) [rad/s]. Formed once per distinct Omega (the line path's rows
+    are panels, several of one kx line and one Omega) and spread to the rows."""
     media = [lay.medium for lay in ground.layers]
     if not isinstance(ground.base, Rigid):
         media.append(ground.base)
-    return [_omega_data(med, om) for med in media]
+    om = np.asarray(om, float)
+    u, inv = np.unique(om, return_inverse=True)
+    if u.size > 0.7 * om.size:
+        return [_omega_data(med, om) for med in media]
+    inv = inv.reshape(om.shape)
+    return [{key: v.reshape(-1)[inv] if isinstance(v, np.ndarray) and v.ndim == 2 else v
+             for key, v in _omega_data(med, u[None, :]).items()} for med in media]
 
 
 def omega_data_block(ods, sl) -> list:
