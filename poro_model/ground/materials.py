@@ -23,6 +23,7 @@ Seed paper eqs. (1), (14)-(17), with the corrections noted in :class:`BiotMedium
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal, Union
@@ -157,11 +158,13 @@ def _wavenumber(k2, omega):
     return k
 
 
+@functools.lru_cache(maxsize=256)
 def rayleigh_speed_elastic(lam: float, mu: float, rho: float) -> float:
     """Rayleigh speed [m/s]: the root 0 < xi < 1 of the Rayleigh equation, xi = (cR/cS)^2.
 
     (2 - xi)^2 = 4 sqrt(1 - xi) sqrt(1 - gamma xi), gamma = mu/(lam + 2 mu).
     Solved by bisection on the exact (not cubed) equation, which has a single root in (0, 1).
+    Cached: the line path's planners ask for it at every call (2 % of a sweep's time).
     """
     gamma = mu / (lam + 2.0 * mu)
 
