@@ -686,7 +686,7 @@ CONTOUR_PANELS = 2
 #: the first of them, [0, h], in t = h u^2: next to a singular point of the kx integrand the
 #: pole pair +-ky_p of a mode lies |ky_p| << kcore from the arc's start (the pinch of ky = 0),
 #: and the adaptive rule bisected towards t = 0 down to |ky_p|; in u the pair is sqrt(|ky_p| / h)
-#: away, half the levels (measured: 20-28 % fewer G evaluations a sweep speed, the same J) ...
+#: away, half the levels (measured: 12-24 % fewer G evaluations a sweep speed, the same J) ...
 ARC_MAP = True
 #: ... split at these u from the start (nearly every line's first panel failed its first pass)
 ARC_SPLIT = (0.0, 0.5, 1.0)
@@ -1113,7 +1113,7 @@ MAP_SHARPNESS = 0.1
 MAP_TOLERANCE = 1e-4
 #: a panel with a sharp point at both ends in kx = a + (b - a)(1 - cos(pi u)) / 2 (quadratic at
 #: both ends) instead of halved into two one-sided maps: measured 7 % fewer kx lines at 0.5 v_S
-#: (1225 against 1315), 10 % fewer G evaluations over seven sweep speeds, the same error
+#: (1225 against 1315), 3 % fewer G evaluations over seven sweep speeds, the same error
 TWO_SIDED_MAP = True
 
 

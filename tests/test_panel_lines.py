@@ -61,18 +61,21 @@ def _err(r, ref):
 @pytest.mark.parametrize("name", list(CASES))
 def test_same_answer_with_fewer_evaluations(monkeypatch, name):
     # measured: the same error at tolerance 1e-4 against the full solve at 1e-6 (3.1e-4, 6.9e-5,
-    # 4.3e-4, 1.3e-5, 3.3e-6, to two digits), agreement to <= 7e-9 at 1e-6, 24-31 % fewer G
-    # evaluations at 1e-4
+    # 4.3e-4, 1.3e-5, 3.3e-6, to two digits), agreement to <= 7e-9 at 1e-6, 10-24 % fewer G
+    # evaluations at 1e-4 (each solve pays its own singular-point scan: the cache is emptied)
     ground, load, track = CASES[name]
     runs = {}
     for on in (False, True):
         monkeypatch.setattr(T, "SMOOTH_FROM_GAUSS", on)
-        runs[on] = [moving_load_response(ground, load, track=track, numerics={"tolerance": t}) for t in (1e-4, 1e-6)]
+        runs[on] = []
+        for t in (1e-4, 1e-6):
+            monkeypatch.setattr(T, "_SINGULAR_CACHE", {})
+            runs[on].append(moving_load_response(ground, load, track=track, numerics={"tolerance": t}))
     ref = runs[False][1]
     e_off, e_on = _err(runs[False][0], ref), _err(runs[True][0], ref)
     assert e_on <= 1.1 * e_off + 1e-7              # the tolerance-1e-4 error is the quadrature's, not this
     assert _err(runs[True][1], ref) < 1e-7         # at 1e-6 the two agree far below the tolerance
-    assert runs[True][0].grid["evaluations"] < 0.85 * runs[False][0].grid["evaluations"]
+    assert runs[True][0].grid["evaluations"] < 0.92 * runs[False][0].grid["evaluations"]
 
 
 @pytest.mark.parametrize("name", ["Biot K = 1e-9, 0.5 v_S", "seed 4.2 track, K = 1e-9, 10 Hz, 50 m/s"])
