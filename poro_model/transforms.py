@@ -682,14 +682,18 @@ CONTOUR_HEIGHT = 0.3
 #: exp(delta max(b, |y0|)) off the axis, and the integral is that much smaller than its integrand
 CONTOUR_GROWTH = 1.0
 #: first panels along the contour (then adaptive, like the axis' panels)
-CONTOUR_PANELS = 2
+CONTOUR_PANELS = 1
 #: the first of them, [0, h], in t = h u^2: next to a singular point of the kx integrand the
 #: pole pair +-ky_p of a mode lies |ky_p| << kcore from the arc's start (the pinch of ky = 0),
 #: and the adaptive rule bisected towards t = 0 down to |ky_p|; in u the pair is sqrt(|ky_p| / h)
-#: away, half the levels (measured: 12-24 % fewer G evaluations a sweep speed, the same J) ...
+#: away, half the levels ...
 ARC_MAP = True
-#: ... split at these u from the start (nearly every line's first panel failed its first pass)
-ARC_SPLIT = (0.0, 0.5, 1.0)
+#: ... split at these u from the start (nearly every line's first panel failed its first pass).
+#: Measured (G evaluations at tolerance 1e-4, the same u_max to 7 digits): on six sweep speeds
+#: of the seed 4.1 case 0.810e6 with two panels split at u = 0.5 in the first, 0.751e6 with one
+#: split at 0.25 and 0.55; on eight other cases (Biot K = 1e-7 / 1e-9, viscoelastic, two
+#: tracks, the default case) 5.5 % fewer in all, 6 % more on one (the soft site)
+ARC_SPLIT = (0.0, 0.25, 0.55, 1.0)
 
 
 def _contour_lines(flex, ground, load, Om, p) -> np.ndarray:

@@ -118,10 +118,10 @@ def _near_singular_lines(ground, load, n=6):
 @pytest.mark.parametrize("speed", [0.45, 0.9])
 def test_mapped_first_arc_panel_near_the_pinch(monkeypatch, speed):
     # next to a singular point the pole pair +-ky_p sits |ky_p| from the arc's start t = 0;
-    # the first arc panel in t = h u^2 (ARC_MAP) halves the bisection levels towards it. Same
-    # J (against the axis at tolerance 1e-9: within 1e-6 of max |J| at tolerance 1e-7, as the
-    # unmapped arc; measured 2e-11 and 1.6e-10), and at the sweep's tolerance 1e-4 measured
-    # 27-28 % fewer G evaluations on these 60 lines (0.45 and 0.9 v_S)
+    # the arc in t = kcore u^2 (ARC_MAP, split at ARC_SPLIT) halves the bisection levels
+    # towards it. Same J (against the axis at tolerance 1e-9: within 1e-6 of max |J| at
+    # tolerance 1e-7, as the unmapped arc; measured 2e-11 and 1.6e-10), and at the sweep's
+    # tolerance 1e-4 measured 42-44 % fewer G evaluations on these 60 lines (0.45, 0.9 v_S)
     ground = SEED.ground
     load = replace(SEED.load, frequency=64.0, speed=speed * _v_s(ground))
     kx = _near_singular_lines(ground, load)
@@ -135,4 +135,4 @@ def test_mapped_first_arc_panel_near_the_pinch(monkeypatch, speed):
         out[mapped] = (np.max(np.abs(J7 - ref)) / scale, np.max(np.abs(J4 - ref)) / scale, n4)
     assert out[True][0] < 1e-6 and out[False][0] < 1e-6
     assert out[True][1] < 1e-4
-    assert out[True][2] < 0.8 * out[False][2]
+    assert out[True][2] < 0.7 * out[False][2]
