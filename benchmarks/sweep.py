@@ -23,8 +23,12 @@ Case: examples/cases/seed_4_1_K1e-9.toml (18 m Biot layer, K = 1e-9, on a stiff 
 The issue's target is a sweep <= 0.1x that engine's time within 0.5 % of the reference. The
 fast path of the moving load is the ky arc (``poro_model.transforms.KY_CONTOUR``: each kx
 line's dynamic ky range integrated along an arc into the complex ky plane, away from the nearly
-real mode poles) with the smooth range's wider panels; ``"fast_path"`` in the JSON line names
-it. A G store in (kr, Omega) shared across speeds (the poles subtracted) is not built.
+real mode poles, in t = kcore u^2 against the pinch at ky = 0), the smooth ky range's part of J
+taken at the kx panels' Gauss nodes only (``SMOOTH_FROM_GAUSS``), kx panels mapped at sharp
+singular points, and a cheaper G (reflection recursion) and mode scan; ``"fast_path"`` in the
+JSON line names it. A G store in (kr, Omega) shared across speeds (the poles subtracted) is not
+built. The machine's speed drifts between runs (the baseline took 61-110 s this week), so only
+the ratio of one run, side by side, is meaningful.
 
 Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--baseline] [--make-reference]
 Ends with one JSON line.
@@ -57,8 +61,9 @@ REFERENCE = HERE / "data" / "sweep_4_1_reference.json"
 FREQUENCY = 64.0
 TOP_SPEED = 0.9      # x v_S
 REF_TOLERANCE = 1e-5
-FAST_PATH = ("ky arc (transforms.KY_CONTOUR), smooth ky panels of ratio 3, kx panels mapped at sharp singular "
-             "points (transforms.SINGULAR_MAP), chirp z-transform kx sums")
+FAST_PATH = ("ky arc (transforms.KY_CONTOUR) in t = kcore u^2 (ARC_MAP), smooth ky part from the kx panels' Gauss "
+             "nodes (SMOOTH_FROM_GAUSS), smooth ky panels of ratio 3, kx panels mapped at sharp singular points "
+             "(SINGULAR_MAP, TWO_SIDED_MAP), chirp z-transform kx sums")
 
 
 def setup(n_speeds: int):
