@@ -681,18 +681,20 @@ CONTOUR_HEIGHT = 0.3
 #: ... but at most CONTOUR_GROWTH / max(b, |y0|): the weight sinc(ky b) cos(ky y0) grows like
 #: exp(delta max(b, |y0|)) off the axis, and the integral is that much smaller than its integrand
 CONTOUR_GROWTH = 1.0
-#: first panels along the contour (then adaptive, like the axis' panels)
-CONTOUR_PANELS = 1
-#: the first of them, [0, h], in t = h u^2: next to a singular point of the kx integrand the
-#: pole pair +-ky_p of a mode lies |ky_p| << kcore from the arc's start (the pinch of ky = 0),
-#: and the adaptive rule bisected towards t = 0 down to |ky_p|; in u the pair is sqrt(|ky_p| / h)
-#: away, half the levels ...
+#: first panels along the contour (then adaptive, like the axis' panels) ...
+CONTOUR_PANELS = 2
+#: ... or, at tolerance <= MAP_TOLERANCE, the whole arc in t = kcore u^2: next to a singular
+#: point of the kx integrand the pole pair +-ky_p of a mode lies |ky_p| << kcore from the arc's
+#: start (the pinch of ky = 0), and the adaptive rule bisected towards t = 0 down to |ky_p|; in
+#: u the pair is sqrt(|ky_p| / kcore) away, half the levels ...
 ARC_MAP = True
 #: ... split at these u from the start (nearly every line's first panel failed its first pass).
-#: Measured (G evaluations at tolerance 1e-4, the same u_max to 7 digits): on six sweep speeds
-#: of the seed 4.1 case 0.810e6 with two panels split at u = 0.5 in the first, 0.751e6 with one
-#: split at 0.25 and 0.55; on eight other cases (Biot K = 1e-7 / 1e-9, viscoelastic, two
-#: tracks, the default case) 5.5 % fewer in all, 6 % more on one (the soft site)
+#: Measured (G evaluations, the singular-point cache emptied before each solve; u_max the same
+#: to 7 digits) at tolerance 1e-4, two plain panels -> this: six sweep speeds of the seed 4.1
+#: case 1.052e6 -> 0.751e6, eight other cases 0.929e6 -> 0.751e6 (none more), the seed's 4.2
+#: case (b = 0.8 m) at 0.925 v_S 6.62e6 -> 5.67e6. Not at 1e-3: there
+#: the plain panels mostly pass at once, and on a low arc (height capped at 1/b) with many
+#: modes the map's sparse far end failed, 2x the evaluations (the 4.2 case near c_R)
 ARC_SPLIT = (0.0, 0.25, 0.55, 1.0)
 
 
@@ -799,7 +801,7 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None, kcore
     scale = np.maximum(np.abs(Jt), 2.0 * s0 * g_ref)
     if p.lo.size == 0:
         return (Jt, Jt) if parts else Jt
-    lo, hi, line, mapping = _arc_panels(p, on_arc)
+    lo, hi, line, mapping = _arc_panels(p, on_arc, ARC_MAP and tol <= MAP_TOLERANCE)
     r = adaptive_gk(fun, lo, hi, line, tol * scale * _KY_TOL, pole_fit=True, stats=stats, mapping=mapping)
     Jd = _bincount_complex(r.line, r.sums, L)
     if failed.any():   # a point the continuation does not reach: those lines on the axis
@@ -864,29 +866,29 @@ def _panel_lines(ky_integrals, kdyn, kxn):
     return J
 
 
-def _arc_panels(p, on_arc):
-    """First panels of the dynamic ky range: the axis' (p.lo, p.hi) for lines on the axis;
-    on the arc, [0, h] (h = kcore / CONTOUR_PANELS) mapped t = h u^2 and split at ARC_SPLIT in
-    u, then CONTOUR_PANELS - 1 equal panels in t. Returns (lo, hi, line, mapping)."""
+def _arc_panels(p, on_arc, mapped):
+    """First panels of the dynamic ky range: the axis' (p.lo, p.hi) for lines on the axis; on
+    the arc, CONTOUR_PANELS equal panels in t over [0, kcore], or (``mapped``) the panels of
+    ARC_SPLIT in u with t = kcore u^2. Returns (lo, hi, line, mapping)."""
     axis = ~on_arc[p.line]
     arc = np.flatnonzero(on_arc)
-    h = p.kcore[arc] / CONTOUR_PANELS
-    ue = np.asarray(ARC_SPLIT if ARC_MAP else (0.0, 1.0))
-    te = np.arange(1, CONTOUR_PANELS + 1)
-    nm = ue.size - 1
-    lo_a = np.concatenate([np.broadcast_to(ue[:-1], (arc.size, nm)), h[:, None] * te[None, :-1]], axis=1)
-    hi_a = np.concatenate([np.broadcast_to(ue[1:], (arc.size, nm)), h[:, None] * te[None, 1:]], axis=1)
+    kc = p.kcore[arc]
     na = int(axis.sum())
-    org = np.concatenate([np.full(na, np.nan), np.tile(np.r_[np.zeros(nm), np.full(CONTOUR_PANELS - 1, np.nan)],
-                                                          arc.size)])
-    scl = np.concatenate([np.ones(na), np.repeat(h, nm + CONTOUR_PANELS - 1)])
-    if not ARC_MAP:       # t = h u on [0, 1]
-        lo_a[:, 0], hi_a[:, 0] = 0.0, h
-        org[:] = np.nan
-    lo = np.concatenate([p.lo[axis], lo_a.ravel()])
-    hi = np.concatenate([p.hi[axis], hi_a.ravel()])
-    line = np.concatenate([p.line[axis], np.repeat(arc, nm + CONTOUR_PANELS - 1)])
-    return lo, hi, line, ((org, scl) if arc.size and ARC_MAP else None)
+    if mapped:
+        ue = np.asarray(ARC_SPLIT, float)
+        n = ue.size - 1
+        lo_a, hi_a = np.tile(ue[:-1], arc.size), np.tile(ue[1:], arc.size)
+        org = np.concatenate([np.full(na, np.nan), np.zeros(arc.size * n)])
+        scl = np.concatenate([np.ones(na), np.repeat(kc, n)])
+    else:
+        n = CONTOUR_PANELS
+        j = np.arange(n)
+        lo_a = (j[None, :] * (kc / n)[:, None]).ravel()
+        hi_a = ((j[None, :] + 1) * (kc / n)[:, None]).ravel()
+    lo = np.concatenate([p.lo[axis], lo_a])
+    hi = np.concatenate([p.hi[axis], hi_a])
+    line = np.concatenate([p.line[axis], np.repeat(arc, n)])
+    return lo, hi, line, ((org, scl) if mapped and arc.size else None)
 
 
 def _use_store(store, n_nodes, n_omega):

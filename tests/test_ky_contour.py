@@ -121,7 +121,7 @@ def test_mapped_first_arc_panel_near_the_pinch(monkeypatch, speed):
     # the arc in t = kcore u^2 (ARC_MAP, split at ARC_SPLIT) halves the bisection levels
     # towards it. Same J (against the axis at tolerance 1e-9: within 1e-6 of max |J| at
     # tolerance 1e-7, as the unmapped arc; measured 2e-11 and 1.6e-10), and at the sweep's
-    # tolerance 1e-4 measured 42-44 % fewer G evaluations on these 60 lines (0.45, 0.9 v_S)
+    # tolerance 1e-4 measured 36-39 % fewer G evaluations on these 60 lines (0.45, 0.9 v_S)
     ground = SEED.ground
     load = replace(SEED.load, frequency=64.0, speed=speed * _v_s(ground))
     kx = _near_singular_lines(ground, load)
