@@ -41,7 +41,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.fft as sfft
 
 #: shortest uniform run of points summed by the factorised phases (shorter: pairwise)
 MIN_RUN = 16
@@ -150,6 +149,7 @@ def _chirp_sum(c, k0, dk: float, x0: float, h: float, m: int) -> np.ndarray:
     half_theta = 0.5 * dk * h
     a = c * _cis(dk * x0 * q + half_theta * (q * q))                  # (n_out, J, Q)
     n = np.arange(-(Q - 1), m, dtype=float)
+    sfft = fft_module()
     L = sfft.next_fast_len(Q + m - 1)
     v = np.zeros(L, complex)
     v[np.arange(-(Q - 1), m) % L] = _cis(-half_theta * (n * n))
@@ -157,6 +157,15 @@ def _chirp_sum(c, k0, dk: float, x0: float, h: float, m: int) -> np.ndarray:
     xp = x0 + h * p
     phase = _cis(np.outer(k0, xp) + half_theta * (p * p)[None, :])    # (J, m)
     return np.einsum("ojm,jm->om", conv, phase)
+
+
+def fft_module():
+    """scipy.fft, imported at the first chirp sum: its import takes ~0.2 s (scipy's array-API
+    layer), which a receptance table or A6 (no kx sum) need not pay. A sweep imports it before
+    it forks its workers (they inherit it)."""
+    import scipy.fft
+
+    return scipy.fft
 
 
 def _powers_sum(c, k0, dk: float, xs) -> np.ndarray:

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import transforms as T
+from .direct_sum import fft_module
 from .footprint import roll_flexibility, roll_line_flexibility
 from .ground.materials import ParameterError
 from .parallel import parallel_map
@@ -557,6 +558,7 @@ def sweep(ground, load, speeds, method: str = "auto", numerics=None, flexibility
     todo_run = sorted(todo, key=lambda c: -c)
     jobs = [(ground, load, c, method, numerics, track, rails, flexibility) for c in todo_run]
     results = {}
+    fft_module()    # the line path's chirp sums: imported once here, not in every forked worker
     for done, (i, res) in enumerate(parallel_map(_sweep_one, jobs, workers), 1):
         results[todo_run[i]] = res
         if progress:
