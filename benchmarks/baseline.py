@@ -3,8 +3,9 @@
 ``baseline_path(commit)`` extracts ``poro_model/`` of that commit (``git archive``) once into
 a cache directory; ``run_baseline(code, commit)`` runs ``code`` (Python source that prints one
 JSON line last) in a subprocess whose ``poro_model`` is that copy, and returns the parsed JSON
-with the subprocess's CPU seconds. The pinned default is b11870a, the engine before the
-FlexibilityStore and the transforms split (issue: the engine ten times faster).
+with the subprocess's CPU seconds; ``run_checkout(code)`` does the same on this checkout.
+The pinned default is b11870a, the engine before the FlexibilityStore and the transforms
+split (issue: the engine ten times faster).
 """
 
 import json
@@ -33,7 +34,18 @@ def baseline_path(commit: str = BASELINE) -> Path:
 
 
 def run_baseline(code: str, commit: str = BASELINE) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(baseline_path(commit)))
+    """``code`` on ``poro_model`` of ``commit``, in a fresh interpreter."""
+    return _run(code, baseline_path(commit))
+
+
+def run_checkout(code: str) -> dict:
+    """``code`` on this checkout's ``poro_model``, in a fresh interpreter as the baseline is
+    (same imports, same cold caches: a side-by-side pair differs only in the engine)."""
+    return _run(code, REPO)
+
+
+def _run(code: str, pythonpath: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(pythonpath))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True,
                          text=True, cwd=tempfile.gettempdir())

@@ -1,6 +1,7 @@
-"""What a table pays at start: no scipy.signal (poro_model.peaks finds the peaks) and no
-scipy.fft (imported at the first chirp sum of a line path, ~0.2 s) -- each was ~0.2-1.7 s
-of a worker's start, as much as a small table's whole compute."""
+"""What a table pays at start: no scipy.signal (poro_model.peaks finds the peaks), no
+scipy.fft (imported at the first chirp sum of a line path) and no scipy.special (K0 of the
+static singular part by poro_model.receptance.bessel) -- each was 0.2-1.7 s of a process's
+start, a tenth of a table's compute or more."""
 
 import subprocess
 import sys
@@ -18,12 +19,13 @@ case = load_case(DEFAULT_CASE)
 tab = ReceptanceTable.compute(case.ground, case.track, Envelope(20.0, 10.0, 5.0, ()), workers=1)
 assert tab.meta["evaluations"] > 0
 # the premise: the table does load the modules that use scipy.fft and the peak finder
-assert {"poro_model.direct_sum", "poro_model.peaks"} <= set(sys.modules)
-print(sorted(m for m in ("scipy.fft", "scipy.signal") if m in sys.modules))
+assert {"poro_model.direct_sum", "poro_model.peaks", "poro_model.receptance.bessel"} <= set(sys.modules)
+assert tab.static_singular != 0.0   # S = (C/pi) K0(r) was evaluated at the nodes
+print(sorted(m for m in ("scipy.fft", "scipy.signal", "scipy.special") if m in sys.modules))
 """
 
 
-def test_table_imports_neither_scipy_fft_nor_signal():
+def test_table_imports_no_scipy_fft_signal_or_special():
     out = subprocess.run([sys.executable, "-c", TABLE], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
 

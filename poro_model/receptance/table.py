@@ -189,6 +189,7 @@ from ..ground.layers import Ground, Rigid
 from ..ground.materials import BiotMedium, ElasticMedium
 from ..parallel import parallel_map
 from ..track import Track, track_response, two_rail_heave, two_rail_roll
+from .bessel import k0
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "ROLL_QUANTITIES", "TableFormatError", "TablePlan",
            "Envelope", "ReceptanceTable", "table_grid", "track_quantities", "track_transfer"]
@@ -801,8 +802,6 @@ class ReceptanceTable(_TableAxes):
         caller summing T over a grid through the origin gets a finite value of the size of its
         neighbours there; the moving-frame kernels never sample S (they use its closed-form
         transform, of the exact S)."""
-        from scipy.special import k0
-
         kx, omega = np.broadcast_arrays(np.asarray(kx, float), np.asarray(omega, float))
         if self.static_singular == 0.0:
             return np.zeros(kx.shape)
