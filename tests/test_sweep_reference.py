@@ -34,10 +34,10 @@ def test_line_path_at_c0_matches_the_independent_hankel_integral():
     assert abs(abs(u0) / REF["u0_hankel"] - 1) < 1e-3
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("ratio", [0.45, 0.9])
 def test_default_tolerance_is_within_half_a_percent_of_the_reference(ratio):
-    # 0.45 v_S (no check) and 0.9 v_S (next to c_R: the check runs), tolerance 1e-4
+    # 0.45 v_S and 0.9 v_S (the worst speed of the sweep, 0.050 %), tolerance 1e-4; no longer
+    # slow (0.8 s each with the ky arc), so the sweep's accuracy goal runs in CI
     speeds = np.array(REF["speeds"])
     i = int(np.argmin(np.abs(speeds - ratio * REF["v_s"])))
     assert math.isclose(speeds[i], ratio * REF["v_s"], rel_tol=1e-9)
