@@ -96,7 +96,8 @@ from .ground.damping import DEFAULT_BAND, check_law, modulus_factor
 from .ground.dispersion import DispersionCurves
 from .ground.materials import ParameterError, _check
 
-__all__ = ["Track", "track_springs", "track_coefficients", "track_response", "whole_track",
+__all__ = ["Track", "track_springs", "track_coefficients", "track_response", "rigid_track_response",
+           "whole_track",
            "two_rail_heave", "two_rail_roll",
            "two_rail_modes", "two_rail_sides", "track_wavenumber", "track_dispersion",
            "track_branch"]
@@ -297,6 +298,35 @@ def track_response(track: Track, kx, omega, a6) -> dict:
     w_r = -(A3 * w_s + A4 * w_b) / kp
     return {"force": F, "rail": w_r, "sleeper": w_s, "ballast": w_b}
 
+
+
+def rigid_track_response(track: Track, kx, omega, quantity: str) -> np.ndarray:
+    """One quantity of :func:`track_response` on rigid ground (A6 = 0), in closed form.
+
+    With A6 = 0 the corrected eq. (27) gives F = -k_P A4 / D, D = A1 A3 + k_P^2, and then
+    w_B = 0, w_S = F / A4 = -k_P / D, w_R = -A3 w_S / k_P = A3 / D: two complex products and
+    one division a point instead of track_response's eleven operations on four quantities
+    (the kernels evaluate T_rigid on every node of their fine (kx, Omega) rules).
+    ``quantity``: 'rail', 'sleeper', 'ballast' or 'force'.
+    """
+    if track.rails != 1:
+        raise ValueError("rigid_track_response is the single-rail model (rails = 1)")
+    if quantity not in ("rail", "sleeper", "ballast", "force"):
+        raise ValueError(f"quantity = {quantity!r} must be 'rail', 'sleeper', 'ballast' or 'force'")
+    kx = np.asarray(kx, float)
+    omega = np.asarray(omega, float)
+    if quantity == "ballast":
+        return np.zeros(np.broadcast(kx, omega).shape, complex)
+    kp, kb = track_springs(track, omega)
+    w2 = omega ** 2
+    A1 = track.EI * kx ** 4 - track.rail_mass * w2 + kp                     # seed A1
+    A3 = (track.sleeper_mass + track.ballast_mass / 3.0) * w2 - kp - kb
+    D = A1 * A3 + kp * kp
+    if quantity == "rail":
+        return A3 / D
+    if quantity == "sleeper":
+        return -kp / D
+    return -kp * (track.ballast_mass * w2 / 6.0 + kb) / D                    # F = -k_P A4 / D
 
 def whole_track(track: Track) -> Track:
     """The single-rail Track of a two-rail track's symmetric motion: 2 EI, 2 m_R, 2 k_P (same

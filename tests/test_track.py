@@ -18,7 +18,7 @@ from poro_model.ground.layers import Ground, Layer, Rigid
 from poro_model.ground.materials import BiotMedium, ElasticMedium
 from poro_model.loads import RectangularLoad
 from poro_model.response import moving_load_response
-from poro_model.track import Track, track_response
+from poro_model.track import Track, rigid_track_response, track_response
 from poro_model.transforms import line_flexibility
 
 SEED_TRACK = dict(E=2.11e11, I=3.055e-5, rail_mass=60.34, pad_stiffness=60.0e6, pad_loss=0.2,
@@ -149,3 +149,21 @@ def test_track_reduces_soil_displacement():
     without = moving_load_response(GROUND, load)
     assert with_track.u_max < without.u_max
     assert with_track.rail_max > with_track.sleeper_max > with_track.ballast_max
+
+
+@pytest.mark.parametrize("damping", ["hysteretic", "viscous", "constant-loss"])
+def test_rigid_closed_form_equals_the_general_response(damping):
+    # rigid_track_response (A6 = 0 substituted: w_R = A3 / D, w_S = -k_P / D, F = -k_P A4 / D)
+    # against track_response(a6 = 0) on a (kx, Omega) grid through the track's resonances and
+    # Omega = 0: equal to round-off (1e-12 of the quantity's largest value)
+    track = Track(**SEED_TRACK, damping=damping)
+    kx = np.linspace(-3.0, 3.0, 121)[:, None]
+    om = 2 * np.pi * np.linspace(-150.0, 150.0, 301)[None, :]
+    ref = track_response(track, kx, om, 0.0)
+    for q in ("rail", "sleeper", "ballast", "force"):
+        got = rigid_track_response(track, kx, om, q)
+        assert got.shape == (121, 301)
+        scale = np.max(np.abs(ref[q])) if q != "ballast" else 1.0
+        np.testing.assert_allclose(got, ref[q], rtol=0, atol=1e-12 * scale)
+    with pytest.raises(ValueError, match="quantity"):
+        rigid_track_response(track, kx, om, "soil")

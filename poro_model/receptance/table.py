@@ -188,7 +188,7 @@ import numpy as np
 from ..ground.layers import Ground, Rigid
 from ..ground.materials import BiotMedium, ElasticMedium
 from ..parallel import parallel_map
-from ..track import Track, track_response, two_rail_heave, two_rail_roll
+from ..track import Track, rigid_track_response, track_response, two_rail_heave, two_rail_roll
 from .bessel import k0
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "TRACK_QUANTITIES", "ROLL_QUANTITIES", "TableFormatError", "TablePlan",
@@ -978,6 +978,8 @@ class ReceptanceTable(_TableAxes):
 
     def rigid(self, q, kx, omega) -> np.ndarray:
         """T_rigid: the track on rigid ground (closed form) for q in the table's quantities."""
+        if self.track.rails == 1:
+            return rigid_track_response(self.track, kx, omega, q)
         return track_transfer(self.track, kx, omega, 0.0, 0.0, q)[q]
 
     def soil_row(self, j: int, roll: bool = False) -> int:
