@@ -27,7 +27,7 @@ real mode poles, in t = kcore u^2 against the pinch at ky = 0), the smooth ky ra
 taken at the kx panels' Gauss nodes only (``SMOOTH_FROM_GAUSS``), kx panels mapped at sharp
 singular points, and a cheaper G (reflection recursion) and mode scan; ``"fast_path"`` in the
 JSON line names it. A G store in (kr, Omega) shared across speeds (the poles subtracted) is not
-built. The machine's speed drifts between runs (the baseline took 61-110 s this week), so only
+built. The machine's speed drifts between runs (the baseline took 61-135 s on one day), so only
 the ratio of one run, side by side, is meaningful.
 
 Usage: python benchmarks/sweep.py [--speeds N] [--workers W] [--tolerance T] [--baseline] [--make-reference]

@@ -817,7 +817,7 @@ def _ky_integrals(flex, ground, load, kx, y0, tol, ky_max, stats, Om=None, kcore
 SMOOTH_FROM_GAUSS = True
 _GAUSS = np.flatnonzero(GK_WG != 0)
 _KRONROD = np.flatnonzero(GK_WG == 0)
-_GAUSS_TO_KRONROD = None
+_GAUSS_TO_KRONROD = _interp_matrix(GK_NODES[_GAUSS], GK_NODES[_KRONROD])   # (8, 7)
 
 
 #: ... except on panels whose kx range comes closer than this many widths to the Doppler point
@@ -850,9 +850,6 @@ def _panel_lines(ky_integrals, kdyn, kxn):
     error: G7 uses the Gauss nodes alone, where J is integrated in full.
     ``ky_integrals(kx, kcore, smooth)`` -> (J, J_smooth); ``kdyn(kx)`` -> K_dyn at the lines.
     """
-    global _GAUSS_TO_KRONROD
-    if _GAUSS_TO_KRONROD is None:
-        _GAUSS_TO_KRONROD = _interp_matrix(GK_NODES[_GAUSS], GK_NODES[_KRONROD])
     P = kxn.shape[0]
     kd = kdyn(kxn.ravel()).reshape(kxn.shape)
     K = np.sqrt(np.maximum(kd ** 2 - kxn ** 2, 0.0)).max(axis=1)
@@ -1197,47 +1194,34 @@ class _LineMemo:
 
     def values(self, key, kxs, compute):
         """compute(kxs) -> (n_q, L) complex, from the memo where kx was met before."""
-        if key != self.key:
-            self.key, self.k, self.v = key, np.zeros(0), None
-        kxs = np.asarray(kxs, float)
-        if self.v is None or kxs.size == 0:
-            out = compute(kxs)
-            self._add(kxs, out)
-            return out
-        i = np.minimum(np.searchsorted(self.k, kxs), self.k.size - 1)
-        hit = self.k[i] == kxs
-        miss = np.flatnonzero(~hit)
-        out = np.empty((self.v.shape[0], kxs.size), complex)
-        out[:, hit] = self.v[:, i[hit]]
-        if miss.size:
-            new = compute(kxs[miss])
-            out[:, miss] = new
-            self._add(kxs[miss], new)
-        self.hits += int(hit.sum())
-        return out
+        return self._lookup(key, np.asarray(kxs, float), 1, compute)
 
     def panels(self, key, kxn, compute):
         """compute(kxn (P, n)) -> (n_q, P n), from the memo for the panels whose nodes were all
         met before (a re-solve keeps the previous panels whole)."""
+        n = kxn.shape[1]
+        return self._lookup(key, kxn.ravel(), n, lambda k: compute(k.reshape(-1, n)))
+
+    def _lookup(self, key, k, n, compute):
+        """The values at the points k (groups of n consecutive points, taken from the memo only
+        where the whole group was met before); compute(the other groups' points) for the rest."""
         if key != self.key:
             self.key, self.k, self.v = key, np.zeros(0), None
-        P, n = kxn.shape
-        if self.v is None:
-            out = compute(kxn)
-            self._add(kxn.ravel(), out)
+        if self.v is None or k.size == 0:
+            out = compute(k)
+            self._add(k, out)
             return out
-        flat = kxn.ravel()
-        i = np.minimum(np.searchsorted(self.k, flat), self.k.size - 1)
-        hit = (self.k[i] == flat).reshape(P, n).all(axis=1)
-        out = np.empty((self.v.shape[0], P, n), complex)
-        out[:, hit] = self.v[:, i.reshape(P, n)[hit]]
+        i = np.minimum(np.searchsorted(self.k, k), self.k.size - 1)
+        hit = np.repeat((self.k[i] == k).reshape(-1, n).all(axis=1), n)
         miss = np.flatnonzero(~hit)
+        out = np.empty((self.v.shape[0], k.size), complex)
+        out[:, hit] = self.v[:, i[hit]]
         if miss.size:
-            new = compute(kxn[miss])
-            out[:, miss] = new.reshape(-1, miss.size, n)
-            self._add(kxn[miss].ravel(), new)
-        self.hits += int(hit.sum()) * n
-        return out.reshape(-1, P * n)
+            new = compute(k[miss])
+            out[:, miss] = new
+            self._add(k[miss], new)
+        self.hits += int(hit.sum())
+        return out
 
     def _add(self, k, v):
         if k.size == 0:
