@@ -304,9 +304,10 @@ def rigid_track_response(track: Track, kx, omega, quantity: str) -> np.ndarray:
     """One quantity of :func:`track_response` on rigid ground (A6 = 0), in closed form.
 
     With A6 = 0 the corrected eq. (27) gives F = -k_P A4 / D, D = A1 A3 + k_P^2, and then
-    w_B = 0, w_S = F / A4 = -k_P / D, w_R = -A3 w_S / k_P = A3 / D: two complex products and
-    one division a point instead of track_response's eleven operations on four quantities
-    (the kernels evaluate T_rigid on every node of their fine (kx, Omega) rules).
+    w_B = 0, w_S = F / A4 = -k_P / D, w_R = -A3 w_S / k_P = A3 / D (A1, A3, A4, k_P of
+    :func:`track_coefficients`): two complex products and one division a point after the
+    coefficients, instead of track_response's eleven operations on four quantities (the
+    kernels evaluate T_rigid on every node of their fine (kx, Omega) rules).
     ``quantity``: 'rail', 'sleeper', 'ballast' or 'force'.
     """
     if track.rails != 1:
@@ -317,16 +318,13 @@ def rigid_track_response(track: Track, kx, omega, quantity: str) -> np.ndarray:
     omega = np.asarray(omega, float)
     if quantity == "ballast":
         return np.zeros(np.broadcast(kx, omega).shape, complex)
-    kp, kb = track_springs(track, omega)
-    w2 = omega ** 2
-    A1 = track.EI * kx ** 4 - track.rail_mass * w2 + kp                     # seed A1
-    A3 = (track.sleeper_mass + track.ballast_mass / 3.0) * w2 - kp - kb
+    A1, A3, A4, _, kp = track_coefficients(track, kx, omega)
     D = A1 * A3 + kp * kp
     if quantity == "rail":
         return A3 / D
     if quantity == "sleeper":
         return -kp / D
-    return -kp * (track.ballast_mass * w2 / 6.0 + kb) / D                    # F = -k_P A4 / D
+    return -kp * A4 / D
 
 def whole_track(track: Track) -> Track:
     """The single-rail Track of a two-rail track's symmetric motion: 2 EI, 2 m_R, 2 k_P (same
